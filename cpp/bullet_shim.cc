@@ -1,0 +1,311 @@
+#include "pushgrasp/cpp/bullet_shim.h"
+
+#include <btBulletDynamicsCommon.h>
+#include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
+#include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
+#include <HACD/hacdHACD.h>
+
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "pushgrasp/src/ffi/bullet.rs.h"
+
+namespace pushgrasp {
+namespace {
+
+btTransform to_bt(const Pose& p) {
+  btQuaternion q(p.rotation[0], p.rotation[1], p.rotation[2], p.rotation[3]);
+  if (!std::isfinite(q.length2()) || q.length2() < 1e-12) {
+    throw std::invalid_argument("pose rotation is not a unit quaternion");
+  }
+  q.normalize();
+  return btTransform(q, btVector3(p.position[0], p.position[1], p.position[2]));
+}
+
+Pose from_bt(const btTransform& t) {
+  const btVector3& o = t.getOrigin();
+  btQuaternion q = t.getRotation();
+  return Pose{{o.x(), o.y(), o.z()}, {q.x(), q.y(), q.z(), q.w()}};
+}
+
+std::array<double, 3> arr(const btVector3& v) { return {v.x(), v.y(), v.z()}; }
+
+bool finite(const btVector3& v) {
+  return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
+}
+
+}  // namespace
+
+World::World(double gravity_z, int32_t solver_iterations, double dt) : dt_(dt) {
+  if (!(dt > 0.0) || !std::isfinite(dt)) throw std::invalid_argument("dt must be positive");
+  config_ = std::make_unique<btDefaultCollisionConfiguration>();
+  dispatcher_ = std::make_unique<btCollisionDispatcher>(config_.get());
+  broadphase_ = std::make_unique<btDbvtBroadphase>();
+  solver_ = std::make_unique<btMultiBodyConstraintSolver>();
+  world_ = std::make_unique<btMultiBodyDynamicsWorld>(dispatcher_.get(), broadphase_.get(),
+                                                      solver_.get(), config_.get());
+  world_->setGravity(btVector3(0, 0, gravity_z));
+  world_->getSolverInfo().m_numIterations = solver_iterations;
+  // Deterministic, fixed-order solving: no randomised constraint order.
+  world_->getSolverInfo().m_solverMode &= ~SOLVER_RANDMIZE_ORDER;
+}
+
+World::~World() {
+  for (auto& b : bodies_) {
+    if (b) world_->removeRigidBody(b->rigid.get());
+  }
+  bodies_.clear();
+}
+
+btRigidBody& World::body(uint32_t id) const {
+  if (id >= bodies_.size() || !bodies_[id]) {
+    throw std::out_of_range("no body with id " + std::to_string(id));
+  }
+  return *bodies_[id]->rigid;
+}
+
+uint32_t World::add_body(std::unique_ptr<btCollisionShape> shape,
+                         std::vector<std::unique_ptr<btCollisionShape>> children,
+                         const Pose& pose, const Material& m) {
+  if (!(m.mass >= 0.0) || !std::isfinite(m.mass)) throw std::invalid_argument("mass must be >= 0");
+  btVector3 inertia(m.inertia[0], m.inertia[1], m.inertia[2]);
+  if (m.mass > 0.0 && !(inertia.x() > 0 && inertia.y() > 0 && inertia.z() > 0)) {
+    shape->calculateLocalInertia(m.mass, inertia);
+  }
+  btRigidBody::btRigidBodyConstructionInfo info(m.mass, nullptr, shape.get(), inertia);
+  info.m_startWorldTransform = to_bt(pose);
+  info.m_friction = m.friction;
+  info.m_rollingFriction = m.rolling_friction;
+  info.m_spinningFriction = m.spinning_friction;
+  info.m_restitution = m.restitution;
+  auto body = std::make_unique<Body>();
+  body->rigid = std::make_unique<btRigidBody>(info);
+  if (m.ccd_radius > 0.0) {
+    body->rigid->setCcdMotionThreshold(m.ccd_radius);
+    body->rigid->setCcdSweptSphereRadius(m.ccd_radius);
+  }
+  body->shapes = std::move(children);
+  body->shapes.push_back(std::move(shape));
+  world_->addRigidBody(body->rigid.get());
+  bodies_.push_back(std::move(body));
+  return static_cast<uint32_t>(bodies_.size() - 1);
+}
+
+uint32_t World::add_static_box(std::array<double, 3> h, const Pose& pose, const Material& m) {
+  Material s = m;
+  s.mass = 0.0;
+  auto shape = std::make_unique<btBoxShape>(btVector3(h[0], h[1], h[2]));
+  shape->setMargin(m.margin);
+  return add_body(std::move(shape), {}, pose, s);
+}
+
+uint32_t World::add_box(std::array<double, 3> h, const Pose& pose, const Material& m) {
+  if (!(h[0] > 0 && h[1] > 0 && h[2] > 0)) throw std::invalid_argument("box half extents must be > 0");
+  auto shape = std::make_unique<btBoxShape>(btVector3(h[0], h[1], h[2]));
+  shape->setMargin(m.margin);
+  return add_body(std::move(shape), {}, pose, m);
+}
+
+uint32_t World::add_sphere(double radius, const Pose& pose, const Material& m) {
+  if (!(radius > 0)) throw std::invalid_argument("sphere radius must be > 0");
+  auto shape = std::make_unique<btSphereShape>(radius);
+  return add_body(std::move(shape), {}, pose, m);
+}
+
+uint32_t World::add_cylinder_z(double radius, double half_height, const Pose& pose,
+                               const Material& m) {
+  if (!(radius > 0 && half_height > 0)) throw std::invalid_argument("cylinder dimensions must be > 0");
+  auto shape = std::make_unique<btCylinderShapeZ>(btVector3(radius, radius, half_height));
+  shape->setMargin(m.margin);
+  return add_body(std::move(shape), {}, pose, m);
+}
+
+uint32_t World::add_convex_parts(rust::Slice<const double> points,
+                                 rust::Slice<const uint32_t> part_sizes, const Pose& pose,
+                                 const Material& m) {
+  size_t total = 0;
+  for (uint32_t s : part_sizes) {
+    if (s < 4) throw std::invalid_argument("a convex part needs at least 4 points");
+    total += s;
+  }
+  if (part_sizes.empty()) throw std::invalid_argument("a convex body needs at least one part");
+  if (total * 3 != points.size()) throw std::invalid_argument("part sizes do not match point count");
+  for (double v : points) {
+    if (!std::isfinite(v)) throw std::invalid_argument("convex part has a non-finite point");
+  }
+  auto make_hull = [&](size_t start, size_t count) {
+    auto hull = std::make_unique<btConvexHullShape>();
+    for (size_t i = 0; i < count; ++i) {
+      const double* p = &points[(start + i) * 3];
+      hull->addPoint(btVector3(p[0], p[1], p[2]), false);
+    }
+    // The margin first: the cached local AABB is computed with the current margin
+    // (Bullet's default is 4 cm).
+    hull->setMargin(m.margin);
+    hull->recalcLocalAabb();
+    return hull;
+  };
+  if (part_sizes.size() == 1) {
+    return add_body(make_hull(0, part_sizes[0]), {}, pose, m);
+  }
+  auto compound = std::make_unique<btCompoundShape>(true, static_cast<int>(part_sizes.size()));
+  std::vector<std::unique_ptr<btCollisionShape>> children;
+  size_t start = 0;
+  btTransform identity;
+  identity.setIdentity();
+  for (uint32_t s : part_sizes) {
+    auto hull = make_hull(start, s);
+    compound->addChildShape(identity, hull.get());
+    children.push_back(std::move(hull));
+    start += s;
+  }
+  return add_body(std::move(compound), std::move(children), pose, m);
+}
+
+void World::remove_body(uint32_t id) {
+  btRigidBody& b = body(id);
+  world_->removeRigidBody(&b);
+  bodies_[id].reset();
+}
+
+BodyState World::body_state(uint32_t id) const {
+  const btRigidBody& b = body(id);
+  BodyState s;
+  s.pose = from_bt(b.getWorldTransform());
+  s.linear_velocity = arr(b.getLinearVelocity());
+  s.angular_velocity = arr(b.getAngularVelocity());
+  s.activation = b.getActivationState();
+  s.deactivation_time = b.getDeactivationTime();
+  return s;
+}
+
+void World::set_body_state(uint32_t id, const BodyState& s) {
+  btRigidBody& b = body(id);
+  btTransform t = to_bt(s.pose);
+  b.setWorldTransform(t);
+  b.setInterpolationWorldTransform(t);
+  btVector3 v(s.linear_velocity[0], s.linear_velocity[1], s.linear_velocity[2]);
+  btVector3 w(s.angular_velocity[0], s.angular_velocity[1], s.angular_velocity[2]);
+  b.setLinearVelocity(v);
+  b.setAngularVelocity(w);
+  b.setInterpolationLinearVelocity(v);
+  b.setInterpolationAngularVelocity(w);
+  b.forceActivationState(s.activation);
+  b.setDeactivationTime(s.deactivation_time);
+  world_->updateSingleAabb(&b);
+}
+
+std::array<double, 6> World::body_aabb(uint32_t id) const {
+  const btRigidBody& b = body(id);
+  btVector3 lo, hi;
+  b.getCollisionShape()->getAabb(b.getWorldTransform(), lo, hi);
+  return {lo.x(), lo.y(), lo.z(), hi.x(), hi.y(), hi.z()};
+}
+
+double World::body_support(uint32_t id, std::array<double, 3> d) const {
+  const btRigidBody& b = body(id);
+  const btTransform& t = b.getWorldTransform();
+  btVector3 dir(d[0], d[1], d[2]);
+  if (!finite(dir) || dir.length2() == 0.0) throw std::invalid_argument("support direction must be finite and non-zero");
+  auto support = [&](const btCollisionShape* shape, const btTransform& tr) {
+    if (!shape->isConvex()) throw std::logic_error("support of a non-convex child shape");
+    auto convex = static_cast<const btConvexShape*>(shape);
+    btVector3 local = convex->localGetSupportingVertex(dir * tr.getBasis());
+    return (tr * local).dot(dir);
+  };
+  const btCollisionShape* shape = b.getCollisionShape();
+  if (shape->isCompound()) {
+    auto compound = static_cast<const btCompoundShape*>(shape);
+    double best = -BT_LARGE_FLOAT;
+    for (int i = 0; i < compound->getNumChildShapes(); ++i) {
+      best = std::max(best, support(compound->getChildShape(i), t * compound->getChildTransform(i)));
+    }
+    return best;
+  }
+  return support(shape, t);
+}
+
+int64_t World::step(uint32_t n, double max_speed) {
+  for (uint32_t i = 0; i < n; ++i) {
+    // maxSubSteps = 0: one internal step of exactly dt, no interpolation.
+    world_->stepSimulation(dt_, 0, dt_);
+    for (size_t id = 0; id < bodies_.size(); ++id) {
+      const auto& slot = bodies_[id];
+      if (!slot || slot->rigid->isStaticObject()) continue;
+      const btRigidBody& b = *slot->rigid;
+      const btVector3& v = b.getLinearVelocity();
+      if (!finite(b.getWorldTransform().getOrigin()) || !finite(v) ||
+          !finite(b.getAngularVelocity()) || v.length() > max_speed) {
+        return (static_cast<int64_t>(i) << 32) | static_cast<int64_t>(id);
+      }
+    }
+  }
+  return -1;
+}
+
+std::array<double, 2> World::max_speeds() const {
+  double lin = 0.0, ang = 0.0;
+  for (const auto& slot : bodies_) {
+    if (!slot || slot->rigid->isStaticObject() || !slot->rigid->isActive()) continue;
+    lin = std::max(lin, slot->rigid->getLinearVelocity().length());
+    ang = std::max(ang, slot->rigid->getAngularVelocity().length());
+  }
+  return {lin, ang};
+}
+
+std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt) {
+  return std::make_unique<World>(gravity_z, solver_iterations, dt);
+}
+
+HullSet hacd_decompose(rust::Slice<const double> vertices, rust::Slice<const uint32_t> triangles,
+                       const HacdParams& params) {
+  if (vertices.size() % 3 != 0 || triangles.size() % 3 != 0 || triangles.empty()) {
+    throw std::invalid_argument("HACD input must be whole vertices and triangles");
+  }
+  const size_t nv = vertices.size() / 3;
+  std::vector<HACD::Vec3<HACD::Real>> pts(nv);
+  for (size_t i = 0; i < nv; ++i) {
+    pts[i] = HACD::Vec3<HACD::Real>(vertices[3 * i], vertices[3 * i + 1], vertices[3 * i + 2]);
+  }
+  std::vector<HACD::Vec3<long>> tris(triangles.size() / 3);
+  for (size_t i = 0; i < tris.size(); ++i) {
+    for (int k = 0; k < 3; ++k) {
+      if (triangles[3 * i + k] >= nv) throw std::invalid_argument("triangle index out of range");
+    }
+    tris[i] = HACD::Vec3<long>(triangles[3 * i], triangles[3 * i + 1], triangles[3 * i + 2]);
+  }
+  HACD::HACD hacd;
+  hacd.SetPoints(pts.data());
+  hacd.SetNPoints(nv);
+  hacd.SetTriangles(tris.data());
+  hacd.SetNTriangles(tris.size());
+  hacd.SetCompacityWeight(params.compacity_weight);
+  hacd.SetVolumeWeight(params.volume_weight);
+  hacd.SetNClusters(params.min_clusters);
+  hacd.SetNVerticesPerCH(params.max_vertices_per_hull);
+  hacd.SetConcavity(params.concavity);
+  hacd.SetAddExtraDistPoints(params.add_extra_dist_points);
+  hacd.SetAddFacesPoints(params.add_faces_points);
+  hacd.SetAddNeighboursDistPoints(false);
+  if (!hacd.Compute()) throw std::runtime_error("HACD failed to decompose the mesh");
+  HullSet out;
+  for (size_t c = 0; c < hacd.GetNClusters(); ++c) {
+    size_t np = hacd.GetNPointsCH(c);
+    size_t nt = hacd.GetNTrianglesCH(c);
+    std::vector<HACD::Vec3<HACD::Real>> hp(np);
+    std::vector<HACD::Vec3<long>> ht(nt);
+    hacd.GetCH(c, hp.data(), ht.data());
+    if (np < 4) continue;
+    for (const auto& p : hp) {
+      out.points.push_back(p.X());
+      out.points.push_back(p.Y());
+      out.points.push_back(p.Z());
+    }
+    out.sizes.push_back(static_cast<uint32_t>(np));
+  }
+  if (out.sizes.empty()) throw std::runtime_error("HACD produced no hull with volume");
+  return out;
+}
+
+}  // namespace pushgrasp

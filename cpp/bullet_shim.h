@@ -1,0 +1,83 @@
+// Task-level shim over Bullet 3.24 (double precision), mirrored by src/ffi/bullet.rs.
+// Only the calls the simulator needs cross the boundary; Bullet types stay here.
+#pragma once
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "rust/cxx.h"
+#include "pushgrasp/src/ffi/common.rs.h"
+
+class btDefaultCollisionConfiguration;
+class btCollisionDispatcher;
+class btBroadphaseInterface;
+class btMultiBodyConstraintSolver;
+class btMultiBodyDynamicsWorld;
+class btRigidBody;
+class btCollisionShape;
+
+namespace pushgrasp {
+
+struct BodyState;
+struct Material;
+struct HullSet;
+struct HacdParams;
+
+/// One rigid body and the shapes it owns.
+struct Body {
+  std::unique_ptr<btRigidBody> rigid;
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+};
+
+/// A Bullet multibody dynamics world with a fixed step.
+class World {
+ public:
+  World(double gravity_z, int32_t solver_iterations, double dt);
+  ~World();
+
+  uint32_t add_static_box(std::array<double, 3> half_extents, const Pose& pose,
+                          const Material& material);
+  uint32_t add_box(std::array<double, 3> half_extents, const Pose& pose, const Material& material);
+  uint32_t add_sphere(double radius, const Pose& pose, const Material& material);
+  uint32_t add_cylinder_z(double radius, double half_height, const Pose& pose,
+                          const Material& material);
+  uint32_t add_convex_parts(rust::Slice<const double> points, rust::Slice<const uint32_t> part_sizes,
+                            const Pose& pose, const Material& material);
+  void remove_body(uint32_t id);
+
+  BodyState body_state(uint32_t id) const;
+  void set_body_state(uint32_t id, const BodyState& state);
+  std::array<double, 6> body_aabb(uint32_t id) const;
+  /// max of dir · p over the body's collision surface (margin included), world frame.
+  double body_support(uint32_t id, std::array<double, 3> dir) const;
+
+  /// Steps `n` fixed steps; after each, checks every dynamic body for a non-finite
+  /// state or a speed above `max_speed`. Returns -1 when all are sane, else
+  /// (step index << 32 | body id) of the first offender, and stops there.
+  int64_t step(uint32_t n, double max_speed);
+  /// Largest linear and angular speed over awake dynamic bodies.
+  std::array<double, 2> max_speeds() const;
+
+ private:
+  uint32_t add_body(std::unique_ptr<btCollisionShape> shape,
+                    std::vector<std::unique_ptr<btCollisionShape>> children, const Pose& pose,
+                    const Material& material);
+  btRigidBody& body(uint32_t id) const;
+
+  double dt_;
+  std::unique_ptr<btDefaultCollisionConfiguration> config_;
+  std::unique_ptr<btCollisionDispatcher> dispatcher_;
+  std::unique_ptr<btBroadphaseInterface> broadphase_;
+  std::unique_ptr<btMultiBodyConstraintSolver> solver_;
+  std::unique_ptr<btMultiBodyDynamicsWorld> world_;
+  std::vector<std::unique_ptr<Body>> bodies_;
+};
+
+std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt);
+
+/// Approximate convex decomposition of a closed triangle mesh with Bullet's HACD.
+HullSet hacd_decompose(rust::Slice<const double> vertices, rust::Slice<const uint32_t> triangles,
+                       const HacdParams& params);
+
+}  // namespace pushgrasp

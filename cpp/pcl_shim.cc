@@ -1,0 +1,73 @@
+#include "pushgrasp/cpp/pcl_shim.h"
+
+#include <pcl/features/normal_3d_omp.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+
+#include <cmath>
+#include <stdexcept>
+
+namespace pushgrasp {
+namespace {
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr to_cloud(rust::Slice<const float> xyz) {
+  if (xyz.size() % 3 != 0) throw std::invalid_argument("cloud length is not a multiple of 3");
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>();
+  cloud->resize(xyz.size() / 3);
+  for (size_t i = 0; i < cloud->size(); ++i) {
+    auto& p = (*cloud)[i];
+    p.x = xyz[3 * i];
+    p.y = xyz[3 * i + 1];
+    p.z = xyz[3 * i + 2];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) {
+      throw std::invalid_argument("cloud point " + std::to_string(i) + " is not finite");
+    }
+  }
+  return cloud;
+}
+
+}  // namespace
+
+rust::Vec<float> voxel_filter(rust::Slice<const float> xyz, float leaf) {
+  if (!(leaf > 0.0f)) throw std::invalid_argument("voxel leaf size must be > 0");
+  auto cloud = to_cloud(xyz);
+  pcl::PointCloud<pcl::PointXYZ> out;
+  pcl::VoxelGrid<pcl::PointXYZ> grid;
+  grid.setInputCloud(cloud);
+  grid.setLeafSize(leaf, leaf, leaf);
+  grid.filter(out);
+  rust::Vec<float> v;
+  v.reserve(out.size() * 3);
+  for (const auto& p : out) {
+    v.push_back(p.x);
+    v.push_back(p.y);
+    v.push_back(p.z);
+  }
+  return v;
+}
+
+rust::Vec<float> estimate_normals(rust::Slice<const float> xyz, float radius,
+                                  std::array<float, 3> viewpoint, int32_t threads) {
+  if (!(radius > 0.0f)) throw std::invalid_argument("normal radius must be > 0");
+  auto cloud = to_cloud(xyz);
+  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(threads > 0 ? threads : 1);
+  ne.setInputCloud(cloud);
+  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+  ne.setRadiusSearch(radius);
+  ne.setViewPoint(viewpoint[0], viewpoint[1], viewpoint[2]);
+  pcl::PointCloud<pcl::Normal> normals;
+  ne.compute(normals);
+  rust::Vec<float> v;
+  v.reserve(normals.size() * 4);
+  for (const auto& n : normals) {
+    v.push_back(n.normal_x);
+    v.push_back(n.normal_y);
+    v.push_back(n.normal_z);
+    v.push_back(n.curvature);
+  }
+  return v;
+}
+
+}  // namespace pushgrasp

@@ -1,0 +1,298 @@
+//! Configuration: plain structs with documented fields (unit, default), `Default`, serde
+//! with unknown keys rejected, and `validate()` naming the offending field.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+use crate::error::{Error, Result};
+
+/// Everything a run is parameterised by. Load with [`Config::load`] or use `Config::default()`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Master seed; every random stream derives from it by name. Default 0.
+    pub seed: u64,
+    /// Threads for libtorch and PCL. Default 2 (the project's reference machine).
+    pub threads: usize,
+    /// The workspace the robot clears.
+    pub workspace: Workspace,
+    /// Physics.
+    pub sim: SimConfig,
+    /// Scene generation.
+    pub scene: SceneConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default() }
+    }
+}
+
+/// Axis-aligned workspace bounds in the world (table) frame, metres (DESIGN.md "Parameters").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Workspace {
+    /// x range, m. Default [-0.724, -0.276].
+    pub x: [f64; 2],
+    /// y range, m. Default [-0.224, 0.224].
+    pub y: [f64; 2],
+    /// z range, m. Default [-0.0001, 0.4].
+    pub z: [f64; 2],
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Self { x: [-0.724, -0.276], y: [-0.224, 0.224], z: [-0.0001, 0.4] }
+    }
+}
+
+impl Workspace {
+    /// Centre of the workspace on the table, m.
+    pub fn centre(&self) -> [f64; 3] {
+        [(self.x[0] + self.x[1]) / 2.0, (self.y[0] + self.y[1]) / 2.0, 0.0]
+    }
+    /// Whether an arrangement may place an object's origin here: inside the x/y bounds and
+    /// the z range (VPG's files park unused objects far below the table).
+    pub fn contains_placement(&self, p: [f64; 3]) -> bool {
+        self.contains_xy(p) && p[2] >= self.z[0] && p[2] <= self.z[1]
+    }
+    /// Whether a point's x/y lies inside the bounds (DESIGN.md "Conventions": by centre of mass).
+    pub fn contains_xy(&self, p: [f64; 3]) -> bool {
+        p[0] >= self.x[0] && p[0] <= self.x[1] && p[1] >= self.y[0] && p[1] <= self.y[1]
+    }
+}
+
+/// Physics parameters of the Bullet world.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Fixed step, s. Default 0.001 (1 kHz, the KUKA FRI period).
+    pub dt_s: f64,
+    /// Gravity along z, m/s². Default -9.81.
+    pub gravity_z: f64,
+    /// Constraint-solver iterations per step. Default 20.
+    pub solver_iterations: i32,
+    /// Collision margin of object shapes, m. Default 0.0005: Bullet adds it outside convex
+    /// hulls, so it inflates them (a 24 mm plate becomes 25 mm); boxes keep it inside.
+    pub collision_margin_m: f64,
+    /// Friction of objects and table. Default 0.6.
+    pub friction: f64,
+    /// Rolling friction of objects (stops cans and fruit rolling off the table). Default 0.003.
+    pub rolling_friction: f64,
+    /// Spinning friction of objects. Default 0.003.
+    pub spinning_friction: f64,
+    /// Restitution of objects. Default 0.0.
+    pub restitution: f64,
+    /// A body whose centre falls below this z has fallen off the table, m. Default -0.05.
+    pub fall_z_m: f64,
+    /// A body faster than this has exploded, m/s. Default 20.
+    pub max_speed_m_s: f64,
+    /// When a scene counts as settled.
+    pub settle: SettleConfig,
+    /// HACD parameters for concave meshes.
+    pub hacd: HacdConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            dt_s: 0.001,
+            gravity_z: -9.81,
+            solver_iterations: 20,
+            collision_margin_m: 0.0005,
+            friction: 0.6,
+            rolling_friction: 0.003,
+            spinning_friction: 0.003,
+            restitution: 0.0,
+            fall_z_m: -0.05,
+            max_speed_m_s: 20.0,
+            settle: SettleConfig::default(),
+            hacd: HacdConfig::default(),
+        }
+    }
+}
+
+/// Settle-until-still: all bodies slower than the thresholds for `still_ticks` in a row.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SettleConfig {
+    /// Linear speed threshold, m/s. Default 0.005.
+    pub linear_m_s: f64,
+    /// Angular speed threshold, rad/s. Default 0.05.
+    pub angular_rad_s: f64,
+    /// Consecutive still ticks required. Default 50.
+    pub still_ticks: u64,
+    /// Give up after this many ticks (reported, not an error). Default 20000 (20 s at 1 kHz).
+    pub max_ticks: u64,
+}
+
+impl Default for SettleConfig {
+    fn default() -> Self {
+        Self { linear_m_s: 0.005, angular_rad_s: 0.05, still_ticks: 50, max_ticks: 20_000 }
+    }
+}
+
+/// Bullet HACD parameters (see docs/decisions.md for how they were chosen).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HacdConfig {
+    /// Minimum number of clusters. Default 2.
+    pub min_clusters: usize,
+    /// Maximum vertices per convex hull. Default 64.
+    pub max_vertices_per_hull: usize,
+    /// Maximum concavity in HACD's normalised units (the mesh is rescaled to about 1000 across
+    /// before decomposition). Default 100: bowl 13 hulls, mug 13, plate 6, cup 10.
+    pub concavity: f64,
+    /// Compacity weight. Default 0.1.
+    pub compacity_weight: f64,
+    /// Volume weight. Default 0.0.
+    pub volume_weight: f64,
+}
+
+impl Default for HacdConfig {
+    fn default() -> Self {
+        Self { min_clusters: 2, max_vertices_per_hull: 64, concavity: 100.0, compacity_weight: 0.1, volume_weight: 0.0 }
+    }
+}
+
+/// Random-clutter generation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SceneConfig {
+    /// Drop positions keep this far inside the workspace edge, m. Default 0.08.
+    pub drop_inset_m: f64,
+    /// Gap between a dropped object and the highest body below it, m. Default 0.01.
+    pub drop_gap_m: f64,
+    /// Time simulated after each drop before the next, s. Default 0.1.
+    pub drop_interval_s: f64,
+}
+
+impl Default for SceneConfig {
+    fn default() -> Self {
+        Self { drop_inset_m: 0.08, drop_gap_m: 0.01, drop_interval_s: 0.1 }
+    }
+}
+
+fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
+    Error::Config { path: path.into(), field: field.into(), reason: reason.into() }
+}
+
+impl Config {
+    /// Reads and validates a TOML file. Unknown keys are errors.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    /// Parses and validates TOML text; `origin` names it in errors.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
+        let cfg: Config = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1);
+            let at = line.map(|l| format!("line {l}")).unwrap_or_else(|| "?".into());
+            bad(origin, &at, e.message().to_string())
+        })?;
+        cfg.validate_as(origin)?;
+        Ok(cfg)
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        self.validate_as("<memory>")
+    }
+
+    fn validate_as(&self, o: &str) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if self.threads == 0 || self.threads > 256 {
+            return Err(bad(o, "threads", "must be in 1..=256"));
+        }
+        for (name, r) in [("workspace.x", self.workspace.x), ("workspace.y", self.workspace.y), ("workspace.z", self.workspace.z)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return Err(bad(o, name, format!("must be [min, max] with min < max, got {r:?}")));
+            }
+        }
+        let s = &self.sim;
+        if !pos(s.dt_s) || s.dt_s > 0.1 {
+            return Err(bad(o, "sim.dt_s", "must be in (0, 0.1] s"));
+        }
+        if !s.gravity_z.is_finite() {
+            return Err(bad(o, "sim.gravity_z", "must be finite"));
+        }
+        if s.solver_iterations < 1 || s.solver_iterations > 1000 {
+            return Err(bad(o, "sim.solver_iterations", "must be in 1..=1000"));
+        }
+        if !nonneg(s.collision_margin_m) || s.collision_margin_m > 0.01 {
+            return Err(bad(o, "sim.collision_margin_m", "must be in [0, 0.01] m"));
+        }
+        for (name, v) in [
+            ("sim.friction", s.friction),
+            ("sim.rolling_friction", s.rolling_friction),
+            ("sim.spinning_friction", s.spinning_friction),
+            ("sim.restitution", s.restitution),
+        ] {
+            if !nonneg(v) {
+                return Err(bad(o, name, "must be finite and >= 0"));
+            }
+        }
+        if !s.fall_z_m.is_finite() || s.fall_z_m >= 0.0 {
+            return Err(bad(o, "sim.fall_z_m", "must be below the table (< 0)"));
+        }
+        if !pos(s.max_speed_m_s) {
+            return Err(bad(o, "sim.max_speed_m_s", "must be > 0"));
+        }
+        if !pos(s.settle.linear_m_s) {
+            return Err(bad(o, "sim.settle.linear_m_s", "must be > 0"));
+        }
+        if !pos(s.settle.angular_rad_s) {
+            return Err(bad(o, "sim.settle.angular_rad_s", "must be > 0"));
+        }
+        if s.settle.still_ticks == 0 || s.settle.max_ticks < s.settle.still_ticks {
+            return Err(bad(o, "sim.settle", "need 0 < still_ticks <= max_ticks"));
+        }
+        if s.hacd.max_vertices_per_hull < 4 {
+            return Err(bad(o, "sim.hacd.max_vertices_per_hull", "must be >= 4"));
+        }
+        if !pos(s.hacd.concavity) {
+            return Err(bad(o, "sim.hacd.concavity", "must be > 0"));
+        }
+        let sc = &self.scene;
+        let half_w = (self.workspace.x[1] - self.workspace.x[0]).min(self.workspace.y[1] - self.workspace.y[0]) / 2.0;
+        if !nonneg(sc.drop_inset_m) || sc.drop_inset_m >= half_w {
+            return Err(bad(o, "scene.drop_inset_m", "must be >= 0 and leave room inside the workspace"));
+        }
+        if !nonneg(sc.drop_interval_s) || sc.drop_interval_s > 10.0 {
+            return Err(bad(o, "scene.drop_interval_s", "must be in [0, 10] s"));
+        }
+        if !nonneg(sc.drop_gap_m) {
+            return Err(bad(o, "scene.drop_gap_m", "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_validate_and_round_trip() {
+        let c = Config::default();
+        c.validate().unwrap();
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(Config::from_toml(&text, "t").unwrap(), c);
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_with_line() {
+        let e = Config::from_toml("seed = 1\n[sim]\ndt = 0.001\n", "cfg.toml").unwrap_err().to_string();
+        assert!(e.contains("cfg.toml") && e.contains("line 3") && e.contains("dt"), "{e}");
+    }
+
+    #[test]
+    fn bad_value_names_field() {
+        let e = Config::from_toml("[sim]\ndt_s = -1.0\n", "c").unwrap_err().to_string();
+        assert!(e.contains("sim.dt_s"), "{e}");
+        let e = Config::from_toml("[sim.settle]\nstill_ticks = 0\n", "c").unwrap_err().to_string();
+        assert!(e.contains("sim.settle"), "{e}");
+    }
+}

@@ -1,0 +1,102 @@
+//! The Bullet bridge (cpp/bullet_shim.cc). Safe wrapper: `crate::sim::World`.
+
+#[cxx::bridge(namespace = "pushgrasp")]
+pub(crate) mod ffi {
+    /// Dynamic state of one rigid body.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct BodyState {
+        /// Pose of the body frame (centre of mass, principal axes).
+        pub pose: Pose,
+        /// m/s, world frame.
+        pub linear_velocity: [f64; 3],
+        /// rad/s, world frame.
+        pub angular_velocity: [f64; 3],
+        /// Bullet activation state (1 active, 2 island sleeping, ...).
+        pub activation: i32,
+        /// Seconds the body has been below the sleeping thresholds.
+        pub deactivation_time: f64,
+    }
+
+    /// Mass and contact properties of one body.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct Material {
+        /// kg; 0 = static.
+        pub mass: f64,
+        /// Principal moments of inertia, kg·m²; zeros = let Bullet compute them from the shape.
+        pub inertia: [f64; 3],
+        pub friction: f64,
+        pub rolling_friction: f64,
+        pub spinning_friction: f64,
+        pub restitution: f64,
+        /// Collision margin, m.
+        pub margin: f64,
+        /// Swept-sphere radius for continuous collision, m; 0 = off.
+        pub ccd_radius: f64,
+    }
+
+    /// Convex hulls: `sizes[i]` consecutive xyz points per hull.
+    #[derive(Clone, Debug, PartialEq)]
+    pub struct HullSet {
+        pub points: Vec<f64>,
+        pub sizes: Vec<u32>,
+    }
+
+    /// Parameters of Bullet's HACD.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct HacdParams {
+        pub min_clusters: usize,
+        pub max_vertices_per_hull: usize,
+        pub concavity: f64,
+        pub compacity_weight: f64,
+        pub volume_weight: f64,
+        pub add_extra_dist_points: bool,
+        pub add_faces_points: bool,
+    }
+
+    unsafe extern "C++" {
+        include!("pushgrasp/cpp/bullet_shim.h");
+
+        type Pose = crate::ffi::common::Pose;
+        type World;
+
+        fn new_world(gravity_z: f64, solver_iterations: i32, dt: f64) -> Result<UniquePtr<World>>;
+        fn add_static_box(
+            self: Pin<&mut World>,
+            half_extents: [f64; 3],
+            pose: &Pose,
+            material: &Material,
+        ) -> Result<u32>;
+        fn add_box(
+            self: Pin<&mut World>,
+            half_extents: [f64; 3],
+            pose: &Pose,
+            material: &Material,
+        ) -> Result<u32>;
+        fn add_sphere(self: Pin<&mut World>, radius: f64, pose: &Pose, material: &Material) -> Result<u32>;
+        fn add_cylinder_z(
+            self: Pin<&mut World>,
+            radius: f64,
+            half_height: f64,
+            pose: &Pose,
+            material: &Material,
+        ) -> Result<u32>;
+        fn add_convex_parts(
+            self: Pin<&mut World>,
+            points: &[f64],
+            part_sizes: &[u32],
+            pose: &Pose,
+            material: &Material,
+        ) -> Result<u32>;
+        fn remove_body(self: Pin<&mut World>, id: u32) -> Result<()>;
+        fn body_state(self: &World, id: u32) -> Result<BodyState>;
+        fn set_body_state(self: Pin<&mut World>, id: u32, state: &BodyState) -> Result<()>;
+        fn body_aabb(self: &World, id: u32) -> Result<[f64; 6]>;
+        fn body_support(self: &World, id: u32, dir: [f64; 3]) -> Result<f64>;
+        fn step(self: Pin<&mut World>, n: u32, max_speed: f64) -> Result<i64>;
+        fn max_speeds(self: &World) -> [f64; 2];
+
+        fn hacd_decompose(vertices: &[f64], triangles: &[u32], params: &HacdParams) -> Result<HullSet>;
+    }
+}
+
+pub(crate) use ffi::*;

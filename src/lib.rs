@@ -1,0 +1,15 @@
+//! pushgrasp: learning to clear dense clutter with planar pushes and 6-DoF grasps
+//! (Tang et al., ICRA 2021; VPG, Zeng et al. 2018) on a simulated KUKA LBR iiwa 14 with a
+//! Robotiq 3-finger gripper. Data flows one way (see DESIGN.md "Architecture"):
+//! scene → `sim` → `perception` → `grasp` / `policy` → action → `control` → `sim`.
+
+pub mod config;
+pub mod error;
+pub(crate) mod ffi;
+pub mod perception;
+pub mod policy;
+pub mod rng;
+pub mod sim;
+
+pub use config::Config;
+pub use error::{Error, Result};

@@ -1,0 +1,43 @@
+//! Scene change between two depth heightmaps, through OpenCV (VPG's push-change test).
+
+use crate::error::{Error, Result};
+use crate::ffi::opencv as ffi;
+
+/// Thresholds of the push-change test (DESIGN.md "Parameters").
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChangeTest {
+    /// A pixel changed when |Δ depth| exceeds this, m. 0.01.
+    pub min_delta_m: f32,
+    /// ... and stays below this (larger jumps are noise or a fallen object), m. 0.3.
+    pub max_delta_m: f32,
+    /// The scene changed when more than this many pixels changed. 300.
+    pub min_pixels: u64,
+}
+
+impl Default for ChangeTest {
+    fn default() -> Self {
+        Self { min_delta_m: 0.01, max_delta_m: 0.3, min_pixels: 300 }
+    }
+}
+
+/// The outcome of a change test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct Change {
+    /// Pixels whose depth changed within the thresholds.
+    pub changed_pixels: u64,
+    /// Whether more than `min_pixels` changed.
+    pub changed: bool,
+}
+
+impl ChangeTest {
+    /// Compares two row-major depth images of `rows × cols`, m.
+    pub fn compare(&self, before: &[f32], after: &[f32], rows: usize, cols: usize) -> Result<Change> {
+        let n = ffi::count_changed(before, after, rows as i32, cols as i32, self.min_delta_m, self.max_delta_m).map_err(Error::opencv)?;
+        Ok(Change { changed_pixels: n, changed: n > self.min_pixels })
+    }
+
+    /// The change mask: 255 where a pixel changed, 0 elsewhere.
+    pub fn mask(&self, before: &[f32], after: &[f32], rows: usize, cols: usize) -> Result<Vec<u8>> {
+        ffi::change_mask(before, after, rows as i32, cols as i32, self.min_delta_m, self.max_delta_m).map_err(Error::opencv)
+    }
+}

@@ -1,0 +1,9 @@
+//! The simulator: Bullet world, objects, scenes. Knows nothing of control, policies or metrics.
+
+pub mod mesh;
+pub mod objects;
+pub mod scene;
+pub mod world;
+
+pub use objects::{ObjectModel, ShapeSet};
+pub use world::{ObjectId, Settle, Snapshot, World};

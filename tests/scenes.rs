@@ -1,0 +1,147 @@
+//! Arrangement files: the project's JSON format and VPG's text format, errors that name the
+//! file and line, user OBJ meshes.
+
+use nalgebra::{Rotation3, Vector3};
+use pushgrasp::config::Config;
+use pushgrasp::rng::Seeds;
+use pushgrasp::sim::objects::{catalogue, Decomposition, Source};
+use pushgrasp::sim::scene::{self, SceneFile};
+use pushgrasp::sim::{ShapeSet, World};
+use std::path::Path;
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn own_format_round_trips() {
+    let cfg = Config::default();
+    let dir = tempfile::tempdir().unwrap();
+    let mut world = World::new(&cfg.sim).unwrap();
+    scene::random_clutter(&mut world, ShapeSet::Test, 10, &Seeds::new(11), &cfg).unwrap();
+    let path = dir.path().join("scene.json");
+    scene::write_scene(&world, &path).unwrap();
+    let written = scene::scene_file(&world).unwrap();
+    // The file parses back to exactly the same values (shortest round-trip floats).
+    let parsed: SceneFile = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(parsed, written);
+    // Loading places every object where it was written.
+    let arrangement = scene::load_arrangement(&path, dir.path(), &cfg).unwrap();
+    assert_eq!(arrangement.skipped, written.objects.iter().filter(|o| !cfg.workspace.contains_placement(o.position)).count());
+    let mut again = World::new(&cfg.sim).unwrap();
+    let kept: Vec<_> = written.objects.iter().filter(|o| cfg.workspace.contains_placement(o.position)).collect();
+    for (p, spec) in arrangement.placements.iter().zip(&kept) {
+        assert_eq!(Some(&p.model.name), spec.kind.as_ref());
+        let id = again.add(p.model.clone(), &p.pose, p.color).unwrap();
+        let pose = again.pose(id).unwrap();
+        let t = pose.translation.vector;
+        for k in 0..3 {
+            assert!((t[k] - spec.position[k]).abs() < 1e-12);
+        }
+        let q = pose.rotation.quaternion();
+        let dot = q.i * spec.orientation[0] + q.j * spec.orientation[1] + q.k * spec.orientation[2] + q.w * spec.orientation[3];
+        assert!(dot.abs() > 1.0 - 1e-12);
+    }
+    // Written again, the re-placed scene matches the first file.
+    let rewritten = scene::scene_file(&again).unwrap();
+    assert_eq!(rewritten.objects.len(), kept.len());
+    for (a, b) in rewritten.objects.iter().zip(&kept) {
+        assert_eq!(a.kind, b.kind);
+        assert_eq!(a.color, b.color);
+    }
+}
+
+#[test]
+fn a_vpg_case_loads_with_poses_as_written_and_skips_parked_objects() {
+    let cfg = Config::default();
+    let dir = tempfile::tempdir().unwrap();
+    // A real OBJ in the mesh directory, and catalogue names as a fallback.
+    let cube = catalogue("cube", &cfg.sim.hacd).unwrap().unwrap();
+    cube.mesh.write_obj(&dir.path().join("0.obj")).unwrap();
+    let text = "\
+0.obj 0.3 0.4 0.5 -0.5 0.1 0.03 0.1 0.2 1.5
+cylinder.obj 0.9 0.1 0.1 -0.45 -0.1 0.025 0 0 0
+
+cuboid.obj 0.1 0.9 0.1 -0.5 0 -1.5 0 0 0
+";
+    let path = write(dir.path(), "case.txt", text);
+    let a = scene::load_arrangement(&path, dir.path(), &cfg).unwrap();
+    assert_eq!(a.placements.len(), 2);
+    assert_eq!(a.skipped, 1, "the object parked outside the workspace is skipped and counted");
+    let p = &a.placements[0];
+    assert!(matches!(&p.model.source, Source::Mesh { .. }));
+    assert_eq!(p.model.decomposition, Decomposition::None, "a cube mesh is convex");
+    assert_eq!(p.color, [0.3, 0.4, 0.5]);
+    assert_eq!(p.pose.translation.vector, Vector3::new(-0.5, 0.1, 0.03));
+    let r = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.1)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), 0.2)
+        * Rotation3::from_axis_angle(&Vector3::z_axis(), 1.5);
+    assert!((p.pose.rotation.to_rotation_matrix().matrix() - r.matrix()).abs().max() < 1e-12);
+    assert_eq!(a.placements[1].model.name, "cylinder");
+    // In the world, as written.
+    let mut world = World::new(&cfg.sim).unwrap();
+    let id = world.add(p.model.clone(), &p.pose, p.color).unwrap();
+    let got = world.pose(id).unwrap();
+    assert!((got.translation.vector - p.pose.translation.vector).norm() < 1e-12);
+    assert!(got.rotation.angle_to(&p.pose.rotation) < 1e-9);
+    let report = scene::place_and_settle(&mut World::new(&cfg.sim).unwrap(), &a, &cfg).unwrap();
+    assert_eq!((report.objects, report.skipped), (2, 1));
+}
+
+#[test]
+fn malformed_lines_are_errors_naming_file_and_line() {
+    let cfg = Config::default();
+    let dir = tempfile::tempdir().unwrap();
+    let good = "cube.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0 0\n";
+    for (name, bad, needle) in [
+        ("missing.txt", "cube.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0\n", "expected 10 fields"),
+        ("number.txt", "cube.obj 0.1 0.2 0.3 -0.5 zero 0.02 0 0 0\n", "'zero'"),
+        ("nan.txt", "cube.obj 0.1 0.2 0.3 -0.5 NaN 0.02 0 0 0\n", "not a finite number"),
+        ("mesh.txt", "teapot.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0 0\n", "unknown mesh 'teapot.obj'"),
+    ] {
+        let path = write(dir.path(), name, &format!("{good}{bad}"));
+        let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+        assert!(e.contains(&format!("{}:2:", path.display())), "{e}");
+        assert!(e.contains(needle), "{e}");
+    }
+    for name in ["empty.txt", "empty.json"] {
+        let path = write(dir.path(), name, "  \n");
+        let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+        assert!(e.contains("empty") && e.contains(name), "{e}");
+    }
+    let path = write(dir.path(), "syntax.json", "{\n \"format\": \"pushgrasp-scene\",\n \"version\": 1,\n \"objects\": [ {\"kind\": \"cube\",, } ]\n}\n");
+    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    assert!(e.contains("syntax.json:4:"), "{e}");
+    let path = write(dir.path(), "unknown.json", r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"cube","colour":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#);
+    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    assert!(e.contains("unknown field") && e.contains("colour"), "{e}");
+    let path = write(dir.path(), "kind.json", r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"teapot","color":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#);
+    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    assert!(e.contains("objects[0]") && e.contains("teapot"), "{e}");
+    let path = write(dir.path(), "case.yaml", "x");
+    assert!(scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string().contains("extension"));
+}
+
+#[test]
+fn user_meshes_load_scaled_and_concave_ones_are_decomposed() {
+    let cfg = Config::default();
+    let dir = tempfile::tempdir().unwrap();
+    let bowl = catalogue("024_bowl", &cfg.sim.hacd).unwrap().unwrap();
+    bowl.mesh.write_obj(&dir.path().join("bowl.obj")).unwrap();
+    let text = r#"{"format":"pushgrasp-scene","version":1,"objects":[
+        {"mesh":"bowl.obj","scale":0.5,"mass_kg":0.1,"color":[1,1,1],"position":[-0.5,0,0.05],"orientation":[0,0,0,1]}]}"#;
+    let path = write(dir.path(), "bowl.json", text);
+    let a = scene::load_arrangement(&path, dir.path(), &cfg).unwrap();
+    let m = &a.placements[0].model;
+    assert_eq!(m.decomposition, Decomposition::Hacd);
+    assert!((m.extent()[0] - 0.159 * 0.5).abs() < 1e-6);
+    assert_eq!(m.mass, 0.1);
+    // A broken OBJ names the file.
+    write(dir.path(), "broken.obj", "v 0 0 0\nf 1 2 3\n");
+    let text = r#"{"format":"pushgrasp-scene","version":1,"objects":[{"mesh":"broken.obj","color":[1,1,1],"position":[-0.5,0,0.05],"orientation":[0,0,0,1]}]}"#;
+    let path = write(dir.path(), "broken.json", text);
+    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    assert!(e.contains("broken.obj"), "{e}");
+}
