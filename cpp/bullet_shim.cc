@@ -244,6 +244,20 @@ int64_t World::step(uint32_t n, double max_speed) {
   return -1;
 }
 
+rust::Vec<double> World::ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const {
+  if (from.size() != to.size() || from.size() % 3 != 0) throw std::invalid_argument("ray endpoints must be matching xyz triples");
+  rust::Vec<double> out;
+  out.reserve(from.size() / 3);
+  for (size_t i = 0; i < from.size(); i += 3) {
+    btVector3 a(from[i], from[i + 1], from[i + 2]);
+    btVector3 b(to[i], to[i + 1], to[i + 2]);
+    btCollisionWorld::ClosestRayResultCallback cb(a, b);
+    world_->rayTest(a, b, cb);
+    out.push_back(cb.hasHit() ? cb.m_closestHitFraction : -1.0);
+  }
+  return out;
+}
+
 std::array<double, 2> World::max_speeds() const {
   double lin = 0.0, ang = 0.0;
   for (const auto& slot : bodies_) {

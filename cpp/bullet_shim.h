@@ -56,6 +56,8 @@ class World {
   /// state or a speed above `max_speed`. Returns -1 when all are sane, else
   /// (step index << 32 | body id) of the first offender, and stops there.
   int64_t step(uint32_t n, double max_speed);
+  /// Closest-hit fraction along each ray from[i] -> to[i] (xyz triples), or -1 for a miss.
+  rust::Vec<double> ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const;
   /// Largest linear and angular speed over awake dynamic bodies.
   std::array<double, 2> max_speeds() const;
 

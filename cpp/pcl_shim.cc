@@ -1,6 +1,8 @@
 #include "pushgrasp/cpp/pcl_shim.h"
 
+#include <pcl/features/integral_image_normal.h>
 #include <pcl/features/normal_3d_omp.h>
+#include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
@@ -28,7 +30,69 @@ pcl::PointCloud<pcl::PointXYZ>::Ptr to_cloud(rust::Slice<const float> xyz) {
   return cloud;
 }
 
+rust::Vec<float> flatten(const pcl::PointCloud<pcl::PointXYZ>& out) {
+  rust::Vec<float> v;
+  v.reserve(out.size() * 3);
+  for (const auto& p : out) {
+    v.push_back(p.x);
+    v.push_back(p.y);
+    v.push_back(p.z);
+  }
+  return v;
+}
+
+rust::Vec<float> flatten(const pcl::PointCloud<pcl::Normal>& normals) {
+  rust::Vec<float> v;
+  v.reserve(normals.size() * 4);
+  for (const auto& n : normals) {
+    v.push_back(n.normal_x);
+    v.push_back(n.normal_y);
+    v.push_back(n.normal_z);
+    v.push_back(n.curvature);
+  }
+  return v;
+}
+
 }  // namespace
+
+rust::Vec<float> statistical_outlier_removal(rust::Slice<const float> xyz, int32_t k, float std_mul) {
+  if (k < 1) throw std::invalid_argument("outlier removal needs k >= 1 neighbours");
+  if (!(std_mul > 0.0f)) throw std::invalid_argument("outlier std multiplier must be > 0");
+  auto cloud = to_cloud(xyz);
+  pcl::PointCloud<pcl::PointXYZ> out;
+  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
+  sor.setInputCloud(cloud);
+  sor.setMeanK(k);
+  sor.setStddevMulThresh(std_mul);
+  sor.filter(out);
+  return flatten(out);
+}
+
+rust::Vec<float> integral_image_normals(rust::Slice<const float> xyz, int32_t width, int32_t height,
+                                        std::array<float, 3> viewpoint, float max_depth_change,
+                                        float smoothing) {
+  if (width < 2 || height < 2) throw std::invalid_argument("integral-image normals need an organised cloud");
+  if (xyz.size() != static_cast<size_t>(width) * height * 3) {
+    throw std::invalid_argument("organised cloud size does not match width x height");
+  }
+  auto cloud = pcl::make_shared<pcl::PointCloud<pcl::PointXYZ>>(width, height);
+  cloud->is_dense = false;
+  for (size_t i = 0; i < cloud->size(); ++i) {
+    auto& p = (*cloud)[i];
+    p.x = xyz[3 * i];
+    p.y = xyz[3 * i + 1];
+    p.z = xyz[3 * i + 2];
+  }
+  pcl::IntegralImageNormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+  ne.setNormalEstimationMethod(ne.AVERAGE_3D_GRADIENT);
+  ne.setMaxDepthChangeFactor(max_depth_change);
+  ne.setNormalSmoothingSize(smoothing);
+  ne.setViewPoint(viewpoint[0], viewpoint[1], viewpoint[2]);
+  ne.setInputCloud(cloud);
+  pcl::PointCloud<pcl::Normal> normals;
+  ne.compute(normals);
+  return flatten(normals);
+}
 
 rust::Vec<float> voxel_filter(rust::Slice<const float> xyz, float leaf) {
   if (!(leaf > 0.0f)) throw std::invalid_argument("voxel leaf size must be > 0");
@@ -38,14 +102,7 @@ rust::Vec<float> voxel_filter(rust::Slice<const float> xyz, float leaf) {
   grid.setInputCloud(cloud);
   grid.setLeafSize(leaf, leaf, leaf);
   grid.filter(out);
-  rust::Vec<float> v;
-  v.reserve(out.size() * 3);
-  for (const auto& p : out) {
-    v.push_back(p.x);
-    v.push_back(p.y);
-    v.push_back(p.z);
-  }
-  return v;
+  return flatten(out);
 }
 
 rust::Vec<float> estimate_normals(rust::Slice<const float> xyz, float radius,
@@ -59,15 +116,7 @@ rust::Vec<float> estimate_normals(rust::Slice<const float> xyz, float radius,
   ne.setViewPoint(viewpoint[0], viewpoint[1], viewpoint[2]);
   pcl::PointCloud<pcl::Normal> normals;
   ne.compute(normals);
-  rust::Vec<float> v;
-  v.reserve(normals.size() * 4);
-  for (const auto& n : normals) {
-    v.push_back(n.normal_x);
-    v.push_back(n.normal_y);
-    v.push_back(n.normal_z);
-    v.push_back(n.curvature);
-  }
-  return v;
+  return flatten(normals);
 }
 
 }  // namespace pushgrasp

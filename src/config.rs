@@ -20,11 +20,13 @@ pub struct Config {
     pub sim: SimConfig,
     /// Scene generation.
     pub scene: SceneConfig,
+    /// Cameras, clouds and heightmaps.
+    pub perception: PerceptionConfig,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default() }
+        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default() }
     }
 }
 
@@ -173,6 +175,83 @@ impl Default for SceneConfig {
     }
 }
 
+/// One camera: a pinhole at `eye` looking at `target` (DESIGN.md "Conventions").
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CameraConfig {
+    /// Camera position, m, world frame. Default [-0.1, 0, 0.6] (the paper's robot-mounted view).
+    pub eye: [f64; 3],
+    /// Point looked at, m. Default the workspace centre [-0.5, 0, 0].
+    pub target: [f64; 3],
+    /// World direction that is up in the image. Default [0, 0, 1].
+    pub up: [f64; 3],
+    /// Image width, px. Default 640.
+    pub width: usize,
+    /// Image height, px. Default 480.
+    pub height: usize,
+    /// Perspective angle across the larger side, degrees. Default 54.7 (fx = fy ≈ 618.6 px).
+    pub fov_deg: f64,
+    /// Near clipping distance, m. Default 0.01.
+    pub near_m: f64,
+    /// Far clipping distance, m. Default 10.
+    pub far_m: f64,
+    /// Depth noise σ = sigma0 + sigma2·z² (m); both 0 (default) = exact depth.
+    pub noise_sigma0_m: f64,
+    /// Quadratic depth-noise coefficient, 1/m. Default 0.
+    pub noise_sigma2_per_m: f64,
+}
+
+impl Default for CameraConfig {
+    fn default() -> Self {
+        Self {
+            eye: [-0.1, 0.0, 0.6],
+            target: [-0.5, 0.0, 0.0],
+            up: [0.0, 0.0, 1.0],
+            width: 640,
+            height: 480,
+            fov_deg: 54.7,
+            near_m: 0.01,
+            far_m: 10.0,
+            noise_sigma0_m: 0.0,
+            noise_sigma2_per_m: 0.0,
+        }
+    }
+}
+
+/// Perception parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerceptionConfig {
+    /// The cameras (`[[perception.cameras]]`); default one, the paper's view.
+    pub cameras: Vec<CameraConfig>,
+    /// Heightmap pixel size, m. Default 0.002 (224 × 224 over the workspace).
+    pub heightmap_resolution_m: f64,
+    /// Points less than this above the table are the table, m. Default 0.002.
+    pub table_clearance_m: f64,
+    /// Voxel-grid leaf for the grasp cloud, m. Default 0.003 (GPG's).
+    pub voxel_m: f64,
+    /// Radius of the normal-estimation neighbourhood, m. Default 0.01 (GPG's).
+    pub normal_radius_m: f64,
+    /// Statistical outlier removal neighbours; 0 (default) = off.
+    pub outlier_k: usize,
+    /// Statistical outlier removal threshold, standard deviations. Default 1.0.
+    pub outlier_std: f64,
+}
+
+impl Default for PerceptionConfig {
+    fn default() -> Self {
+        Self {
+            cameras: vec![CameraConfig::default()],
+            heightmap_resolution_m: 0.002,
+            table_clearance_m: 0.002,
+            voxel_m: 0.003,
+            normal_radius_m: 0.01,
+            outlier_k: 0,
+            outlier_std: 1.0,
+        }
+    }
+}
+
 fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
     Error::Config { path: path.into(), field: field.into(), reason: reason.into() }
 }
@@ -254,6 +333,41 @@ impl Config {
         }
         if !pos(s.hacd.concavity) {
             return Err(bad(o, "sim.hacd.concavity", "must be > 0"));
+        }
+        let p = &self.perception;
+        if p.cameras.is_empty() {
+            return Err(bad(o, "perception.cameras", "needs at least one camera"));
+        }
+        for (i, c) in p.cameras.iter().enumerate() {
+            let f = |name: &str| format!("perception.cameras[{i}].{name}");
+            if c.width == 0 || c.height == 0 || c.width * c.height > 16_000_000 {
+                return Err(bad(o, &f("width"), "image must be 1..16M pixels"));
+            }
+            if !(c.fov_deg > 0.0 && c.fov_deg < 179.0) {
+                return Err(bad(o, &f("fov_deg"), "must be in (0, 179) degrees"));
+            }
+            if !(c.near_m > 0.0 && c.far_m > c.near_m && c.far_m.is_finite()) {
+                return Err(bad(o, &f("near_m"), "need 0 < near_m < far_m"));
+            }
+            if c.eye.iter().chain(&c.target).chain(&c.up).any(|v| !v.is_finite()) {
+                return Err(bad(o, &f("eye"), "eye, target and up must be finite"));
+            }
+            if !nonneg(c.noise_sigma0_m) || !nonneg(c.noise_sigma2_per_m) {
+                return Err(bad(o, &f("noise_sigma0_m"), "noise coefficients must be >= 0"));
+            }
+        }
+        for (name, v) in [
+            ("perception.heightmap_resolution_m", p.heightmap_resolution_m),
+            ("perception.voxel_m", p.voxel_m),
+            ("perception.normal_radius_m", p.normal_radius_m),
+            ("perception.outlier_std", p.outlier_std),
+        ] {
+            if !pos(v) {
+                return Err(bad(o, name, "must be > 0"));
+            }
+        }
+        if !nonneg(p.table_clearance_m) {
+            return Err(bad(o, "perception.table_clearance_m", "must be >= 0"));
         }
         let sc = &self.scene;
         let half_w = (self.workspace.x[1] - self.workspace.x[0]).min(self.workspace.y[1] - self.workspace.y[0]) / 2.0;

@@ -28,6 +28,8 @@ struct Cli {
 enum Command {
     /// Build a tabletop scene (seeded random clutter or an arrangement file), settle it, report it.
     Scene(SceneArgs),
+    /// Render the scene through the configured cameras and write what the robot sees.
+    Render(RenderArgs),
     /// Measure a stage of the system.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -35,6 +37,19 @@ enum Command {
 
 #[derive(Args)]
 struct SceneArgs {
+    #[command(flatten)]
+    scene: SceneSource,
+    /// Write the settled scene in the project's format.
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Where a scene comes from: random clutter or an arrangement file.
+#[derive(Args)]
+struct SceneSource {
     /// Shape set for random clutter: train (5 blocks), test (10 shapes) or ycb (12 objects).
     #[arg(long, value_enum, conflicts_with = "case")]
     set: Option<SetArg>,
@@ -50,9 +65,16 @@ struct SceneArgs {
     /// Directory that mesh names in an arrangement resolve against.
     #[arg(long, value_name = "DIR", default_value = ".")]
     mesh_dir: PathBuf,
-    /// Write the settled scene in the project's format.
-    #[arg(long, value_name = "FILE")]
-    out: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    #[command(flatten)]
+    scene: SceneSource,
+    /// Output directory for rgb.png, depth.png, heightmap_color.png, heightmap_depth.png,
+    /// cloud.pcd (one set per camera, suffixed _1, _2, ... after the first).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -79,6 +101,27 @@ impl From<SetArg> for ShapeSet {
 enum BenchCommand {
     /// Physics throughput: drop N objects as the scene generator does and time T simulated seconds.
     Sim(BenchSimArgs),
+    /// Perception stages on a settled random scene: median wall time of each.
+    Perception(BenchPerceptionArgs),
+}
+
+#[derive(Args)]
+struct BenchPerceptionArgs {
+    /// Objects in the scene (test set).
+    #[arg(long, default_value_t = 30)]
+    objects: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Repetitions per stage; the median is reported.
+    #[arg(long, default_value_t = 11)]
+    repeat: usize,
+    /// Threads for PCL's normal estimation (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -129,6 +172,8 @@ fn run(cli: Cli) -> Result<()> {
     };
     match cli.command {
         Command::Scene(a) => cmd_scene(cfg, a),
+        Command::Render(a) => cmd_render(cfg, a),
+        Command::Bench(BenchCommand::Perception(a)) => cmd_bench_perception(cfg, a),
         Command::Bench(BenchCommand::Sim(a)) => cmd_bench_sim(cfg, a),
     }
 }
@@ -148,17 +193,16 @@ struct SceneOutput {
     out: Option<PathBuf>,
 }
 
-fn cmd_scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
+/// Builds the scene a command asked for; returns its description and report.
+fn build_scene(cfg: &mut Config, a: &SceneSource, world: &mut World) -> Result<(String, scene::SceneReport)> {
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
-    let start = Instant::now();
-    let mut world = World::new(&cfg.sim)?;
-    let (source, report) = match (&a.case, a.set) {
+    match (&a.case, a.set) {
         (Some(case), _) => {
-            let arrangement = scene::load_arrangement(case, &a.mesh_dir, &cfg)?;
+            let arrangement = scene::load_arrangement(case, &a.mesh_dir, cfg)?;
             tracing::info!(file = %case.display(), objects = arrangement.placements.len(), skipped = arrangement.skipped, "placing arrangement");
-            (case.display().to_string(), scene::place_and_settle(&mut world, &arrangement, &cfg)?)
+            Ok((case.display().to_string(), scene::place_and_settle(world, &arrangement, cfg)?))
         }
         (None, Some(set)) => {
             tracing::info!(objects = a.objects, seed = cfg.seed, "dropping random clutter");
@@ -167,10 +211,16 @@ fn cmd_scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
                 SetArg::Test => "test",
                 SetArg::Ycb => "ycb",
             };
-            (format!("random:{name}"), scene::random_clutter(&mut world, set.into(), a.objects, &Seeds::new(cfg.seed), &cfg)?)
+            Ok((format!("random:{name}"), scene::random_clutter(world, set.into(), a.objects, &Seeds::new(cfg.seed), cfg)?))
         }
-        (None, None) => bail!("give --set S (with --objects N --seed S) or --case FILE; see `pushgrasp scene --help`"),
-    };
+        (None, None) => bail!("give --set S (with --objects N --seed S) or --case FILE; see --help"),
+    }
+}
+
+fn cmd_scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
+    let start = Instant::now();
+    let mut world = World::new(&cfg.sim)?;
+    let (source, report) = build_scene(&mut cfg, &a.scene, &mut world)?;
     if let Some(out) = &a.out {
         scene::write_scene(&world, out).with_context(|| format!("writing {}", out.display()))?;
     }
@@ -252,5 +302,197 @@ fn cmd_bench_sim(mut cfg: Config, a: BenchSimArgs) -> Result<()> {
     }
     println!("bench sim: {} objects at {} Hz for {} s ({} steps)", out.objects, out.hz, out.seconds, out.steps);
     println!("  steps/s (median of {})  {:.0}", out.repeat, out.steps_per_s);
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct RenderOutput {
+    source: String,
+    seed: u64,
+    cameras: usize,
+    /// Valid points of the workspace cloud (all cameras, table removed).
+    points: usize,
+    render_ms: f64,
+    cloud_ms: f64,
+    normals_ms: f64,
+    heightmap_ms: f64,
+    heightmap_empty_pixels: usize,
+    out: PathBuf,
+    files: Vec<String>,
+}
+
+fn cmd_render(mut cfg: Config, a: RenderArgs) -> Result<()> {
+    use pushgrasp::perception::{self, images};
+    let mut world = World::new(&cfg.sim)?;
+    let (source, _) = build_scene(&mut cfg, &a.scene, &mut world)?;
+    let cams = perception::cameras(&cfg.perception)?;
+    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(cfg.seed).child("observation", 0))?;
+    let t = Instant::now();
+    let view = cams[0].eye().map(|v| v as f32);
+    let grasp_cloud = obs.cloud.voxel_filter(cfg.perception.voxel_m as f32)?;
+    let normals = grasp_cloud.normals(cfg.perception.normal_radius_m as f32, view, cfg.threads)?;
+    let normals_ms = t.elapsed().as_secs_f64() * 1e3;
+    tracing::debug!(points = grasp_cloud.len(), normals = normals.normals.len(), "grasp cloud");
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let mut files = Vec::new();
+    for (i, (img, cloud)) in obs.images.iter().zip(&obs.camera_clouds).enumerate() {
+        let sfx = if i == 0 { String::new() } else { format!("_{i}") };
+        for (name, result) in [
+            (format!("rgb{sfx}.png"), images::write_rgb(img, &a.out.join(format!("rgb{sfx}.png")))),
+            (format!("depth{sfx}.png"), images::write_depth(img, &a.out.join(format!("depth{sfx}.png")))),
+            (format!("cloud{sfx}.pcd"), cloud.crop(&cfg.workspace).write_pcd(&a.out.join(format!("cloud{sfx}.pcd")))),
+        ] {
+            result?;
+            files.push(name);
+        }
+    }
+    images::write_heightmap_color(&obs.heightmap, &a.out.join("heightmap_color.png"))?;
+    images::write_heightmap_depth(&obs.heightmap, &a.out.join("heightmap_depth.png"))?;
+    files.extend(["heightmap_color.png".to_string(), "heightmap_depth.png".to_string()]);
+    let out = RenderOutput {
+        source,
+        seed: cfg.seed,
+        cameras: cams.len(),
+        points: obs.cloud.len(),
+        render_ms: obs.timings.render_ms,
+        cloud_ms: obs.timings.cloud_ms,
+        normals_ms,
+        heightmap_ms: obs.timings.heightmap_ms,
+        heightmap_empty_pixels: obs.heightmap.empty_pixels(),
+        out: a.out.clone(),
+        files,
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("render {} (seed {}), {} camera(s)", out.source, out.seed, out.cameras);
+    println!("  workspace points   {}", out.points);
+    println!("  render             {:.1} ms", out.render_ms);
+    println!("  cloud              {:.1} ms", out.cloud_ms);
+    println!("  voxel + normals    {:.1} ms", out.normals_ms);
+    println!("  heightmap          {:.1} ms ({} empty pixels)", out.heightmap_ms, out.heightmap_empty_pixels);
+    println!("  wrote              {} in {}", out.files.join(", "), out.out.display());
+    Ok(())
+}
+
+fn median_ms(repeat: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    let mut v = Vec::with_capacity(repeat);
+    for _ in 0..repeat {
+        let t = Instant::now();
+        f()?;
+        v.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    v.sort_by(f64::total_cmp);
+    Ok(v[v.len() / 2])
+}
+
+#[derive(Serialize)]
+struct BenchPerceptionOutput {
+    objects: usize,
+    repeat: usize,
+    threads: usize,
+    width: usize,
+    height: usize,
+    triangles: usize,
+    points: usize,
+    voxel_points: usize,
+    render_ms: f64,
+    render_raycast_ms: f64,
+    cloud_ms: f64,
+    voxel_ms: f64,
+    outliers_ms: f64,
+    normals_radius_ms: f64,
+    normals_integral_ms: f64,
+    heightmap_ms: f64,
+    difference_ms: f64,
+}
+
+fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
+    use pushgrasp::perception::{self, change::ChangeTest, cloud::Cloud, heightmap::Heightmap, raster};
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    if a.repeat == 0 {
+        bail!("--repeat must be >= 1");
+    }
+    let threads = a.threads.unwrap_or(cfg.threads);
+    let mut world = World::new(&cfg.sim)?;
+    scene::random_clutter(&mut world, ShapeSet::Test, a.objects, &Seeds::new(cfg.seed), &cfg)?;
+    let cams = perception::cameras(&cfg.perception)?;
+    let cam = cams[0];
+    let items = raster::world_items(&world)?;
+    let triangles = items.iter().map(|i| i.mesh.triangles.len()).sum();
+    let mut img = raster::render(&cam, &items);
+    let render_ms = median_ms(a.repeat, || {
+        img = raster::render(&cam, &raster::world_items(&world)?);
+        Ok(())
+    })?;
+    let raycast_repeat = a.repeat.min(3);
+    let render_raycast_ms = median_ms(raycast_repeat, || {
+        perception::raster::raycast_depth(&world, &cam)?;
+        Ok(())
+    })?;
+    let mut organised = Cloud::default();
+    let mut cloud = Cloud::default();
+    let cloud_ms = median_ms(a.repeat, || {
+        organised = Cloud::from_rgbd(&cam, &img);
+        cloud = organised.crop(&cfg.workspace).remove_table(cfg.perception.table_clearance_m as f32);
+        Ok(())
+    })?;
+    let mut voxel = Cloud::default();
+    let voxel_ms = median_ms(a.repeat, || {
+        voxel = cloud.voxel_filter(cfg.perception.voxel_m as f32)?;
+        Ok(())
+    })?;
+    let outliers_ms = median_ms(a.repeat, || cloud.remove_outliers(20, 1.0).map(|_| ()).map_err(Into::into))?;
+    let view = cam.eye().map(|v| v as f32);
+    let normals_radius_ms = median_ms(a.repeat, || voxel.normals(cfg.perception.normal_radius_m as f32, view, threads).map(|_| ()).map_err(Into::into))?;
+    let normals_integral_ms = median_ms(a.repeat, || organised.integral_normals(view, 0.02, 10.0).map(|_| ()).map_err(Into::into))?;
+    let mut hm = Heightmap::from_clouds(&[&organised], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+    let heightmap_ms = median_ms(a.repeat, || {
+        hm = Heightmap::from_clouds(&[&organised], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+        Ok(())
+    })?;
+    let before = hm.filled(0.0);
+    let after: Vec<f32> = before.iter().map(|h| h + 0.02).collect();
+    let test = ChangeTest::default();
+    let difference_ms = median_ms(a.repeat, || test.compare(&before, &after, hm.rows, hm.cols).map(|_| ()).map_err(Into::into))?;
+    let out = BenchPerceptionOutput {
+        objects: a.objects,
+        repeat: a.repeat,
+        threads,
+        width: cam.intrinsics.width,
+        height: cam.intrinsics.height,
+        triangles,
+        points: cloud.len(),
+        voxel_points: voxel.len(),
+        render_ms,
+        render_raycast_ms,
+        cloud_ms,
+        voxel_ms,
+        outliers_ms,
+        normals_radius_ms,
+        normals_integral_ms,
+        heightmap_ms,
+        difference_ms,
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("bench perception: {} objects, {}x{} px, {} triangles, median of {}", out.objects, out.width, out.height, out.triangles, out.repeat);
+    for (name, v) in [
+        ("render (rasteriser)", out.render_ms),
+        ("render (Bullet rays)", out.render_raycast_ms),
+        ("cloud + crop + table", out.cloud_ms),
+        ("voxel grid (PCL)", out.voxel_ms),
+        ("outliers (PCL, k=20)", out.outliers_ms),
+        ("normals radius (PCL)", out.normals_radius_ms),
+        ("normals integral (PCL)", out.normals_integral_ms),
+        ("heightmap", out.heightmap_ms),
+        ("difference (OpenCV)", out.difference_ms),
+    ] {
+        println!("  {name:<24} {v:>9.2} ms");
+    }
+    println!("  points {} -> voxel {}", out.points, out.voxel_points);
     Ok(())
 }

@@ -44,7 +44,7 @@ fn plane(n: usize, spacing: f32) -> Cloud {
             points.push([i as f32 * spacing - 0.5, j as f32 * spacing, 0.01]);
         }
     }
-    Cloud { points }
+    Cloud::from_points(points)
 }
 
 #[test]
@@ -61,8 +61,10 @@ fn pcl_voxel_filter_and_normals_on_a_plane() {
     let below = down.normals(0.012, [-0.45, 0.05, -0.6], 2).unwrap();
     assert!(below.normals.iter().all(|n| n[2] < -0.999), "normals not flipped toward the viewpoint");
     assert!(up.curvature.iter().all(|c| c.abs() < 1e-4));
-    let bad = Cloud { points: vec![[0.0, 0.0, f32::NAN]] };
-    assert!(bad.voxel_filter(0.01).unwrap_err().to_string().contains("not finite"));
+    let bad = Cloud::from_points(vec![[0.0, 0.0, f32::INFINITY]]);
+    // Non-finite points are not points: skipped, never passed to PCL.
+    assert!(bad.voxel_filter(0.01).unwrap().is_empty());
+    assert!(bad.normals(0.01, [0.0; 3], 1).unwrap().normals.is_empty());
     assert!(cloud.voxel_filter(0.0).is_err());
 }
 

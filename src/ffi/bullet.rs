@@ -94,6 +94,7 @@ pub(crate) mod ffi {
         fn body_support(self: &World, id: u32, dir: [f64; 3]) -> Result<f64>;
         fn step(self: Pin<&mut World>, n: u32, max_speed: f64) -> Result<i64>;
         fn max_speeds(self: &World) -> [f64; 2];
+        fn ray_cast(self: &World, from: &[f64], to: &[f64]) -> Result<Vec<f64>>;
 
         fn hacd_decompose(vertices: &[f64], triangles: &[u32], params: &HacdParams) -> Result<HullSet>;
     }

@@ -1,13 +1,25 @@
-//! Point clouds: PCL voxel filtering and normal estimation over flat xyz buffers.
+//! Point clouds: back-projection of RGB-D images to world-frame clouds (organised, with
+//! colour), table removal and workspace crop in Rust; voxel grid, statistical outlier removal
+//! and normals (radius or integral-image) through PCL; fusion; PCD import and export.
 
+use std::path::Path;
+
+use super::camera::Camera;
+use super::raster::RgbdImage;
+use crate::config::Workspace;
 use crate::error::{Error, Result};
 use crate::ffi::pcl as ffi;
 
-/// A point cloud, world frame, m.
+/// A point cloud, world frame, m. When `organised` is `Some((width, height))` the points are
+/// one per image pixel, row-major, with NaN where the camera saw nothing.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Cloud {
-    /// Points.
+    /// Points (NaN for missing points of an organised cloud).
     pub points: Vec<[f32; 3]>,
+    /// RGB per point; empty when the cloud has no colour.
+    pub colors: Vec<[u8; 3]>,
+    /// Image size of an organised cloud.
+    pub organised: Option<(usize, usize)>,
 }
 
 /// Unit normals (oriented toward a viewpoint) and surface curvature per point.
@@ -19,24 +31,206 @@ pub struct Normals {
     pub curvature: Vec<f32>,
 }
 
+fn is_valid(p: &[f32; 3]) -> bool {
+    p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
+}
+
 impl Cloud {
-    fn flat(&self) -> &[f32] {
-        // [f32; 3] is laid out as three contiguous f32.
-        self.points.as_flattened()
+    /// An unorganised cloud of points without colour.
+    pub fn from_points(points: Vec<[f32; 3]>) -> Self {
+        Self { points, colors: Vec::new(), organised: None }
+    }
+
+    /// Back-projects an RGB-D image to an organised world-frame cloud (NaN where depth is 0).
+    pub fn from_rgbd(camera: &Camera, image: &RgbdImage) -> Cloud {
+        let mut points = Vec::with_capacity(image.depth.len());
+        for v in 0..image.height {
+            for u in 0..image.width {
+                let d = image.depth[v * image.width + u];
+                points.push(if d > 0.0 {
+                    camera.back_project(u as f64 + 0.5, v as f64 + 0.5, d as f64).map(|c| c as f32)
+                } else {
+                    [f32::NAN; 3]
+                });
+            }
+        }
+        Cloud { points, colors: image.rgb.clone(), organised: Some((image.width, image.height)) }
+    }
+
+    /// Number of points (for an organised cloud: valid points).
+    pub fn len(&self) -> usize {
+        self.points.iter().filter(|p| is_valid(p)).count()
+    }
+
+    /// Whether there is no valid point.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The valid points for which `keep` holds, unorganised.
+    pub fn filter(&self, keep: impl Fn(&[f32; 3]) -> bool) -> Cloud {
+        let mut out = Cloud::default();
+        for (i, p) in self.points.iter().enumerate() {
+            if is_valid(p) && keep(p) {
+                out.points.push(*p);
+                if !self.colors.is_empty() {
+                    out.colors.push(self.colors[i]);
+                }
+            }
+        }
+        out
+    }
+
+    /// Drops the table: points less than `clearance` (m) above z = 0.
+    pub fn remove_table(&self, clearance: f32) -> Cloud {
+        self.filter(|p| p[2] > clearance)
+    }
+
+    /// Keeps points inside the workspace box.
+    pub fn crop(&self, ws: &Workspace) -> Cloud {
+        self.filter(|p| {
+            let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            x >= ws.x[0] && x <= ws.x[1] && y >= ws.y[0] && y <= ws.y[1] && z >= ws.z[0] && z <= ws.z[1]
+        })
+    }
+
+    /// Concatenates several world-frame clouds (e.g. from several cameras), unorganised.
+    pub fn fuse(clouds: &[&Cloud]) -> Cloud {
+        let coloured = clouds.iter().all(|c| !c.colors.is_empty() || c.is_empty());
+        let mut out = Cloud::default();
+        for c in clouds {
+            let part = c.filter(|_| true);
+            out.points.extend(part.points);
+            if coloured {
+                out.colors.extend(part.colors);
+            }
+        }
+        if !coloured {
+            out.colors.clear();
+        }
+        out
+    }
+
+    fn dense_flat(&self) -> Vec<f32> {
+        self.points.iter().filter(|p| is_valid(p)).flatten().copied().collect()
+    }
+
+    fn from_flat(flat: &[f32]) -> Cloud {
+        Cloud::from_points(flat.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect())
     }
 
     /// PCL voxel-grid downsampling: one centroid per occupied cube of side `leaf` (m).
+    /// The result is unorganised and without colour.
     pub fn voxel_filter(&self, leaf: f32) -> Result<Cloud> {
-        let out = ffi::voxel_filter(self.flat(), leaf).map_err(Error::pcl)?;
-        Ok(Cloud { points: out.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect() })
+        let flat = self.dense_flat();
+        if flat.is_empty() && leaf > 0.0 {
+            return Ok(Cloud::default());
+        }
+        Ok(Self::from_flat(&ffi::voxel_filter(&flat, leaf).map_err(Error::pcl)?))
     }
 
-    /// PCL radius normals (`NormalEstimationOMP`), flipped toward `viewpoint`.
+    /// PCL statistical outlier removal over `k` neighbours and `std_mul` deviations.
+    pub fn remove_outliers(&self, k: usize, std_mul: f32) -> Result<Cloud> {
+        let flat = self.dense_flat();
+        if flat.is_empty() && k > 0 {
+            return Ok(Cloud::default());
+        }
+        Ok(Self::from_flat(&ffi::statistical_outlier_removal(&flat, k as i32, std_mul).map_err(Error::pcl)?))
+    }
+
+    /// PCL radius normals (`NormalEstimationOMP`) of the valid points, flipped toward
+    /// `viewpoint`. An empty cloud gives empty normals.
     pub fn normals(&self, radius: f32, viewpoint: [f32; 3], threads: usize) -> Result<Normals> {
-        let out = ffi::estimate_normals(self.flat(), radius, viewpoint, threads as i32).map_err(Error::pcl)?;
-        Ok(Normals {
-            normals: out.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect(),
-            curvature: out.chunks_exact(4).map(|p| p[3]).collect(),
-        })
+        let flat = self.dense_flat();
+        if flat.is_empty() && radius > 0.0 {
+            return Ok(Normals::default());
+        }
+        let out = ffi::estimate_normals(&flat, radius, viewpoint, threads as i32).map_err(Error::pcl)?;
+        Ok(split_normals(&out))
+    }
+
+    /// PCL integral-image normals of an organised cloud (one per pixel, NaN where undefined),
+    /// flipped toward `viewpoint`. `max_depth_change` and `smoothing` as PCL's parameters.
+    pub fn integral_normals(&self, viewpoint: [f32; 3], max_depth_change: f32, smoothing: f32) -> Result<Normals> {
+        let (w, h) = self.organised.ok_or_else(|| Error::invalid("cloud", "integral-image normals need an organised cloud"))?;
+        let flat: Vec<f32> = self.points.iter().flatten().copied().collect();
+        let out = ffi::integral_image_normals(&flat, w as i32, h as i32, viewpoint, max_depth_change, smoothing).map_err(Error::pcl)?;
+        Ok(split_normals(&out))
+    }
+
+    /// Writes the valid points (and colours) as a binary PCD file.
+    pub fn write_pcd(&self, path: &Path) -> Result<()> {
+        use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
+        let dense = self.filter(|_| true);
+        let coloured = !dense.colors.is_empty();
+        let mut schema = vec![("x", ValueKind::F32, 1), ("y", ValueKind::F32, 1), ("z", ValueKind::F32, 1)];
+        if coloured {
+            schema.push(("rgb", ValueKind::U32, 1));
+        }
+        let err = |e: pcd_rs::Error| Error::Mesh { path: path.into(), reason: format!("writing PCD: {e}") };
+        let mut writer: DynWriter<_> = WriterInit {
+            width: dense.points.len() as u64,
+            height: 1,
+            viewpoint: Default::default(),
+            data_kind: DataKind::Binary,
+            schema: Some(Schema::from_iter(schema)),
+        }
+        .create(path)
+        .map_err(err)?;
+        for (i, p) in dense.points.iter().enumerate() {
+            let mut fields = vec![Field::F32(vec![p[0]]), Field::F32(vec![p[1]]), Field::F32(vec![p[2]])];
+            if coloured {
+                let c = dense.colors[i];
+                fields.push(Field::U32(vec![(c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32]));
+            }
+            writer.push(&DynRecord(fields)).map_err(err)?;
+        }
+        writer.finish().map_err(err)
+    }
+
+    /// Reads a PCD file with x, y, z (F32 or F64) and optional rgb/rgba fields.
+    pub fn read_pcd(path: &Path) -> Result<Cloud> {
+        let err = |reason: String| Error::Mesh { path: path.into(), reason };
+        let reader = pcd_rs::DynReader::open(path).map_err(|e| err(format!("reading PCD: {e}")))?;
+        let fields: Vec<String> = reader.meta().field_defs.iter().map(|f| f.name.clone()).collect();
+        let (w, h) = (reader.meta().width as usize, reader.meta().height as usize);
+        let find = |n: &str| fields.iter().position(|f| f == n);
+        let (ix, iy, iz) = match (find("x"), find("y"), find("z")) {
+            (Some(x), Some(y), Some(z)) => (x, y, z),
+            _ => return Err(err(format!("PCD needs x, y and z fields, has {fields:?}"))),
+        };
+        let irgb = find("rgb").or_else(|| find("rgba"));
+        let mut cloud = Cloud::default();
+        for rec in reader {
+            let rec = rec.map_err(|e| err(format!("reading PCD: {e}")))?;
+            let get = |i: usize| -> Result<f32> {
+                match rec.0.get(i) {
+                    Some(pcd_rs::Field::F32(v)) if v.len() == 1 => Ok(v[0]),
+                    Some(pcd_rs::Field::F64(v)) if v.len() == 1 => Ok(v[0] as f32),
+                    other => Err(err(format!("coordinate field {} is {other:?}, expected one float", fields[i]))),
+                }
+            };
+            cloud.points.push([get(ix)?, get(iy)?, get(iz)?]);
+            if let Some(i) = irgb {
+                let packed = match rec.0.get(i) {
+                    Some(pcd_rs::Field::U32(v)) if v.len() == 1 => v[0],
+                    Some(pcd_rs::Field::F32(v)) if v.len() == 1 => v[0].to_bits(),
+                    Some(pcd_rs::Field::I32(v)) if v.len() == 1 => v[0] as u32,
+                    _ => return Err(err("rgb field is not one 32-bit value".into())),
+                };
+                cloud.colors.push([(packed >> 16) as u8, (packed >> 8) as u8, packed as u8]);
+            }
+        }
+        if h > 1 && w * h == cloud.points.len() {
+            cloud.organised = Some((w, h));
+        }
+        Ok(cloud)
+    }
+}
+
+fn split_normals(out: &[f32]) -> Normals {
+    Normals {
+        normals: out.chunks_exact(4).map(|p| [p[0], p[1], p[2]]).collect(),
+        curvature: out.chunks_exact(4).map(|p| p[3]).collect(),
     }
 }

@@ -1,5 +1,86 @@
-//! Perception: point-cloud processing through PCL and scene change through OpenCV.
-//! (Cameras, the rasteriser and heightmaps arrive with the perception issue.)
+//! Perception: simulated RGB-D cameras (a software rasteriser), world-frame point clouds
+//! (PCL filters and normals), VPG-style heightmaps, and scene change through OpenCV.
 
+pub mod camera;
 pub mod change;
 pub mod cloud;
+pub mod heightmap;
+pub mod images;
+pub mod raster;
+
+use std::time::Instant;
+
+use crate::config::{Config, PerceptionConfig};
+use crate::error::Result;
+use crate::rng::Seeds;
+use crate::sim::World;
+use camera::{Camera, DepthNoise, Intrinsics};
+use cloud::Cloud;
+use heightmap::Heightmap;
+use raster::RgbdImage;
+
+/// The cameras of a configuration.
+pub fn cameras(cfg: &PerceptionConfig) -> Result<Vec<Camera>> {
+    cfg.cameras
+        .iter()
+        .map(|c| {
+            let k = Intrinsics::from_fov(c.width, c.height, c.fov_deg.to_radians(), c.near_m, c.far_m);
+            let mut cam = Camera::look_at(k, c.eye, c.target, c.up)?;
+            if c.noise_sigma0_m > 0.0 || c.noise_sigma2_per_m > 0.0 {
+                cam.noise = Some(DepthNoise { sigma0: c.noise_sigma0_m, sigma2: c.noise_sigma2_per_m });
+            }
+            Ok(cam)
+        })
+        .collect()
+}
+
+/// Wall time of each stage of one observation, ms (for reports and benches only).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Timings {
+    pub render_ms: f64,
+    pub cloud_ms: f64,
+    pub heightmap_ms: f64,
+}
+
+/// What the robot sees at one decision: per-camera images and clouds, the fused cloud of the
+/// workspace without the table, and the heightmap.
+#[derive(Clone, Debug)]
+pub struct Observation {
+    pub cameras: Vec<Camera>,
+    pub images: Vec<RgbdImage>,
+    /// Organised world-frame clouds, one per camera.
+    pub camera_clouds: Vec<Cloud>,
+    /// All cameras fused, cropped to the workspace, table removed.
+    pub cloud: Cloud,
+    pub heightmap: Heightmap,
+    pub timings: Timings,
+}
+
+/// Renders every camera, back-projects, fuses and builds the heightmap. Depth noise (when
+/// configured) draws from the "depth_noise" stream of `seeds` — pass a per-observation child.
+pub fn observe(world: &World, cameras: &[Camera], cfg: &Config, seeds: &Seeds) -> Result<Observation> {
+    let t0 = Instant::now();
+    let items = raster::world_items(world)?;
+    let mut images = Vec::with_capacity(cameras.len());
+    let mut noise_rng = seeds.stream("depth_noise");
+    for cam in cameras {
+        let mut img = raster::render(cam, &items);
+        if let Some(n) = cam.noise {
+            n.apply(&mut img.depth, &mut noise_rng);
+        }
+        images.push(img);
+    }
+    let t1 = Instant::now();
+    let camera_clouds: Vec<Cloud> = cameras.iter().zip(&images).map(|(c, i)| Cloud::from_rgbd(c, i)).collect();
+    let refs: Vec<&Cloud> = camera_clouds.iter().collect();
+    let mut cloud = Cloud::fuse(&refs).crop(&cfg.workspace).remove_table(cfg.perception.table_clearance_m as f32);
+    if cfg.perception.outlier_k > 0 {
+        cloud = cloud.remove_outliers(cfg.perception.outlier_k, cfg.perception.outlier_std as f32)?;
+    }
+    let t2 = Instant::now();
+    let heightmap = Heightmap::from_clouds(&refs, &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+    let t3 = Instant::now();
+    let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
+    let timings = Timings { render_ms: ms(t0, t1), cloud_ms: ms(t1, t2), heightmap_ms: ms(t2, t3) };
+    Ok(Observation { cameras: cameras.to_vec(), images, camera_clouds, cloud, heightmap, timings })
+}

@@ -43,8 +43,8 @@ pub enum Decomposition {
 pub struct ObjectModel {
     /// Catalogue name (e.g. "cube", "024_bowl") or the mesh file's stem.
     pub name: String,
-    /// Visual mesh, object frame, m.
-    pub mesh: Mesh,
+    /// Visual mesh, object frame, m (shared with renderers).
+    pub mesh: Arc<Mesh>,
     /// Collision geometry, object frame.
     pub collision: Collision,
     /// How the collision was obtained.
@@ -74,7 +74,7 @@ impl ObjectModel {
     fn primitive(name: &str, mesh: Mesh, collision: Collision, mass: f64, inertia: [f64; 3]) -> Self {
         Self {
             name: name.into(),
-            mesh,
+            mesh: Arc::new(mesh),
             collision,
             decomposition: Decomposition::None,
             mass,
@@ -93,7 +93,7 @@ impl ObjectModel {
 
     /// A solid z-axis cylinder of radius r and height h (m), centred on the origin.
     pub fn cylinder(name: &str, r: f64, h: f64, mass: f64) -> Self {
-        let mesh = extrude(&regular_polygon(32, r, 0.0), -h / 2.0, h / 2.0);
+        let mesh = extrude(&regular_polygon(64, r, 0.0), -h / 2.0, h / 2.0);
         let ixx = mass * (3.0 * r * r + h * h) / 12.0;
         Self::primitive(name, mesh, Collision::Cylinder { radius: r, half_height: h / 2.0 }, mass, [ixx, ixx, mass * r * r / 2.0])
     }
@@ -185,7 +185,7 @@ impl ObjectModel {
         let (principal, inertia) = principal_axes(props.inertia * density);
         Ok(Self {
             name: name.into(),
-            mesh,
+            mesh: Arc::new(mesh),
             collision: Collision::Convex(hulls),
             decomposition,
             mass,
@@ -210,6 +210,11 @@ impl ObjectModel {
             }
             c => c.clone(),
         }
+    }
+
+    /// The visual mesh, shared.
+    pub fn render_mesh(&self) -> Arc<Mesh> {
+        self.mesh.clone()
     }
 
     /// The full size of the visual mesh's axis-aligned bounds in the object frame, m.

@@ -247,6 +247,12 @@ impl World {
         Ok(e)
     }
 
+    /// Closest-hit fraction of each ray `from[i] → to[i]` against every body, `None` on a miss.
+    pub fn ray_cast(&self, from: &[[f64; 3]], to: &[[f64; 3]]) -> Result<Vec<Option<f64>>> {
+        let r = self.native.ray_cast(from.as_flattened(), to.as_flattened()).map_err(Error::bullet)?;
+        Ok(r.into_iter().map(|f| (f >= 0.0).then_some(f)).collect())
+    }
+
     /// Removes an object, recording `reason`.
     pub fn remove(&mut self, id: ObjectId, reason: &'static str) -> Result<()> {
         let o = self.object(id)?.clone();
