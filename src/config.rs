@@ -22,11 +22,13 @@ pub struct Config {
     pub scene: SceneConfig,
     /// Cameras, clouds and heightmaps.
     pub perception: PerceptionConfig,
+    /// The Q-networks.
+    pub policy: PolicyConfig,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default() }
+        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default(), policy: PolicyConfig::default() }
     }
 }
 
@@ -252,6 +254,42 @@ impl Default for PerceptionConfig {
     }
 }
 
+/// The Q-networks' architecture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Trunk: "light" (default, sized for 2 CPU cores) or "densenet121" (the paper's).
+    pub trunk: crate::policy::trunk::TrunkKind,
+    /// Base width of the light trunk (its output has 2× this many channels). Default 32.
+    pub light_width: i64,
+    /// Push rotations. Default 16 (22.5° steps).
+    pub rotations: i64,
+    /// Rotate the "inputs" (default, the paper's) or the trunk "features" (faster).
+    pub rotate: crate::policy::push_net::RotateMode,
+    /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
+    pub imagenet_weights: Option<std::path::PathBuf>,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            trunk: crate::policy::trunk::TrunkKind::Light,
+            light_width: 32,
+            rotations: 16,
+            rotate: crate::policy::push_net::RotateMode::Inputs,
+            imagenet_weights: None,
+        }
+    }
+}
+
+impl Config {
+    /// A stable hash of the whole configuration (recorded with saved nets and results).
+    pub fn hash(&self) -> String {
+        let text = toml::to_string(self).unwrap_or_default();
+        format!("{:016x}", crate::rng::fnv1a(text.as_bytes()))
+    }
+}
+
 fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
     Error::Config { path: path.into(), field: field.into(), reason: reason.into() }
 }
@@ -368,6 +406,13 @@ impl Config {
         }
         if !nonneg(p.table_clearance_m) {
             return Err(bad(o, "perception.table_clearance_m", "must be >= 0"));
+        }
+        let pc = &self.policy;
+        if !(1..=64).contains(&pc.rotations) {
+            return Err(bad(o, "policy.rotations", "must be in 1..=64"));
+        }
+        if !(4..=512).contains(&pc.light_width) || pc.light_width % 2 != 0 {
+            return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));
         }
         let sc = &self.scene;
         let half_w = (self.workspace.x[1] - self.workspace.x[0]).min(self.workspace.y[1] - self.workspace.y[0]) / 2.0;

@@ -103,6 +103,33 @@ enum BenchCommand {
     Sim(BenchSimArgs),
     /// Perception stages on a settled random scene: median wall time of each.
     Perception(BenchPerceptionArgs),
+    /// Q-network latency: push map (all rotations), 200 grasp candidates, one train step.
+    Nets(BenchNetsArgs),
+}
+
+#[derive(Args)]
+struct BenchNetsArgs {
+    /// Trunk to measure.
+    #[arg(long, value_enum, default_value = "light")]
+    trunk: pushgrasp::policy::trunk::TrunkKind,
+    /// libtorch threads (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Light-trunk base width (default: the config's `policy.light_width`).
+    #[arg(long)]
+    light_width: Option<i64>,
+    /// Rotate inputs (the paper's) or trunk features (faster).
+    #[arg(long, value_enum)]
+    rotate: Option<pushgrasp::policy::push_net::RotateMode>,
+    /// Grasp candidates scored per pass.
+    #[arg(long, default_value_t = 200)]
+    candidates: i64,
+    /// Timed repetitions per measurement (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -174,6 +201,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Scene(a) => cmd_scene(cfg, a),
         Command::Render(a) => cmd_render(cfg, a),
         Command::Bench(BenchCommand::Perception(a)) => cmd_bench_perception(cfg, a),
+        Command::Bench(BenchCommand::Nets(a)) => cmd_bench_nets(cfg, a),
         Command::Bench(BenchCommand::Sim(a)) => cmd_bench_sim(cfg, a),
     }
 }
@@ -494,5 +522,101 @@ fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
         println!("  {name:<24} {v:>9.2} ms");
     }
     println!("  points {} -> voxel {}", out.points, out.voxel_points);
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct BenchNetsOutput {
+    trunk: String,
+    light_width: i64,
+    rotate: String,
+    rotations: i64,
+    threads: usize,
+    candidates: i64,
+    repeat: usize,
+    push_forward_ms: f64,
+    grasp_forward_ms: f64,
+    train_step_ms: f64,
+    push_params: i64,
+    grasp_params: i64,
+    total_params: i64,
+}
+
+fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
+    use pushgrasp::policy::{self, grasp_net, push_net, store::NetsKind, Architecture, NetSpec, Nets};
+    use tch::nn::OptimizerConfig;
+    use tch::{Device, Kind, Tensor};
+    if a.repeat == 0 || a.candidates < 1 {
+        bail!("--repeat and --candidates must be >= 1");
+    }
+    let threads = a.threads.unwrap_or(cfg.threads);
+    policy::torch::init(threads, Seeds::new(cfg.seed).u64_for("bench_nets"))?;
+    let spec = NetSpec {
+        architecture: Architecture::Paper,
+        trunk: a.trunk,
+        light_width: a.light_width.unwrap_or(cfg.policy.light_width),
+        rotations: cfg.policy.rotations,
+        rotate: a.rotate.unwrap_or(cfg.policy.rotate),
+    };
+    let nets = Nets::new(spec, 0)?;
+    let (push, grasp) = match &nets.nets {
+        NetsKind::Paper { push, grasp } => (push, grasp),
+        NetsKind::Vpg(_) => unreachable!("paper architecture requested"),
+    };
+    let side = 224;
+    let color = Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu));
+    let depth = Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu));
+    let feats = Tensor::randn(&[a.candidates, grasp_net::GRASP_FEATURES], (Kind::Float, Device::Cpu));
+    let pixels = Tensor::randint(side, &[a.candidates, 2], (Kind::Int64, Device::Cpu));
+    let timed = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
+        f()?; // warm-up
+        median_ms(a.repeat, || f())
+    };
+    tracing::info!(trunk = a.trunk.name(), threads, "timing push forward");
+    let push_forward_ms = timed(&mut || {
+        tch::no_grad(|| push.forward_t(&color, &depth, false)).map(|_| ()).map_err(Into::into)
+    })?;
+    let grasp_forward_ms = timed(&mut || {
+        tch::no_grad(|| -> pushgrasp::Result<()> {
+            let fmap = grasp.feature_map(&color, false)?;
+            let _scores = grasp.scores(&fmap, &feats, &pixels)?;
+            Ok(())
+        })
+        .map_err(Into::into)
+    })?;
+    let mut opt = tch::nn::Sgd { momentum: 0.9, wd: 2e-5, ..Default::default() }.build(&nets.vs, 1e-4)?;
+    tracing::info!("timing train step");
+    let train_step_ms = timed(&mut || {
+        let q = push.forward_t(&color, &depth, true)?;
+        let pl = push_net::push_loss(&q, 3, 100, 100, 0.5)?;
+        let fmap = grasp.feature_map(&color, true)?;
+        let logits = grasp.logits(&fmap, &feats, &pixels)?;
+        let gl = grasp_net::grasp_loss(&logits, 0, true)?;
+        opt.backward_step(&(pl + gl));
+        Ok(())
+    })?;
+    let out = BenchNetsOutput {
+        trunk: a.trunk.name().into(),
+        light_width: spec.light_width,
+        rotate: format!("{:?}", spec.rotate).to_lowercase(),
+        rotations: spec.rotations,
+        threads,
+        candidates: a.candidates,
+        repeat: a.repeat,
+        push_forward_ms,
+        grasp_forward_ms,
+        train_step_ms,
+        push_params: nets.parameters_under("push."),
+        grasp_params: nets.parameters_under("grasp."),
+        total_params: nets.parameters(),
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("bench nets: trunk {} (width {}), rotate {}, {} rotations, {} threads, median of {}", out.trunk, out.light_width, out.rotate, out.rotations, out.threads, out.repeat);
+    println!("  push forward (all rotations)   {:>9.1} ms", out.push_forward_ms);
+    println!("  grasp forward ({} candidates) {:>9.1} ms", out.candidates, out.grasp_forward_ms);
+    println!("  train step (push + grasp)      {:>9.1} ms", out.train_step_ms);
+    println!("  parameters: push {}, grasp {}, total {}", out.push_params, out.grasp_params, out.total_params);
     Ok(())
 }

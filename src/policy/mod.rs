@@ -1,4 +1,11 @@
 //! Q-networks in tch. Never imports `sim/` or `ffi/`: a policy sees observations only.
-//! (The push FCN, grasp scorer and VPG nets arrive with the Q-network issue.)
 
+pub mod grasp_net;
+pub mod input;
+pub mod push_net;
+pub mod store;
 pub mod torch;
+pub mod trunk;
+pub mod vpg;
+
+pub use store::{Architecture, NetSpec, Nets, TargetNet};

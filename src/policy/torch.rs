@@ -16,3 +16,7 @@ pub fn init(threads: usize, seed: u64) -> Result<()> {
 pub fn threads() -> usize {
     tch::get_num_threads().max(1) as usize
 }
+
+/// Serialises seeding + initialisation: libtorch's default generator is global, so two
+/// threads building nets at once would interleave their draws.
+pub(crate) static INIT_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());

@@ -1,0 +1,133 @@
+//! The push Q-network (paper III-B; VPG's FCN): colour and depth heightmaps rotated to R
+//! orientations, trunk features of both concatenated, a 1×1 conv head, bilinear upsampling,
+//! rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
+//! counter-clockwise about +z from +x (DESIGN.md "Conventions").
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, ModuleT};
+use tch::Tensor;
+
+use super::trunk::{Trunk, TrunkKind};
+use crate::error::{Error, Result};
+
+/// Where the rotation is applied.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum RotateMode {
+    /// Rotate the input heightmaps and run the trunks R times (the paper's; exact equivariance).
+    Inputs,
+    /// Run the trunks once and rotate their feature maps (a speed variant).
+    Features,
+}
+
+/// A fully convolutional net over R rotations of colour + depth heightmaps.
+#[derive(Debug)]
+pub struct RotatedFcn {
+    color: Trunk,
+    depth: Trunk,
+    head: nn::SequentialT,
+    /// Number of rotations (16 in the paper).
+    pub rotations: i64,
+    /// Where rotations are applied.
+    pub rotate: RotateMode,
+}
+
+/// Rotation matrices for `affine_grid` sampling, [R, 2, 3]. With `sign` = +1 the sampled image
+/// is the input rotated by −θ_k (direction k brought onto +x); with −1 it is rotated back.
+fn rotation_thetas(rotations: i64, sign: f64) -> Tensor {
+    let mut v = Vec::with_capacity(rotations as usize * 6);
+    for k in 0..rotations {
+        let a = sign * std::f64::consts::TAU * k as f64 / rotations as f64;
+        let (s, c) = a.sin_cos();
+        v.extend_from_slice(&[c as f32, -s as f32, 0.0, s as f32, c as f32, 0.0]);
+    }
+    Tensor::of_slice(&v).view([rotations, 2, 3])
+}
+
+/// Resamples each image of a batch [R, C, H, W] by its rotation (bilinear, zero padding).
+fn rotate(xs: &Tensor, thetas: &Tensor) -> Tensor {
+    let size = xs.size();
+    let grid = Tensor::affine_grid_generator(thetas, &size, false);
+    xs.grid_sampler(&grid, 0, 0, false)
+}
+
+/// Side of the square the heightmap is padded to so that rotation never cuts a corner:
+/// ⌈side·√2⌉ rounded up to a multiple of 32 (VPG's rule; 224 → 320).
+pub fn padded_side(side: i64) -> i64 {
+    let diag = (side as f64 * std::f64::consts::SQRT_2).ceil() as i64;
+    diag.div_euclid(32) * 32 + if diag % 32 == 0 { 0 } else { 32 }
+}
+
+impl RotatedFcn {
+    /// Builds the net under `p`.
+    pub fn new(p: &nn::Path, trunk: TrunkKind, light_width: i64, rotations: i64, rotate: RotateMode) -> Self {
+        let color = Trunk::new(&(p / "color"), trunk, light_width);
+        let depth = Trunk::new(&(p / "depth"), trunk, light_width);
+        let c = color.channels + depth.channels;
+        let hp = p / "head";
+        let head = nn::seq_t()
+            .add(nn::batch_norm2d(&hp / "norm0", c, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::conv2d(&hp / "conv0", c, 64, 1, nn::ConvConfig { bias: false, ..Default::default() }))
+            .add(nn::batch_norm2d(&hp / "norm1", 64, Default::default()))
+            .add_fn(|x| x.relu())
+            .add(nn::conv2d(&hp / "conv1", 64, 1, 1, nn::ConvConfig { bias: false, ..Default::default() }));
+        Self { color, depth, head, rotations, rotate }
+    }
+
+    /// Q maps [R, H, W] for normalised colour [1, 3, H, W] and depth [1, 3, H, W] inputs
+    /// (see `policy::input`). H = W is required.
+    pub fn forward_t(&self, color: &Tensor, depth: &Tensor, train: bool) -> Result<Tensor> {
+        let size = color.size();
+        if size.len() != 4 || size[0] != 1 || size[1] != 3 || size[2] != size[3] || depth.size() != size {
+            return Err(Error::invalid("push net input", format!("expected two [1, 3, S, S] tensors, got {:?} and {:?}", size, depth.size())));
+        }
+        let side = size[2];
+        let padded = padded_side(side);
+        let (lo, hi) = ((padded - side) / 2, padded - side - (padded - side) / 2);
+        let pad = |x: &Tensor| x.constant_pad_nd(&[lo, hi, lo, hi]);
+        let (c, d) = (pad(color), pad(depth));
+        let r = self.rotations;
+        let to_k = rotation_thetas(r, 1.0);
+        let back = rotation_thetas(r, -1.0);
+        let features = match self.rotate {
+            RotateMode::Inputs => {
+                let c = rotate(&c.expand(&[r, 3, padded, padded], false), &to_k);
+                let d = rotate(&d.expand(&[r, 3, padded, padded], false), &to_k);
+                Tensor::cat(&[self.color.forward_t(&c, train), self.depth.forward_t(&d, train)], 1)
+            }
+            RotateMode::Features => {
+                let f = Tensor::cat(&[self.color.forward_t(&c, train), self.depth.forward_t(&d, train)], 1);
+                let s = f.size();
+                rotate(&f.expand(&[r, s[1], s[2], s[3]], false), &to_k)
+            }
+        };
+        let q = self.head.forward_t(&features, train);
+        let q = q.upsample_bilinear2d(&[padded, padded], false, None, None);
+        let q = rotate(&q, &back);
+        Ok(q.narrow(2, lo, side).narrow(3, lo, side).squeeze_dim(1))
+    }
+}
+
+/// Huber loss on the executed push only (paper III-A): the Q value at rotation `k`, pixel
+/// (`row`, `col`) against `target`; every other entry of `q` gets zero gradient.
+pub fn push_loss(q: &Tensor, k: i64, row: i64, col: i64, target: f64) -> Result<Tensor> {
+    let s = q.size();
+    if s.len() != 3 || !(0..s[0]).contains(&k) || !(0..s[1]).contains(&row) || !(0..s[2]).contains(&col) {
+        return Err(Error::invalid("push loss index", format!("({k}, {row}, {col}) outside Q of shape {s:?}")));
+    }
+    if !target.is_finite() {
+        return Err(Error::invalid("push loss target", format!("{target}")));
+    }
+    let executed = q.get(k).get(row).get(col);
+    Ok(executed.huber_loss(&Tensor::from(target as f32), tch::Reduction::Mean, 1.0))
+}
+
+/// Checks a Q tensor for NaN/Inf (a diverged net is an error, not a silent action).
+pub fn check_finite(q: &Tensor, what: &str) -> Result<()> {
+    let bad = q.isfinite().logical_not().any().int64_value(&[]);
+    if bad != 0 {
+        return Err(Error::invalid(what, "contains NaN or infinite values"));
+    }
+    Ok(())
+}
