@@ -1,7 +1,10 @@
 #include "pushgrasp/cpp/bullet_shim.h"
 
 #include <btBulletDynamicsCommon.h>
+#include <BulletDynamics/Featherstone/btMultiBody.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
+#include <BulletDynamics/Featherstone/btMultiBodyJointMotor.h>
+#include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
 #include <HACD/hacdHACD.h>
 
@@ -52,6 +55,13 @@ World::World(double gravity_z, int32_t solver_iterations, double dt) : dt_(dt) {
 }
 
 World::~World() {
+  if (robot_) {
+    for (auto& m : robot_->motors) {
+      if (m) world_->removeMultiBodyConstraint(m.get());
+    }
+    for (auto& c : robot_->colliders) world_->removeCollisionObject(c.get());
+    world_->removeMultiBody(robot_->body.get());
+  }
   for (auto& b : bodies_) {
     if (b) world_->removeRigidBody(b->rigid.get());
   }
@@ -240,6 +250,15 @@ int64_t World::step(uint32_t n, double max_speed) {
         return (static_cast<int64_t>(i) << 32) | static_cast<int64_t>(id);
       }
     }
+    if (robot_) {
+      const btMultiBody* mb = robot_->body.get();
+      for (int l = 0; l < mb->getNumLinks(); ++l) {
+        if (mb->getLink(l).m_jointType == btMultibodyLink::eFixed) continue;
+        if (!std::isfinite(mb->getJointPos(l)) || !std::isfinite(mb->getJointVel(l))) {
+          return (static_cast<int64_t>(i) << 32) | static_cast<int64_t>(0xffffffffu);
+        }
+      }
+    }
   }
   return -1;
 }
@@ -266,6 +285,217 @@ std::array<double, 2> World::max_speeds() const {
     ang = std::max(ang, slot->rigid->getAngularVelocity().length());
   }
   return {lin, ang};
+}
+
+namespace {
+
+std::unique_ptr<btCollisionShape> make_shape(const ShapeSpec& s, rust::Slice<const double> hull_points,
+                                             double margin) {
+  std::unique_ptr<btCollisionShape> shape;
+  switch (s.kind) {
+    case 0:
+      shape = std::make_unique<btBoxShape>(btVector3(s.dims[0], s.dims[1], s.dims[2]));
+      break;
+    case 1:
+      shape = std::make_unique<btSphereShape>(s.dims[0]);
+      break;
+    case 2:
+      shape = std::make_unique<btCylinderShapeZ>(btVector3(s.dims[0], s.dims[0], s.dims[1]));
+      break;
+    case 3:
+      shape = std::make_unique<btCapsuleShapeZ>(s.dims[0], 2.0 * s.dims[1]);
+      break;
+    case 4: {
+      if (static_cast<size_t>(s.hull_start + s.hull_count) * 3 > hull_points.size() || s.hull_count < 4) {
+        throw std::invalid_argument("robot hull shape points out of range");
+      }
+      auto hull = std::make_unique<btConvexHullShape>();
+      for (uint32_t i = 0; i < s.hull_count; ++i) {
+        const double* p = &hull_points[(s.hull_start + i) * 3];
+        hull->addPoint(btVector3(p[0], p[1], p[2]), false);
+      }
+      hull->setMargin(margin);
+      hull->recalcLocalAabb();
+      shape = std::move(hull);
+      break;
+    }
+    default:
+      throw std::invalid_argument("unknown robot shape kind");
+  }
+  if (s.kind != 4) shape->setMargin(margin);
+  return shape;
+}
+
+}  // namespace
+
+void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const LinkSpec> links,
+                      rust::Slice<const ShapeSpec> shapes, rust::Slice<const double> hull_points,
+                      double friction, double margin) {
+  if (robot_) throw std::logic_error("the world already has a robot");
+  if (base_shapes > shapes.size()) throw std::invalid_argument("base shape count out of range");
+  auto robot = std::make_unique<Robot>();
+  const int n = static_cast<int>(links.size());
+  robot->body = std::make_unique<btMultiBody>(n, 1.0, btVector3(0.1, 0.1, 0.1), true, false);
+  btMultiBody* mb = robot->body.get();
+  for (int i = 0; i < n; ++i) {
+    const LinkSpec& l = links[i];
+    if (l.parent < -1 || l.parent >= i) throw std::invalid_argument("link parent must precede the link");
+    if (!(l.mass > 0.0)) throw std::invalid_argument("link mass must be > 0");
+    btVector3 inertia(l.inertia[0], l.inertia[1], l.inertia[2]);
+    btQuaternion rot(l.rot_parent_to_this[0], l.rot_parent_to_this[1], l.rot_parent_to_this[2],
+                     l.rot_parent_to_this[3]);
+    btVector3 axis(l.axis[0], l.axis[1], l.axis[2]);
+    btVector3 to_pivot(l.parent_com_to_pivot[0], l.parent_com_to_pivot[1], l.parent_com_to_pivot[2]);
+    btVector3 to_com(l.pivot_to_com[0], l.pivot_to_com[1], l.pivot_to_com[2]);
+    switch (l.joint) {
+      case 0:
+        mb->setupFixed(i, l.mass, inertia, l.parent, rot, to_pivot, to_com);
+        break;
+      case 1:
+        mb->setupRevolute(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com, true);
+        break;
+      case 2:
+        mb->setupPrismatic(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com, true);
+        break;
+      default:
+        throw std::invalid_argument("unknown joint type");
+    }
+  }
+  mb->finalizeMultiDof();
+  mb->setBaseWorldTransform(to_bt(base));
+  mb->setHasSelfCollision(false);
+  mb->setLinearDamping(0.0);
+  mb->setAngularDamping(0.0);
+  mb->setUseGyroTerm(true);
+  world_->addMultiBody(mb);
+
+  auto collider_for = [&](int link, uint32_t start, uint32_t count) {
+    if (count == 0) return;
+    if (static_cast<size_t>(start + count) > shapes.size()) throw std::invalid_argument("link shapes out of range");
+    auto compound = std::make_unique<btCompoundShape>(true, static_cast<int>(count));
+    for (uint32_t k = 0; k < count; ++k) {
+      const ShapeSpec& sp = shapes[start + k];
+      auto child = make_shape(sp, hull_points, margin);
+      compound->addChildShape(to_bt(sp.pose), child.get());
+      robot->shapes.push_back(std::move(child));
+    }
+    auto col = std::make_unique<btMultiBodyLinkCollider>(mb, link);
+    col->setCollisionShape(compound.get());
+    col->setFriction(link >= 0 ? links[link].friction : friction);
+    col->setRollingFriction(0.0);
+    col->setRestitution(0.0);
+    robot->shapes.push_back(std::move(compound));
+    if (link < 0) {
+      col->setWorldTransform(mb->getBaseWorldTransform());
+      world_->addCollisionObject(col.get(), btBroadphaseProxy::StaticFilter,
+                                 btBroadphaseProxy::AllFilter ^ btBroadphaseProxy::StaticFilter);
+      mb->setBaseCollider(col.get());
+    } else {
+      world_->addCollisionObject(col.get(), btBroadphaseProxy::DefaultFilter, btBroadphaseProxy::AllFilter);
+      mb->getLink(link).m_collider = col.get();
+    }
+    robot->colliders.push_back(std::move(col));
+  };
+  collider_for(-1, 0, base_shapes);
+  for (int i = 0; i < n; ++i) collider_for(i, links[i].shape_start, links[i].shape_count);
+
+  robot->motors.resize(n);
+  for (int i = 0; i < n; ++i) {
+    if (links[i].joint == 0) continue;
+    auto motor = std::make_unique<btMultiBodyJointMotor>(mb, i, 0.0, links[i].max_force * dt_);
+    world_->addMultiBodyConstraint(motor.get());
+    robot->motors[i] = std::move(motor);
+  }
+  btAlignedObjectArray<btQuaternion> q;
+  btAlignedObjectArray<btVector3> m;
+  mb->forwardKinematics(q, m);
+  mb->updateCollisionObjectWorldTransforms(q, m);
+  robot_ = std::move(robot);
+}
+
+rust::Vec<double> World::robot_joint_state() const {
+  if (!robot_) throw std::logic_error("no robot");
+  const btMultiBody* mb = robot_->body.get();
+  rust::Vec<double> out;
+  const int n = mb->getNumLinks();
+  for (int i = 0; i < n; ++i) out.push_back(mb->getLink(i).m_jointType == btMultibodyLink::eFixed ? 0.0 : mb->getJointPos(i));
+  for (int i = 0; i < n; ++i) out.push_back(mb->getLink(i).m_jointType == btMultibodyLink::eFixed ? 0.0 : mb->getJointVel(i));
+  return out;
+}
+
+void World::set_robot_joint_state(rust::Slice<const double> q, rust::Slice<const double> qd) {
+  if (!robot_) throw std::logic_error("no robot");
+  btMultiBody* mb = robot_->body.get();
+  const int n = mb->getNumLinks();
+  if (q.size() != static_cast<size_t>(n) || qd.size() != static_cast<size_t>(n)) {
+    throw std::invalid_argument("joint state length does not match the robot's links");
+  }
+  for (int i = 0; i < n; ++i) {
+    if (!std::isfinite(q[i]) || !std::isfinite(qd[i])) throw std::invalid_argument("joint state is not finite");
+    if (mb->getLink(i).m_jointType == btMultibodyLink::eFixed) continue;
+    mb->setJointPos(i, q[i]);
+    mb->setJointVel(i, qd[i]);
+  }
+  btAlignedObjectArray<btQuaternion> wq;
+  btAlignedObjectArray<btVector3> wm;
+  mb->forwardKinematics(wq, wm);
+  mb->updateCollisionObjectWorldTransforms(wq, wm);
+}
+
+void World::set_robot_motors(rust::Slice<const double> q, rust::Slice<const double> qd,
+                             rust::Slice<const double> kp, rust::Slice<const double> kd,
+                             rust::Slice<const double> max_force) {
+  if (!robot_) throw std::logic_error("no robot");
+  const size_t n = robot_->motors.size();
+  if (q.size() != n || qd.size() != n || kp.size() != n || kd.size() != n || max_force.size() != n) {
+    throw std::invalid_argument("motor command length does not match the robot's links");
+  }
+  for (size_t i = 0; i < n; ++i) {
+    auto& m = robot_->motors[i];
+    if (!m) continue;
+    if (!std::isfinite(q[i]) || !std::isfinite(qd[i]) || !std::isfinite(kp[i]) || !std::isfinite(kd[i]) ||
+        !(max_force[i] >= 0.0)) {
+      throw std::invalid_argument("motor command is not finite");
+    }
+    m->setPositionTarget(q[i], kp[i]);
+    m->setVelocityTarget(qd[i], kd[i]);
+    m->setMaxAppliedImpulse(max_force[i] * dt_);
+  }
+}
+
+rust::Vec<double> World::robot_link_poses() const {
+  if (!robot_) throw std::logic_error("no robot");
+  const btMultiBody* mb = robot_->body.get();
+  rust::Vec<double> out;
+  for (int i = 0; i < mb->getNumLinks(); ++i) {
+    btTransform t;
+    t.setIdentity();
+    t.setOrigin(mb->localPosToWorld(i, btVector3(0, 0, 0)));
+    btMatrix3x3 basis = mb->localFrameToWorld(i, btMatrix3x3::getIdentity());
+    t.setBasis(basis);
+    Pose p = from_bt(t);
+    for (double v : p.position) out.push_back(v);
+    for (double v : p.rotation) out.push_back(v);
+  }
+  return out;
+}
+
+uint32_t World::robot_table_contacts(double depth) const {
+  if (!robot_ || bodies_.empty() || !bodies_[0]) return 0;
+  const btCollisionObject* table = bodies_[0]->rigid.get();
+  uint32_t count = 0;
+  const int nm = dispatcher_->getNumManifolds();
+  for (int i = 0; i < nm; ++i) {
+    const btPersistentManifold* m = dispatcher_->getManifoldByIndexInternal(i);
+    const btCollisionObject* a = m->getBody0();
+    const btCollisionObject* b = m->getBody1();
+    const btCollisionObject* other = a == table ? b : (b == table ? a : nullptr);
+    if (!other || !btMultiBodyLinkCollider::upcast(other)) continue;
+    for (int k = 0; k < m->getNumContacts(); ++k) {
+      if (m->getContactPoint(k).getDistance() < -depth) ++count;
+    }
+  }
+  return count;
 }
 
 std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt) {

@@ -16,6 +16,9 @@ class btMultiBodyConstraintSolver;
 class btMultiBodyDynamicsWorld;
 class btRigidBody;
 class btCollisionShape;
+class btMultiBody;
+class btMultiBodyLinkCollider;
+class btMultiBodyJointMotor;
 
 namespace pushgrasp {
 
@@ -23,11 +26,21 @@ struct BodyState;
 struct Material;
 struct HullSet;
 struct HacdParams;
+struct LinkSpec;
+struct ShapeSpec;
 
 /// One rigid body and the shapes it owns.
 struct Body {
   std::unique_ptr<btRigidBody> rigid;
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
+};
+
+/// A fixed-base btMultiBody robot with its colliders and joint motors.
+struct Robot {
+  std::unique_ptr<btMultiBody> body;
+  std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
+  std::vector<std::unique_ptr<btCollisionShape>> shapes;
+  std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;  // null for fixed links
 };
 
 /// A Bullet multibody dynamics world with a fixed step.
@@ -58,6 +71,22 @@ class World {
   int64_t step(uint32_t n, double max_speed);
   /// Closest-hit fraction along each ray from[i] -> to[i] (xyz triples), or -1 for a miss.
   rust::Vec<double> ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const;
+  /// Builds the robot (one per world). Shapes are in each link's centre-of-mass frame;
+  /// shapes[0..base_shapes] belong to the base.
+  void add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const LinkSpec> links,
+                 rust::Slice<const ShapeSpec> shapes, rust::Slice<const double> hull_points,
+                 double friction, double margin);
+  /// Joint positions then velocities of every link (fixed links report 0).
+  rust::Vec<double> robot_joint_state() const;
+  void set_robot_joint_state(rust::Slice<const double> q, rust::Slice<const double> qd);
+  /// Per link: position target, velocity target, gains and force limit (fixed links ignored).
+  void set_robot_motors(rust::Slice<const double> q, rust::Slice<const double> qd,
+                        rust::Slice<const double> kp, rust::Slice<const double> kd,
+                        rust::Slice<const double> max_force);
+  /// World pose (7 values: xyz, quaternion xyzw) of every link's centre-of-mass frame.
+  rust::Vec<double> robot_link_poses() const;
+  /// Contact points (penetration below `depth`) between the robot and the table.
+  uint32_t robot_table_contacts(double depth) const;
   /// Largest linear and angular speed over awake dynamic bodies.
   std::array<double, 2> max_speeds() const;
 
@@ -74,6 +103,7 @@ class World {
   std::unique_ptr<btMultiBodyConstraintSolver> solver_;
   std::unique_ptr<btMultiBodyDynamicsWorld> world_;
   std::vector<std::unique_ptr<Body>> bodies_;
+  std::unique_ptr<Robot> robot_;
 };
 
 std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt);

@@ -24,11 +24,15 @@ pub struct Config {
     pub perception: PerceptionConfig,
     /// The Q-networks.
     pub policy: PolicyConfig,
+    /// The arm: mounting, postures, motor gains.
+    pub robot: RobotConfig,
+    /// The controller and the primitives.
+    pub control: ControlConfig,
 }
 
 impl Default for Config {
     fn default() -> Self {
-        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default(), policy: PolicyConfig::default() }
+        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default(), policy: PolicyConfig::default(), robot: RobotConfig::default(), control: ControlConfig::default() }
     }
 }
 
@@ -254,6 +258,105 @@ impl Default for PerceptionConfig {
     }
 }
 
+/// The arm and how it is mounted (see docs/decisions.md "Robot").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// URDF; default (none) = the project's iiwa 14 + Robotiq pinch model.
+    pub urdf: Option<std::path::PathBuf>,
+    /// Base position, m. Default [-0.5, -0.40, 0.28]: beside the workspace on a pedestal.
+    pub base: [f64; 3],
+    /// Base yaw about +z, degrees. Default -90 (the arm's forward, base −x, faces +y).
+    pub base_yaw_deg: f64,
+    /// Put a static pedestal under an elevated base. Default true.
+    pub pedestal: bool,
+    /// Parked posture (out of the camera's view), rad. Default [0, 0.35, 0, -0.3, 0, 0.5, 0].
+    pub home: Vec<f64>,
+    /// IK start and null-space rest posture, rad (tool above the workspace, pointing down).
+    pub rest: Vec<f64>,
+    /// Joint acceleration limit, rad/s² (the datasheet gives none). Default 5.
+    pub accel_limit: f64,
+    /// Fraction of the speed limits that planned moves use. Default 0.6.
+    pub speed_scale: f64,
+    /// Motor position gain (Bullet's joint-motor kp). Default 0.3.
+    pub kp: f64,
+    /// Motor velocity gain (kd). Default 1.0.
+    pub kd: f64,
+    /// Finger-pad friction. Default 1.0.
+    pub finger_friction: f64,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            urdf: None,
+            base: [-0.5, -0.40, 0.28],
+            base_yaw_deg: -90.0,
+            pedestal: true,
+            home: vec![0.0, 0.35, 0.0, -0.3, 0.0, 0.5, 0.0],
+            rest: vec![0.0, -1.152, 0.0, 1.949, 0.0, -0.041, 0.0],
+            accel_limit: 5.0,
+            speed_scale: 0.6,
+            kp: 0.3,
+            kd: 1.0,
+            finger_friction: 1.0,
+        }
+    }
+}
+
+/// The control loop and the push/grasp primitives (DESIGN.md "The control loop", "Conventions").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Ticks from a decision request to its action. Default 250 (250 ms at 1 kHz).
+    pub latency_ticks: u64,
+    /// Tool speed on straight lines, m/s. Default 0.25.
+    pub line_speed_m_s: f64,
+    /// Tool acceleration on straight lines, m/s². Default 1.5.
+    pub line_accel_m_s2: f64,
+    /// Push length, m. Default 0.10.
+    pub push_length_m: f64,
+    /// Approach and retreat height above a push start, m. Default 0.10.
+    pub push_approach_m: f64,
+    /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
+    pub push_clearance_m: f64,
+    /// Pre-grasp offset along the approach axis, m. Default 0.10.
+    pub pregrasp_m: f64,
+    /// Lift after closing, m. Default 0.15.
+    pub lift_m: f64,
+    /// Ticks to let the fingers close. Default 500.
+    pub close_ticks: u64,
+    /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.005.
+    pub grasp_gap_threshold_m: f64,
+    /// Where held objects are released: tool position, m. Default [-0.12, -0.25, 0.25] (beside the
+    /// workspace, near the base, outside the camera's crop).
+    pub bin: [f64; 3],
+    /// Bodies whose centre comes within this box (x, y half sizes about `bin`) are removed as binned, m.
+    pub bin_half: [f64; 2],
+    /// Stop after this many consecutive ticks of real-time deadline misses (0 = never). Default 0.
+    pub max_consecutive_misses: u64,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            latency_ticks: 250,
+            line_speed_m_s: 0.25,
+            line_accel_m_s2: 1.5,
+            push_length_m: 0.10,
+            push_approach_m: 0.10,
+            push_clearance_m: 0.005,
+            pregrasp_m: 0.10,
+            lift_m: 0.15,
+            close_ticks: 500,
+            grasp_gap_threshold_m: 0.005,
+            bin: [-0.12, -0.25, 0.25],
+            bin_half: [0.07, 0.1],
+            max_consecutive_misses: 0,
+        }
+    }
+}
+
 /// The Q-networks' architecture.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -413,6 +516,38 @@ impl Config {
         }
         if !(4..=512).contains(&pc.light_width) || pc.light_width % 2 != 0 {
             return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));
+        }
+        let r = &self.robot;
+        if r.home.len() != r.rest.len() {
+            return Err(bad(o, "robot.home", "home and rest need one value per arm joint"));
+        }
+        if r.base.iter().chain(r.home.iter()).chain(r.rest.iter()).any(|v| !v.is_finite()) || !r.base_yaw_deg.is_finite() {
+            return Err(bad(o, "robot.base", "base, base_yaw_deg, home and rest must be finite"));
+        }
+        for (name, v) in [("robot.accel_limit", r.accel_limit), ("robot.kp", r.kp), ("robot.kd", r.kd), ("robot.finger_friction", r.finger_friction)] {
+            if !pos(v) {
+                return Err(bad(o, name, "must be > 0"));
+            }
+        }
+        if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
+            return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));
+        }
+        let c = &self.control;
+        for (name, v) in [
+            ("control.line_speed_m_s", c.line_speed_m_s),
+            ("control.line_accel_m_s2", c.line_accel_m_s2),
+            ("control.push_length_m", c.push_length_m),
+            ("control.push_approach_m", c.push_approach_m),
+            ("control.pregrasp_m", c.pregrasp_m),
+            ("control.lift_m", c.lift_m),
+            ("control.grasp_gap_threshold_m", c.grasp_gap_threshold_m),
+        ] {
+            if !pos(v) {
+                return Err(bad(o, name, "must be > 0"));
+            }
+        }
+        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
+            return Err(bad(o, "control.close_ticks", "close_ticks must be > 0 and push_clearance_m >= 0"));
         }
         let sc = &self.scene;
         let half_w = (self.workspace.x[1] - self.workspace.x[0]).min(self.workspace.y[1] - self.workspace.y[0]) / 2.0;

@@ -4,6 +4,9 @@
 //! scene → `sim` → `perception` → `grasp` / `policy` → action → `control` → `sim`.
 
 pub mod config;
+pub mod control;
+pub mod plant;
+pub mod robot;
 pub mod error;
 pub(crate) mod ffi;
 pub mod perception;

@@ -53,6 +53,46 @@ pub(crate) mod ffi {
         pub add_faces_points: bool,
     }
 
+    /// One link of a fixed-base multibody robot (Bullet's frames: each link at its centre of mass).
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct LinkSpec {
+        /// Index of the parent link, −1 for the base; parents precede children.
+        pub parent: i32,
+        /// 0 fixed, 1 revolute, 2 prismatic.
+        pub joint: u8,
+        /// Joint axis in this link's frame.
+        pub axis: [f64; 3],
+        /// Quaternion [x, y, z, w] rotating parent-frame vectors into this frame at q = 0.
+        pub rot_parent_to_this: [f64; 4],
+        /// From the parent's centre of mass to the joint, parent frame, m.
+        pub parent_com_to_pivot: [f64; 3],
+        /// From the joint to this link's centre of mass, this frame, m.
+        pub pivot_to_com: [f64; 3],
+        /// kg.
+        pub mass: f64,
+        /// Principal moments, kg·m².
+        pub inertia: [f64; 3],
+        /// This link's shapes: `shapes[shape_start .. shape_start + shape_count]`.
+        pub shape_start: u32,
+        pub shape_count: u32,
+        /// Motor force/torque limit, N or N·m.
+        pub max_force: f64,
+        /// Contact friction of this link's colliders.
+        pub friction: f64,
+    }
+
+    /// One collision shape of a robot link, in the link's centre-of-mass frame.
+    #[derive(Clone, Copy, Debug, PartialEq)]
+    pub struct ShapeSpec {
+        /// 0 box (half extents), 1 sphere (r), 2 z-cylinder (r, half length), 3 z-capsule
+        /// (r, half length of the segment), 4 convex hull (points in `hull_points`).
+        pub kind: u8,
+        pub dims: [f64; 3],
+        pub pose: Pose,
+        pub hull_start: u32,
+        pub hull_count: u32,
+    }
+
     unsafe extern "C++" {
         include!("pushgrasp/cpp/bullet_shim.h");
 
@@ -94,6 +134,28 @@ pub(crate) mod ffi {
         fn body_support(self: &World, id: u32, dir: [f64; 3]) -> Result<f64>;
         fn step(self: Pin<&mut World>, n: u32, max_speed: f64) -> Result<i64>;
         fn max_speeds(self: &World) -> [f64; 2];
+        fn add_robot(
+            self: Pin<&mut World>,
+            base: &Pose,
+            base_shapes: u32,
+            links: &[LinkSpec],
+            shapes: &[ShapeSpec],
+            hull_points: &[f64],
+            friction: f64,
+            margin: f64,
+        ) -> Result<()>;
+        fn robot_joint_state(self: &World) -> Result<Vec<f64>>;
+        fn set_robot_joint_state(self: Pin<&mut World>, q: &[f64], qd: &[f64]) -> Result<()>;
+        fn set_robot_motors(
+            self: Pin<&mut World>,
+            q: &[f64],
+            qd: &[f64],
+            kp: &[f64],
+            kd: &[f64],
+            max_force: &[f64],
+        ) -> Result<()>;
+        fn robot_link_poses(self: &World) -> Result<Vec<f64>>;
+        fn robot_table_contacts(self: &World, depth: f64) -> u32;
         fn ray_cast(self: &World, from: &[f64], to: &[f64]) -> Result<Vec<f64>>;
 
         fn hacd_decompose(vertices: &[f64], triangles: &[u32], params: &HacdParams) -> Result<HullSet>;

@@ -6,6 +6,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
 use super::objects::{Collision, ObjectModel};
+use super::robot::{BodyJoint, BodyShape, MotorCommand, RobotBody, RobotState};
 use crate::config::SimConfig;
 use crate::error::{Error, Result};
 use crate::ffi::{bullet as ffi, common::Pose};
@@ -60,6 +61,7 @@ pub struct Snapshot {
     tick: u64,
     objects: Vec<Option<(Object, ffi::BodyState)>>,
     removed: Vec<Removal>,
+    robot: Option<RobotState>,
 }
 
 impl Snapshot {
@@ -76,6 +78,7 @@ pub struct World {
     objects: Vec<Option<Object>>,
     removed: Vec<Removal>,
     tick: u64,
+    robot: Option<RobotState>,
 }
 
 // SAFETY: the native world is owned exclusively by this value and never shared; Bullet
@@ -101,7 +104,7 @@ fn body_offset(model: &ObjectModel) -> Isometry3<f64> {
 impl World {
     /// An empty world: gravity, the table, the fixed step of `cfg`.
     pub fn new(cfg: &SimConfig) -> Result<Self> {
-        let mut w = Self { cfg: *cfg, native: cxx::UniquePtr::null(), objects: Vec::new(), removed: Vec::new(), tick: 0 };
+        let mut w = Self { cfg: *cfg, native: cxx::UniquePtr::null(), objects: Vec::new(), removed: Vec::new(), tick: 0, robot: None };
         w.native = w.fresh_native()?;
         Ok(w)
     }
@@ -273,6 +276,10 @@ impl World {
                 let at = (r >> 32) as u64;
                 let native = (r & 0xffff_ffff) as u32;
                 self.tick += at + 1;
+                if native == u32::MAX {
+                    tracing::warn!(tick = self.tick, "robot joint state diverged");
+                    return Err(Error::SimDiverged { tick: self.tick, body: usize::MAX, what: "robot joint state is not finite".into() });
+                }
                 let body = self.objects.iter().position(|o| o.as_ref().is_some_and(|o| o.native == native)).unwrap_or(usize::MAX);
                 let s = self.native.body_state(native).map_err(Error::bullet)?;
                 let what = format!(
@@ -341,7 +348,14 @@ impl World {
                 None => None,
             });
         }
-        Ok(Snapshot { tick: self.tick, objects, removed: self.removed.clone() })
+        let robot = match &self.robot {
+            Some(r) => {
+                let (q, qd) = self.robot_joints()?;
+                Some(RobotState { body: r.body.clone(), q, qd, command: r.command.clone() })
+            }
+            None => None,
+        };
+        Ok(Snapshot { tick: self.tick, objects, removed: self.removed.clone(), robot })
     }
 
     /// Restores a snapshot by rebuilding the native world with the same bodies in the same
@@ -350,6 +364,12 @@ impl World {
     pub fn restore(&mut self, snap: &Snapshot) -> Result<()> {
         self.native = self.fresh_native()?;
         self.objects.clear();
+        self.robot = None;
+        if let Some(r) = &snap.robot {
+            self.add_robot(r.body.clone(), &r.q)?;
+            self.native.pin_mut().set_robot_joint_state(&r.q, &r.qd).map_err(Error::bullet)?;
+            self.set_robot_motors(&r.command)?;
+        }
         for entry in &snap.objects {
             match entry {
                 None => self.objects.push(None),
@@ -365,6 +385,132 @@ impl World {
         Ok(())
     }
 
+    /// Adds the robot (one per world) with multibody joint values `q` (one per link).
+    pub fn add_robot(&mut self, body: Arc<RobotBody>, q: &[f64]) -> Result<()> {
+        if self.robot.is_some() {
+            return Err(Error::invalid("robot", "the world already has one"));
+        }
+        if q.len() != body.links.len() {
+            return Err(Error::invalid("robot joint values", format!("{} for {} links", q.len(), body.links.len())));
+        }
+        if let Some((half, centre)) = body.pedestal {
+            let m = ffi::Material { mass: 0.0, inertia: [0.0; 3], friction: self.cfg.friction, rolling_friction: 0.0, spinning_friction: 0.0, restitution: 0.0, margin: self.cfg.collision_margin_m, ccd_radius: 0.0 };
+            let pose = Pose { position: centre, rotation: [0.0, 0.0, 0.0, 1.0] };
+            self.native.pin_mut().add_static_box(half, &pose, &m).map_err(Error::bullet)?;
+        }
+        let mut shapes = Vec::new();
+        let mut hull = Vec::new();
+        let push_shapes = |list: &[(Isometry3<f64>, BodyShape)], shapes: &mut Vec<ffi::ShapeSpec>, hull: &mut Vec<f64>| {
+            for (at, s) in list {
+                let (kind, dims, start, count) = match s {
+                    BodyShape::Box { half } => (0u8, *half, 0, 0),
+                    BodyShape::Sphere { radius } => (1, [*radius, 0.0, 0.0], 0, 0),
+                    BodyShape::Cylinder { radius, half_length } => (2, [*radius, *half_length, 0.0], 0, 0),
+                    BodyShape::Capsule { radius, half_length } => (3, [*radius, *half_length, 0.0], 0, 0),
+                    BodyShape::Hull { points } => {
+                        let start = (hull.len() / 3) as u32;
+                        hull.extend(points.iter().flatten());
+                        (4, [0.0; 3], start, points.len() as u32)
+                    }
+                };
+                shapes.push(ffi::ShapeSpec { kind, dims, pose: to_pose(at), hull_start: start, hull_count: count });
+            }
+        };
+        push_shapes(&body.base_shapes, &mut shapes, &mut hull);
+        let base_shapes = shapes.len() as u32;
+        let mut links = Vec::with_capacity(body.links.len());
+        for l in &body.links {
+            let start = shapes.len() as u32;
+            push_shapes(&l.shapes, &mut shapes, &mut hull);
+            let q = l.rot_parent_to_this.quaternion();
+            links.push(ffi::LinkSpec {
+                parent: l.parent.map_or(-1, |p| p as i32),
+                joint: match l.joint {
+                    BodyJoint::Fixed => 0,
+                    BodyJoint::Revolute => 1,
+                    BodyJoint::Prismatic => 2,
+                },
+                axis: l.axis.into(),
+                rot_parent_to_this: [q.i, q.j, q.k, q.w],
+                parent_com_to_pivot: l.parent_com_to_pivot.into(),
+                pivot_to_com: l.pivot_to_com.into(),
+                mass: l.mass,
+                inertia: l.inertia,
+                shape_start: start,
+                shape_count: shapes.len() as u32 - start,
+                max_force: l.max_force,
+                friction: l.friction,
+            });
+        }
+        self.native
+            .pin_mut()
+            .add_robot(&to_pose(&body.base), base_shapes, &links, &shapes, &hull, self.cfg.friction, self.cfg.collision_margin_m)
+            .map_err(Error::bullet)?;
+        self.native.pin_mut().set_robot_joint_state(q, &vec![0.0; q.len()]).map_err(Error::bullet)?;
+        let n = q.len();
+        let command = MotorCommand { position: q.to_vec(), velocity: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], max_force: vec![0.0; n] };
+        self.robot = Some(RobotState { body, q: q.to_vec(), qd: vec![0.0; n], command });
+        Ok(())
+    }
+
+    /// Whether a robot is in the world.
+    pub fn has_robot(&self) -> bool {
+        self.robot.is_some()
+    }
+
+    /// The robot's description, if any.
+    pub fn robot_body(&self) -> Option<&Arc<RobotBody>> {
+        self.robot.as_ref().map(|r| &r.body)
+    }
+
+    /// Joint positions and velocities of every multibody link (fixed links 0).
+    pub fn robot_joints(&self) -> Result<(Vec<f64>, Vec<f64>)> {
+        let v = self.native.robot_joint_state().map_err(Error::bullet)?;
+        let n = v.len() / 2;
+        Ok((v[..n].to_vec(), v[n..].to_vec()))
+    }
+
+    /// Joint positions and velocities into caller buffers (no allocation on the Rust side).
+    pub fn robot_joints_into(&self, q: &mut [f64], qd: &mut [f64]) -> Result<()> {
+        let v = self.native.robot_joint_state().map_err(Error::bullet)?;
+        let n = v.len() / 2;
+        if q.len() != n || qd.len() != n {
+            return Err(Error::invalid("joint buffers", format!("need {n} values")));
+        }
+        q.copy_from_slice(&v[..n]);
+        qd.copy_from_slice(&v[n..]);
+        Ok(())
+    }
+
+    /// Sets the motor targets of every link (applied from the next step).
+    pub fn set_robot_motors(&mut self, c: &MotorCommand) -> Result<()> {
+        self.native.pin_mut().set_robot_motors(&c.position, &c.velocity, &c.kp, &c.kd, &c.max_force).map_err(Error::bullet)?;
+        if let Some(r) = &mut self.robot {
+            r.command.clone_from(c);
+        }
+        Ok(())
+    }
+
+    /// Teleports the robot's joints (for resets), zero velocity.
+    pub fn set_robot_joints(&mut self, q: &[f64]) -> Result<()> {
+        self.native.pin_mut().set_robot_joint_state(q, &vec![0.0; q.len()]).map_err(Error::bullet)
+    }
+
+    /// World poses of every link's URDF frame.
+    pub fn robot_link_poses(&self) -> Result<Vec<Isometry3<f64>>> {
+        let body = self.robot.as_ref().ok_or_else(|| Error::invalid("robot", "none in the world"))?.body.clone();
+        let v = self.native.robot_link_poses().map_err(Error::bullet)?;
+        Ok(v.chunks_exact(7)
+            .zip(&body.links)
+            .map(|(p, l)| from_pose(&Pose { position: [p[0], p[1], p[2]], rotation: [p[3], p[4], p[5], p[6]] }) * l.com_to_link)
+            .collect())
+    }
+
+    /// Robot–table contact points deeper than `depth` (m).
+    pub fn robot_table_contacts(&self, depth: f64) -> u32 {
+        self.native.robot_table_contacts(depth)
+    }
+
     /// FNV-1a hash of the raw bits of every live object's pose (id order), with the tick.
     pub fn state_hash(&self) -> Result<u64> {
         let mut bytes = Vec::with_capacity(self.objects.len() * 64 + 8);
@@ -373,6 +519,12 @@ impl World {
             let s = self.native.body_state(o.native).map_err(Error::bullet)?;
             bytes.extend_from_slice(&(id.0 as u64).to_le_bytes());
             for v in s.pose.position.iter().chain(s.pose.rotation.iter()) {
+                bytes.extend_from_slice(&v.to_bits().to_le_bytes());
+            }
+        }
+        if self.robot.is_some() {
+            let (q, qd) = self.robot_joints()?;
+            for v in q.iter().chain(&qd) {
                 bytes.extend_from_slice(&v.to_bits().to_le_bytes());
             }
         }

@@ -1,0 +1,324 @@
+//! The servo loop and the primitive executor. Each tick: read the robot state, advance the
+//! trajectory, pass the command through the guard, command the gripper, write, let the plant
+//! advance one period. The servo tick allocates nothing; trajectories are planned when a step
+//! starts. An optional real-time pacer sleeps/spins to each tick's deadline and records jitter
+//! and deadline misses — the only wall-clock use, and it never changes what is commanded.
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+use std::time::{Duration, Instant};
+
+use super::gripper::{GripperModel, GripperServo};
+use super::guard::{Guard, GuardFault, JointLimits};
+use super::primitives::{PrimitiveKind, Program, Step};
+use super::trajectory::Trajectory;
+use super::{Command, Robot, RobotState};
+use crate::config::Config;
+use crate::error::Result;
+use crate::robot::{IkOptions, Kinematics};
+
+/// How a primitive ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutcomeKind {
+    /// Every step ran.
+    Executed,
+    /// IK or a Cartesian line failed; the arm went home.
+    Unreachable,
+    /// Ran, but the arm touched the table.
+    TableCollision,
+    /// The guard stopped the arm.
+    GuardStop,
+}
+
+/// What a primitive did.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Outcome {
+    pub primitive: PrimitiveKind,
+    pub kind: OutcomeKind,
+    /// Ticks it took.
+    pub ticks: u64,
+    /// For grasps that reached the check: whether the gripper held something.
+    pub grasped: Option<bool>,
+    /// Finger gap at the check, m.
+    pub gap_m: Option<f64>,
+    /// Ticks with arm–table contact.
+    pub table_contact_ticks: u64,
+    pub fault: Option<GuardFault>,
+    pub detail: Option<String>,
+}
+
+/// Wall-time figures of ticks (for reports only).
+#[derive(Clone, Debug, Default)]
+pub struct TickTimes {
+    /// Whole tick (plant step included), µs.
+    pub tick_us: Vec<f64>,
+    /// The controller's own work, µs.
+    pub servo_us: Vec<f64>,
+    /// Real time: lateness of each tick's end against its deadline, µs (≥ 0).
+    pub jitter_us: Vec<f64>,
+    /// Ticks whose work exceeded one period (or, in real time, ended after the deadline).
+    pub deadline_misses: u64,
+}
+
+struct Pacer {
+    period: Duration,
+    next: Instant,
+}
+
+/// The controller over a plant `R`.
+pub struct Controller<R: Robot> {
+    pub robot: R,
+    pub kin: Kinematics,
+    guard: Guard,
+    gripper: GripperServo,
+    cfg: Config,
+    dt: f64,
+    home: Vec<f64>,
+    speed: Vec<f64>,
+    accel: Vec<f64>,
+    state: RobotState,
+    cmd: Command,
+    q_cmd: Vec<f64>,
+    /// Ticks run.
+    pub tick: u64,
+    /// FNV-1a over the raw bits of every tick's measured joint positions (determinism checks).
+    pub trajectory_hash: u64,
+    /// Tick timing, when enabled.
+    pub times: Option<TickTimes>,
+    pacer: Option<Pacer>,
+    table_ticks: u64,
+}
+
+impl<R: Robot> Controller<R> {
+    /// A controller whose arm starts at rest at `q0`.
+    pub fn new(robot: R, kin: Kinematics, cfg: &Config, q0: &[f64]) -> Self {
+        let m = kin.model.clone();
+        let (lower, upper): (Vec<f64>, Vec<f64>) = m.arm_limits().into_iter().unzip();
+        let speed = m.arm_speed_limits();
+        let accel = vec![cfg.robot.accel_limit; m.dof()];
+        let limits = JointLimits { lower, upper, speed: speed.clone(), accel: accel.clone() };
+        let dt = cfg.sim.dt_s;
+        let n = q0.len();
+        let nf = m.fingers.len();
+        Self {
+            robot,
+            guard: Guard::new(limits, dt, q0),
+            gripper: GripperServo::new(GripperModel::default()),
+            cfg: cfg.clone(),
+            dt,
+            home: cfg.robot.home.clone(),
+            speed,
+            accel,
+            state: RobotState { q: vec![0.0; n], qd: vec![0.0; n], fingers: vec![0.0; nf], gripper_gap: 0.0, table_contacts: 0 },
+            cmd: Command { q: q0.to_vec(), qd: vec![0.0; n], finger_target: 0.0, finger_force: 0.0 },
+            q_cmd: q0.to_vec(),
+            kin,
+            tick: 0,
+            trajectory_hash: 0xcbf2_9ce4_8422_2325,
+            times: None,
+            pacer: None,
+            table_ticks: 0,
+        }
+    }
+
+    /// Records tick timing from now on.
+    pub fn enable_timing(&mut self) {
+        self.times = Some(TickTimes::default());
+    }
+
+    /// Paces every tick to real time from now on.
+    pub fn enable_realtime(&mut self) {
+        let period = Duration::from_secs_f64(self.dt);
+        self.pacer = Some(Pacer { period, next: Instant::now() + period });
+    }
+
+    /// The last state read.
+    pub fn state(&self) -> &RobotState {
+        &self.state
+    }
+
+    /// The last guarded joint command.
+    pub fn commanded(&self) -> &[f64] {
+        &self.q_cmd
+    }
+
+    /// The gripper's register model.
+    pub fn gripper_model(&self) -> GripperModel {
+        self.gripper.model
+    }
+
+    /// One servo tick toward `target` (arm joint positions).
+    pub fn servo_tick(&mut self, target: &[f64]) -> Result<Option<GuardFault>> {
+        let t0 = self.times.as_ref().map(|_| Instant::now());
+        self.robot.read(&mut self.state)?;
+        let t1 = self.times.as_ref().map(|_| Instant::now());
+        let fault = self.guard.filter(self.tick, target, &mut self.cmd.q);
+        self.cmd.qd.copy_from_slice(self.guard.velocity());
+        self.q_cmd.copy_from_slice(&self.cmd.q);
+        let (finger, force) = self.gripper.tick(self.dt);
+        self.cmd.finger_target = finger;
+        self.cmd.finger_force = force;
+        let t2 = self.times.as_ref().map(|_| Instant::now());
+        self.robot.write(&self.cmd)?;
+        self.robot.tick()?;
+        for v in &self.state.q {
+            for b in v.to_bits().to_le_bytes() {
+                self.trajectory_hash ^= u64::from(b);
+                self.trajectory_hash = self.trajectory_hash.wrapping_mul(0x0000_0100_0000_01b3);
+            }
+        }
+        if self.state.table_contacts > 0 {
+            self.table_ticks += 1;
+        }
+        self.tick += 1;
+        if let (Some(times), Some(t0), Some(t1), Some(t2)) = (self.times.as_mut(), t0, t1, t2) {
+            let end = Instant::now();
+            let tick_us = (end - t0).as_secs_f64() * 1e6;
+            times.tick_us.push(tick_us);
+            times.servo_us.push((t2 - t1).as_secs_f64() * 1e6);
+            match self.pacer.as_mut() {
+                Some(p) => {
+                    let late = end.saturating_duration_since(p.next);
+                    if late > Duration::ZERO {
+                        times.deadline_misses += 1;
+                    }
+                    times.jitter_us.push(late.as_secs_f64() * 1e6);
+                    // Sleep most of the way, then spin to the deadline.
+                    let now = Instant::now();
+                    if p.next > now + Duration::from_micros(200) {
+                        std::thread::sleep(p.next - now - Duration::from_micros(150));
+                    }
+                    while Instant::now() < p.next {
+                        std::hint::spin_loop();
+                    }
+                    p.next += p.period;
+                    if late > p.period * 10 {
+                        p.next = Instant::now() + p.period; // fell far behind: re-anchor
+                    }
+                }
+                None => {
+                    if tick_us > self.dt * 1e6 {
+                        times.deadline_misses += 1;
+                    }
+                }
+            }
+        }
+        Ok(fault)
+    }
+
+    /// Holds the current command for `ticks`.
+    pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
+        let q = self.q_cmd.clone();
+        for _ in 0..ticks {
+            if let Some(f) = self.servo_tick(&q)? {
+                return Ok(Some(f));
+            }
+        }
+        Ok(None)
+    }
+
+    fn follow(&mut self, traj: &Trajectory) -> Result<Option<GuardFault>> {
+        for i in 0..traj.len() {
+            if let Some(f) = self.servo_tick(traj.sample(i))? {
+                // Let the guard bring the arm to rest.
+                let q = self.q_cmd.clone();
+                for _ in 0..1000 {
+                    self.servo_tick(&q)?;
+                    if self.guard.velocity().iter().all(|v| *v == 0.0) {
+                        break;
+                    }
+                }
+                return Ok(Some(f));
+            }
+        }
+        Ok(None)
+    }
+
+    fn plan(&self, step: &Step) -> Result<Option<Trajectory>> {
+        let scale = self.cfg.robot.speed_scale;
+        let opts = IkOptions::default();
+        Ok(match step {
+            Step::JointToPose(p) => {
+                // From the rest posture: a well-conditioned configuration for the lines that follow.
+                let q = self.kin.ik(p, &opts)?;
+                Some(Trajectory::joint_move(&self.q_cmd, &q, &self.speed, &self.accel, scale, self.dt))
+            }
+            Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_cmd, q, &self.speed, &self.accel, scale, self.dt)),
+            Step::LineTo(p) => {
+                let c = &self.cfg.control;
+                let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
+                Some(Trajectory::line(&self.kin, &self.q_cmd, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt)?)
+            }
+            _ => None,
+        })
+    }
+
+    /// Runs a primitive to its end.
+    pub fn run(&mut self, program: &Program) -> Result<Outcome> {
+        let start = self.tick;
+        self.table_ticks = 0;
+        let mut out = Outcome { primitive: program.kind, kind: OutcomeKind::Executed, ticks: 0, grasped: None, gap_m: None, table_contact_ticks: 0, fault: None, detail: None };
+        let mut steps: Vec<Step> = program.steps.clone();
+        let mut i = 0;
+        while i < steps.len() {
+            let step = steps[i].clone();
+            i += 1;
+            match &step {
+                Step::Gripper(cmd, ticks) => {
+                    self.gripper.command = *cmd;
+                    if let Some(f) = self.hold(*ticks)? {
+                        out.kind = OutcomeKind::GuardStop;
+                        out.fault = Some(f);
+                        break;
+                    }
+                }
+                Step::CheckGrasp => {
+                    let gap = self.state.gripper_gap;
+                    let held = gap > self.cfg.control.grasp_gap_threshold_m;
+                    out.grasped = Some(held);
+                    out.gap_m = Some(gap);
+                    if !held {
+                        steps = program.on_failure.clone();
+                        i = 0;
+                    }
+                }
+                _ => match self.plan(&step) {
+                    Ok(Some(traj)) => {
+                        if let Some(f) = self.follow(&traj)? {
+                            out.kind = OutcomeKind::GuardStop;
+                            out.fault = Some(f);
+                            break;
+                        }
+                    }
+                    Ok(None) => {}
+                    Err(e) => {
+                        out.kind = OutcomeKind::Unreachable;
+                        out.detail = Some(e.to_string());
+                        let home = Trajectory::joint_move(&self.q_cmd, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
+                        self.gripper.command = super::GripperCommand::OPEN;
+                        self.follow(&home)?;
+                        break;
+                    }
+                },
+            }
+        }
+        out.ticks = self.tick - start;
+        out.table_contact_ticks = self.table_ticks;
+        if out.kind == OutcomeKind::Executed && self.table_ticks > 0 {
+            out.kind = OutcomeKind::TableCollision;
+        }
+        tracing::debug!(primitive = ?out.primitive, kind = ?out.kind, ticks = out.ticks, grasped = ?out.grasped, "primitive done");
+        Ok(out)
+    }
+
+    /// The bin pose: tool above the bin pointing down.
+    pub fn bin_pose(&self) -> Isometry3<f64> {
+        crate::robot::reach::top_down(self.cfg.control.bin, 0.0)
+    }
+
+    /// The parked posture.
+    pub fn home(&self) -> &[f64] {
+        &self.home
+    }
+}

@@ -1,0 +1,110 @@
+//! Joint trajectories sampled once per tick: synchronised quintic joint moves and straight
+//! Cartesian lines of the tool (IK every 10 ticks, joints interpolated between).
+
+use nalgebra::Isometry3;
+
+use crate::error::{Error, Result};
+use crate::robot::{IkOptions, Kinematics};
+
+/// Joint positions for consecutive ticks, flat (`dof` values per tick).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Trajectory {
+    pub dof: usize,
+    pub samples: Vec<f64>,
+}
+
+/// Quintic time scaling s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero speed and acceleration at both ends;
+/// peak speed 1.875/T, peak acceleration 5.774/T² per unit distance.
+fn quintic(tau: f64) -> f64 {
+    let t = tau.clamp(0.0, 1.0);
+    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+}
+
+/// Duration (s) that keeps a quintic move of `distance` within `speed` and `accel`.
+fn quintic_time(distance: f64, speed: f64, accel: f64) -> f64 {
+    (1.875 * distance.abs() / speed).max((5.774 * distance.abs() / accel).sqrt())
+}
+
+impl Trajectory {
+    /// Number of ticks.
+    pub fn len(&self) -> usize {
+        self.samples.len().checked_div(self.dof).unwrap_or(0)
+    }
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// The joint values of tick `i`.
+    pub fn sample(&self, i: usize) -> &[f64] {
+        &self.samples[i * self.dof..(i + 1) * self.dof]
+    }
+    /// The last sample.
+    pub fn last(&self) -> Option<&[f64]> {
+        (!self.is_empty()).then(|| self.sample(self.len() - 1))
+    }
+
+    /// A synchronised joint move from `from` to `to` within per-joint speed and acceleration
+    /// limits scaled by `scale` ∈ (0, 1].
+    pub fn joint_move(from: &[f64], to: &[f64], speed: &[f64], accel: &[f64], scale: f64, dt: f64) -> Self {
+        let dof = from.len();
+        let t = (0..dof).map(|j| quintic_time(to[j] - from[j], speed[j] * scale, accel[j] * scale)).fold(0.0, f64::max);
+        let ticks = ((t / dt).ceil() as usize).max(1);
+        let mut samples = Vec::with_capacity(ticks * dof);
+        for i in 1..=ticks {
+            let s = quintic(i as f64 / ticks as f64);
+            samples.extend((0..dof).map(|j| from[j] + (to[j] - from[j]) * s));
+        }
+        Self { dof, samples }
+    }
+
+    /// Holds `q` for `ticks`.
+    pub fn hold(q: &[f64], ticks: usize) -> Self {
+        let mut samples = Vec::with_capacity(ticks * q.len());
+        for _ in 0..ticks {
+            samples.extend_from_slice(q);
+        }
+        Self { dof: q.len(), samples }
+    }
+
+    /// A straight line of the tool from `kin.fk(from)` to `to` (rotation slerped) at up to
+    /// `speed` m/s and `accel` m/s², solving IK every 10 ticks from the previous solution.
+    pub fn line(kin: &Kinematics, from: &[f64], to: &Isometry3<f64>, speed: f64, accel: f64, joint_speed: &[f64], dt: f64) -> Result<Self> {
+        let start = kin.fk(from);
+        let dist = (to.translation.vector - start.translation.vector).norm();
+        let angle = start.rotation.angle_to(&to.rotation);
+        let t = quintic_time(dist, speed, accel).max(quintic_time(angle, 1.0, 4.0)).max(dt);
+        let ticks = ((t / dt).ceil() as usize).max(1);
+        let every = 10usize;
+        let mut knots: Vec<(usize, Vec<f64>)> = vec![(0, from.to_vec())];
+        let opts = IkOptions { restarts: 0, ..IkOptions::default() };
+        let mut q = from.to_vec();
+        let mut i = every.min(ticks);
+        loop {
+            let s = quintic(i as f64 / ticks as f64);
+            let pose = start.lerp_slerp(to, s);
+            q = kin.ik_from(&pose, &q, &opts).map_err(|e| Error::invalid("Cartesian line", format!("at {:.0} % of the way: {e}", s * 100.0)))?;
+            let prev = &knots.last().expect("knot").1;
+            let span = (i - knots.last().expect("knot").0) as f64 * dt;
+            for j in 0..q.len() {
+                if (q[j] - prev[j]).abs() / span > joint_speed[j] * 1.2 {
+                    return Err(Error::invalid("Cartesian line", format!("joint {j} would exceed its speed limit (near a singularity?)")));
+                }
+            }
+            knots.push((i, q.clone()));
+            if i == ticks {
+                break;
+            }
+            i = (i + every).min(ticks);
+        }
+        let dof = from.len();
+        let mut samples = Vec::with_capacity(ticks * dof);
+        for w in knots.windows(2) {
+            let ((i0, a), (i1, b)) = (&w[0], &w[1]);
+            for k in (i0 + 1)..=*i1 {
+                let f = (k - i0) as f64 / (i1 - i0) as f64;
+                samples.extend((0..dof).map(|j| a[j] + (b[j] - a[j]) * f));
+            }
+        }
+        Ok(Self { dof, samples })
+    }
+}

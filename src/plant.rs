@@ -1,0 +1,144 @@
+//! The simulated plant: the `control::Robot` backend over the Bullet world. It applies each
+//! command to the robot's joint motors, steps the physics once per tick, removes bodies that
+//! fell off the table or were released over the bin, and reports the finger gap as the
+//! gripper would (never which object is held).
+
+use nalgebra::Isometry3;
+use std::sync::Arc;
+
+use crate::config::Config;
+use crate::control::{Command, Robot, RobotState};
+use crate::error::{Error, Result};
+use crate::robot::{Kinematics, RobotModel};
+use crate::sim::robot::MotorCommand;
+use crate::sim::World;
+
+/// The simulated iiwa (or any URDF arm) in a world.
+pub struct SimPlant {
+    pub world: World,
+    arm: Vec<usize>,
+    fingers: Vec<usize>,
+    motors: MotorCommand,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    kp: f64,
+    kd: f64,
+    bin: ([f64; 2], [f64; 2]),
+    /// Bodies removed over the bin, by name.
+    pub binned: Vec<String>,
+}
+
+/// Loads the configured robot model, its mount and kinematics.
+pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
+    let model = Arc::new(match &cfg.robot.urdf {
+        Some(p) => RobotModel::load(p)?,
+        None => RobotModel::default_robot()?,
+    });
+    if cfg.robot.rest.len() != model.dof() {
+        return Err(Error::Config {
+            path: "<config>".into(),
+            field: "robot.rest".into(),
+            reason: format!("{} values for a {}-joint arm", cfg.robot.rest.len(), model.dof()),
+        });
+    }
+    let kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
+    Ok((model, kin))
+}
+
+/// The configured base pose.
+pub fn base_pose(cfg: &Config) -> Isometry3<f64> {
+    let [x, y, z] = cfg.robot.base;
+    Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, cfg.robot.base_yaw_deg.to_radians()))
+}
+
+impl SimPlant {
+    /// Adds the robot to `world` at the arm posture `q_arm`, fingers open.
+    pub fn new(mut world: World, model: &RobotModel, cfg: &Config, q_arm: &[f64]) -> Result<Self> {
+        let mount = crate::robot::model::Mount { base: base_pose(cfg), pedestal: cfg.robot.pedestal, finger_friction: cfg.robot.finger_friction, link_friction: cfg.sim.friction };
+        let body = Arc::new(model.body(&mount));
+        let map = model.body_links();
+        let arm: Vec<usize> = model.arm.iter().map(|&j| map[j].expect("arm joints are physical")).collect();
+        let fingers: Vec<usize> = model.fingers.iter().map(|&j| map[j].expect("finger joints are physical")).collect();
+        let n = body.links.len();
+        let mut q0 = vec![0.0; n];
+        for (k, &l) in arm.iter().enumerate() {
+            q0[l] = q_arm[k];
+        }
+        for (k, &l) in fingers.iter().enumerate() {
+            q0[l] = model.joints[model.fingers[k]].upper;
+        }
+        world.add_robot(body.clone(), &q0)?;
+        let mut motors = MotorCommand { position: q0.clone(), velocity: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], max_force: vec![0.0; n] };
+        for (i, l) in body.links.iter().enumerate() {
+            motors.max_force[i] = l.max_force;
+            motors.kp[i] = cfg.robot.kp;
+            motors.kd[i] = cfg.robot.kd;
+        }
+        let c = &cfg.control;
+        let bin = ([c.bin[0] - c.bin_half[0], c.bin[0] + c.bin_half[0]], [c.bin[1] - c.bin_half[1], c.bin[1] + c.bin_half[1]]);
+        Ok(Self { world, arm, fingers, motors, q: vec![0.0; n], qd: vec![0.0; n], kp: cfg.robot.kp, kd: cfg.robot.kd, bin, binned: Vec::new() })
+    }
+
+    fn remove_binned(&mut self) -> Result<()> {
+        let mut gone = Vec::new();
+        for (id, o) in self.world.objects() {
+            let c = self.world.centre_of_mass(id)?;
+            if c.x >= self.bin.0[0] && c.x <= self.bin.0[1] && c.y >= self.bin.1[0] && c.y <= self.bin.1[1] && c.z < 0.15 {
+                gone.push((id, o.model.name.clone()));
+            }
+        }
+        for (id, name) in gone {
+            self.world.remove(id, "released over the bin")?;
+            self.binned.push(name);
+        }
+        Ok(())
+    }
+}
+
+impl Robot for SimPlant {
+    fn dof(&self) -> usize {
+        self.arm.len()
+    }
+
+    fn read(&mut self, s: &mut RobotState) -> Result<()> {
+        self.world.robot_joints_into(&mut self.q, &mut self.qd)?;
+        for (k, &l) in self.arm.iter().enumerate() {
+            s.q[k] = self.q[l];
+            s.qd[k] = self.qd[l];
+        }
+        let mut gap = 0.0;
+        for (k, &l) in self.fingers.iter().enumerate() {
+            s.fingers[k] = self.q[l];
+            gap += self.q[l];
+        }
+        s.gripper_gap = gap;
+        s.table_contacts = self.world.robot_table_contacts(0.002);
+        Ok(())
+    }
+
+    fn write(&mut self, c: &Command) -> Result<()> {
+        for (k, &l) in self.arm.iter().enumerate() {
+            self.motors.position[l] = c.q[k];
+            self.motors.velocity[l] = c.qd[k];
+            self.motors.kp[l] = self.kp;
+            self.motors.kd[l] = self.kd;
+        }
+        for &l in &self.fingers {
+            self.motors.position[l] = c.finger_target;
+            self.motors.velocity[l] = 0.0;
+            self.motors.kp[l] = 0.5;
+            self.motors.kd[l] = 0.5;
+            self.motors.max_force[l] = c.finger_force;
+        }
+        self.world.set_robot_motors(&self.motors)
+    }
+
+    fn tick(&mut self) -> Result<()> {
+        self.world.step(1)?;
+        if self.world.tick() % 20 == 0 {
+            self.remove_binned()?;
+            self.world.remove_fallen()?;
+        }
+        Ok(())
+    }
+}

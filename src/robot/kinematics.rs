@@ -1,0 +1,238 @@
+//! Forward kinematics, the geometric Jacobian and damped-least-squares IK (joint limits,
+//! null-space posture term, seeded restarts) over a [`RobotModel`]'s arm chain.
+
+use nalgebra::{DMatrix, DVector, Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
+use rand::Rng;
+use std::sync::Arc;
+
+use super::model::{JointKind, LinkShape, RobotModel};
+use crate::error::{Error, Result};
+use crate::rng::Seeds;
+
+/// IK tolerances and effort.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IkOptions {
+    /// Position tolerance, m.
+    pub position_tol: f64,
+    /// Orientation tolerance, rad.
+    pub orientation_tol: f64,
+    /// Iterations per start.
+    pub iterations: usize,
+    /// Random restarts after the fixed start.
+    pub restarts: usize,
+    /// Damping λ of the least-squares step.
+    pub damping: f64,
+    /// Gain of the null-space pull toward the rest posture.
+    pub posture_gain: f64,
+}
+
+impl Default for IkOptions {
+    fn default() -> Self {
+        Self { position_tol: 5e-4, orientation_tol: 5e-3, iterations: 200, restarts: 6, damping: 0.05, posture_gain: 0.1 }
+    }
+}
+
+/// Kinematics of a robot mounted at `base`.
+#[derive(Clone, Debug)]
+pub struct Kinematics {
+    pub model: Arc<RobotModel>,
+    /// Root link frame in the world.
+    pub base: Isometry3<f64>,
+    /// The fixed IK start and null-space rest posture.
+    pub rest: Vec<f64>,
+}
+
+fn motion(kind: JointKind, axis: &nalgebra::Unit<Vector3<f64>>, q: f64) -> Isometry3<f64> {
+    match kind {
+        JointKind::Revolute => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(axis, q)),
+        JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis.into_inner() * q), UnitQuaternion::identity()),
+        JointKind::Fixed => Isometry3::identity(),
+    }
+}
+
+/// Orientation error as a rotation vector taking `from` to `to`, world frame.
+fn rot_error(to: &UnitQuaternion<f64>, from: &UnitQuaternion<f64>) -> Vector3<f64> {
+    (to * from.inverse()).scaled_axis()
+}
+
+impl Kinematics {
+    /// Kinematics with the given rest posture (one value per arm joint).
+    pub fn new(model: Arc<RobotModel>, base: Isometry3<f64>, rest: Vec<f64>) -> Result<Self> {
+        if rest.len() != model.dof() {
+            return Err(Error::invalid("rest posture", format!("{} values for {} joints", rest.len(), model.dof())));
+        }
+        Ok(Self { model, base, rest })
+    }
+
+    /// World frame of every link for arm joint values `q` and finger values `fingers`.
+    pub fn link_frames(&self, q: &[f64], fingers: &[f64]) -> Vec<Isometry3<f64>> {
+        let m = &self.model;
+        let mut frames = vec![Isometry3::identity(); m.links.len()];
+        frames[m.root] = self.base;
+        for (ji, j) in m.joints.iter().enumerate() {
+            let v = if let Some(k) = m.arm.iter().position(|&a| a == ji) {
+                q[k]
+            } else if let Some(k) = m.fingers.iter().position(|&f| f == ji) {
+                fingers.get(k).copied().unwrap_or(0.0)
+            } else {
+                0.0
+            };
+            frames[j.child] = frames[j.parent] * j.origin * motion(j.kind, &j.axis, v);
+        }
+        frames
+    }
+
+    /// Tool (grasp) frame in the world.
+    pub fn fk(&self, q: &[f64]) -> Isometry3<f64> {
+        self.chain(q).0
+    }
+
+    /// Tool frame and, per arm joint, its world axis and position.
+    fn chain(&self, q: &[f64]) -> (Isometry3<f64>, Vec<(Vector3<f64>, Vector3<f64>, JointKind)>) {
+        let m = &self.model;
+        let mut path = Vec::new();
+        let mut at = m.tool_link;
+        while let Some(j) = m.joints.iter().position(|j| j.child == at) {
+            path.push(j);
+            at = m.joints[j].parent;
+        }
+        path.reverse();
+        let mut t = self.base;
+        let mut axes = Vec::with_capacity(q.len());
+        let mut k = 0;
+        for &ji in &path {
+            let j = &m.joints[ji];
+            t *= j.origin;
+            if j.kind != JointKind::Fixed {
+                axes.push((t.rotation * j.axis.into_inner(), t.translation.vector, j.kind));
+                t *= motion(j.kind, &j.axis, q[k]);
+                k += 1;
+            }
+        }
+        (t, axes)
+    }
+
+    /// Geometric Jacobian [linear; angular] of the tool frame, world frame, 6 × dof.
+    pub fn jacobian(&self, q: &[f64]) -> Matrix6xX<f64> {
+        let (tool, axes) = self.chain(q);
+        let p = tool.translation.vector;
+        let mut jac = Matrix6xX::zeros(q.len());
+        for (i, (z, o, kind)) in axes.iter().enumerate() {
+            let col = match kind {
+                JointKind::Revolute => {
+                    let v = z.cross(&(p - o));
+                    Vector6::new(v.x, v.y, v.z, z.x, z.y, z.z)
+                }
+                _ => Vector6::new(z.x, z.y, z.z, 0.0, 0.0, 0.0),
+            };
+            jac.set_column(i, &col);
+        }
+        jac
+    }
+
+    /// Whether joint values are within limits.
+    pub fn within_limits(&self, q: &[f64]) -> bool {
+        self.model.arm_limits().iter().zip(q).all(|((lo, hi), v)| *v >= *lo - 1e-9 && *v <= *hi + 1e-9)
+    }
+
+    /// Solves for arm joints reaching `target` (tool frame, world). Starts from the rest
+    /// posture, then from seeded random postures; an unreachable target is an error.
+    pub fn ik(&self, target: &Isometry3<f64>, opts: &IkOptions) -> Result<Vec<f64>> {
+        self.ik_from(target, &self.rest, opts)
+    }
+
+    /// As [`Kinematics::ik`], starting from `start` first (e.g. the current posture).
+    pub fn ik_from(&self, target: &Isometry3<f64>, start: &[f64], opts: &IkOptions) -> Result<Vec<f64>> {
+        if target.translation.vector.iter().chain(target.rotation.coords.iter()).any(|v| !v.is_finite()) {
+            return Err(Error::invalid("IK target", "is not finite"));
+        }
+        let limits = self.model.arm_limits();
+        let mut rng = Seeds::new(0).stream("ik_restarts");
+        let mut best = f64::INFINITY;
+        for attempt in 0..=opts.restarts {
+            let q0: Vec<f64> = if attempt == 0 {
+                start.to_vec()
+            } else {
+                limits.iter().map(|(lo, hi)| rng.gen_range(lo * 0.8..hi * 0.8)).collect()
+            };
+            match self.solve(target, q0, opts) {
+                Ok(q) => return Ok(q),
+                Err(e) => best = best.min(e),
+            }
+        }
+        let t = target.translation.vector;
+        Err(Error::invalid(
+            "IK target",
+            format!("({:.3}, {:.3}, {:.3}) is unreachable within joint limits (best position error {:.4} m)", t.x, t.y, t.z, best),
+        ))
+    }
+
+    fn solve(&self, target: &Isometry3<f64>, mut q: Vec<f64>, opts: &IkOptions) -> std::result::Result<Vec<f64>, f64> {
+        let limits = self.model.arm_limits();
+        let n = q.len();
+        let mut err_p = f64::INFINITY;
+        for _ in 0..opts.iterations {
+            let tool = self.fk(&q);
+            let dp = target.translation.vector - tool.translation.vector;
+            let dr = rot_error(&target.rotation, &tool.rotation);
+            err_p = dp.norm();
+            if err_p < opts.position_tol && dr.norm() < opts.orientation_tol {
+                return Ok(q);
+            }
+            let e = DVector::from_vec(vec![dp.x, dp.y, dp.z, dr.x, dr.y, dr.z]);
+            let j = DMatrix::from_column_slice(6, n, self.jacobian(&q).as_slice());
+            // Damping shrinks near the target so the last millimetres converge quickly.
+            let lambda = opts.damping * (5.0 * e.norm()).min(1.0);
+            let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * (lambda * lambda + 1e-9);
+            let Some(inv) = jjt.try_inverse() else { return Err(err_p) };
+            let pinv = j.transpose() * inv;
+            let posture = DVector::from_iterator(n, q.iter().zip(&self.rest).map(|(a, r)| opts.posture_gain * (r - a)));
+            let null = DMatrix::identity(n, n) - &pinv * &j;
+            let mut dq = &pinv * e + null * posture;
+            let max = dq.amax();
+            if max > 0.3 {
+                dq *= 0.3 / max;
+            }
+            for i in 0..n {
+                q[i] = (q[i] + dq[i]).clamp(limits[i].0, limits[i].1);
+            }
+        }
+        Err(err_p)
+    }
+
+    /// Lowest world z of every link's collision geometry except the root's, for arm joints `q`
+    /// and finger values `fingers`: (link index, z).
+    pub fn lowest_points(&self, q: &[f64], fingers: &[f64]) -> Vec<(usize, f64)> {
+        let frames = self.link_frames(q, fingers);
+        let mut out = Vec::new();
+        for (li, link) in self.model.links.iter().enumerate() {
+            if li == self.model.root || link.shapes.is_empty() {
+                continue;
+            }
+            let mut low = f64::INFINITY;
+            for (at, shape) in &link.shapes {
+                let t = frames[li] * at;
+                let r = t.rotation.to_rotation_matrix();
+                let m = r.matrix();
+                let z = t.translation.vector.z;
+                let az = m[(2, 2)].abs();
+                let l = match shape {
+                    LinkShape::Box { half } => z - (m[(2, 0)].abs() * half[0] + m[(2, 1)].abs() * half[1] + m[(2, 2)].abs() * half[2]),
+                    LinkShape::Sphere { radius } => z - radius,
+                    LinkShape::Cylinder { radius, half_length } => z - (az * half_length + radius * (1.0 - az * az).max(0.0).sqrt()),
+                    LinkShape::Capsule { radius, half_length } => z - az * half_length - radius,
+                    LinkShape::Hull { points } => points.iter().map(|p| (t * nalgebra::Point3::from(*p)).z).fold(f64::INFINITY, f64::min),
+                };
+                low = low.min(l);
+            }
+            out.push((li, low));
+        }
+        out
+    }
+
+    /// Whether the arm at `q` (fingers open) is clear of the table (z = 0) by `margin`.
+    pub fn clear_of_table(&self, q: &[f64], margin: f64) -> bool {
+        let open: Vec<f64> = self.model.fingers.iter().map(|&f| self.model.joints[f].upper).collect();
+        self.lowest_points(q, &open).iter().all(|(_, z)| *z >= margin)
+    }
+}
