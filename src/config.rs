@@ -272,9 +272,11 @@ pub struct RobotConfig {
     pub pedestal: bool,
     /// Parked posture (out of the camera's view), rad. Default [0, 0.35, 0, -0.3, 0, 0.5, 0].
     pub home: Vec<f64>,
-    /// IK start and null-space rest posture, rad (tool above the workspace, pointing down).
+    /// IK start and null-space rest posture, rad: tool pointing down, elbow up, wrist away
+    /// from its singularity (joint 6 ≈ −1 rad). Default [0, -0.5, 0, 1.6, 0, -1.04, 0].
     pub rest: Vec<f64>,
-    /// Joint acceleration limit, rad/s² (the datasheet gives none). Default 5.
+    /// Joint acceleration limit of the guard, rad/s² (the datasheet gives none). Default 10;
+    /// planned joint moves use `speed_scale` of it.
     pub accel_limit: f64,
     /// Fraction of the speed limits that planned moves use. Default 0.6.
     pub speed_scale: f64,
@@ -294,8 +296,8 @@ impl Default for RobotConfig {
             base_yaw_deg: -90.0,
             pedestal: true,
             home: vec![0.0, 0.35, 0.0, -0.3, 0.0, 0.5, 0.0],
-            rest: vec![0.0, -1.152, 0.0, 1.949, 0.0, -0.041, 0.0],
-            accel_limit: 5.0,
+            rest: vec![0.0, -0.5, 0.0, 1.6, 0.0, -1.04, 0.0],
+            accel_limit: 10.0,
             speed_scale: 0.6,
             kp: 0.3,
             kd: 1.0,
@@ -326,7 +328,8 @@ pub struct ControlConfig {
     pub lift_m: f64,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
-    /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.005.
+    /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
+    /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).
     pub grasp_gap_threshold_m: f64,
     /// Where held objects are released: tool position, m. Default [-0.12, -0.25, 0.25] (beside the
     /// workspace, near the base, outside the camera's crop).
@@ -349,7 +352,7 @@ impl Default for ControlConfig {
             pregrasp_m: 0.10,
             lift_m: 0.15,
             close_ticks: 500,
-            grasp_gap_threshold_m: 0.005,
+            grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.07, 0.1],
             max_consecutive_misses: 0,

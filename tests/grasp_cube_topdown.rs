@@ -21,7 +21,7 @@ fn a_lone_cube_is_grasped_top_down_and_held() {
     let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
     ctl.hold(100).unwrap();
     let pose = top_down([-0.5, 0.05, 0.025], 0.3);
-    let program = primitives::grasp(&pose, 0.05, ctl.home(), &ctl.bin_pose(), &ctl.gripper_model(), &cfg.control);
+    let program = primitives::grasp(&pose, 0.05, ctl.home(), &ctl.bin_pose(), &ctl.natural_closing(), &ctl.gripper_model(), &cfg.control);
     let out = ctl.run(&program).unwrap();
     eprintln!("{out:?}");
     assert_eq!(out.grasped, Some(true), "{out:?}");

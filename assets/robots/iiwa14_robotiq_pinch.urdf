@@ -92,8 +92,8 @@
     <limit lower="0" upper="0.0775" effort="60" velocity="0.11"/>
   </joint>
   <link name="finger_left">
-    <inertial><origin xyz="0 0.006 0.02"/><mass value="0.1"/><inertia ixx="0.00002" ixy="0" ixz="0" iyy="0.00002" iyz="0" izz="0.00001"/></inertial>
-    <collision><origin xyz="0 0.006 0.02"/><geometry><box size="0.03 0.012 0.04"/></geometry></collision>
+    <inertial><origin xyz="0 0.006 0.03"/><mass value="0.1"/><inertia ixx="0.00002" ixy="0" ixz="0" iyy="0.00002" iyz="0" izz="0.00001"/></inertial>
+    <collision><origin xyz="0 0.006 0.03"/><geometry><box size="0.03 0.012 0.06"/></geometry></collision>
   </link>
   <joint name="finger_right" type="prismatic">
     <parent link="hand"/><child link="finger_right"/>
@@ -101,12 +101,12 @@
     <limit lower="0" upper="0.0775" effort="60" velocity="0.11"/>
   </joint>
   <link name="finger_right">
-    <inertial><origin xyz="0 -0.006 0.02"/><mass value="0.1"/><inertia ixx="0.00002" ixy="0" ixz="0" iyy="0.00002" iyz="0" izz="0.00001"/></inertial>
-    <collision><origin xyz="0 -0.006 0.02"/><geometry><box size="0.03 0.012 0.04"/></geometry></collision>
+    <inertial><origin xyz="0 -0.006 0.03"/><mass value="0.1"/><inertia ixx="0.00002" ixy="0" ixz="0" iyy="0.00002" iyz="0" izz="0.00001"/></inertial>
+    <collision><origin xyz="0 -0.006 0.03"/><geometry><box size="0.03 0.012 0.06"/></geometry></collision>
   </link>
   <joint name="tcp" type="fixed">
     <parent link="hand"/><child link="tcp"/>
-    <origin xyz="0 0 0.085" rpy="0 -1.5707963267948966 0"/>
+    <origin xyz="0 0 0.105" rpy="0 -1.5707963267948966 0"/>
   </joint>
   <link name="tcp"/>
 </robot>

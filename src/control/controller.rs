@@ -80,6 +80,8 @@ pub struct Controller<R: Robot> {
     state: RobotState,
     cmd: Command,
     q_cmd: Vec<f64>,
+    /// The last target given to the guard: plans start here so the command stream is continuous.
+    q_target: Vec<f64>,
     /// Ticks run.
     pub tick: u64,
     /// FNV-1a over the raw bits of every tick's measured joint positions (determinism checks).
@@ -113,6 +115,7 @@ impl<R: Robot> Controller<R> {
             state: RobotState { q: vec![0.0; n], qd: vec![0.0; n], fingers: vec![0.0; nf], gripper_gap: 0.0, table_contacts: 0 },
             cmd: Command { q: q0.to_vec(), qd: vec![0.0; n], finger_target: 0.0, finger_force: 0.0 },
             q_cmd: q0.to_vec(),
+            q_target: q0.to_vec(),
             kin,
             tick: 0,
             trajectory_hash: 0xcbf2_9ce4_8422_2325,
@@ -154,6 +157,7 @@ impl<R: Robot> Controller<R> {
         self.robot.read(&mut self.state)?;
         let t1 = self.times.as_ref().map(|_| Instant::now());
         let fault = self.guard.filter(self.tick, target, &mut self.cmd.q);
+        self.q_target.copy_from_slice(target);
         self.cmd.qd.copy_from_slice(self.guard.velocity());
         self.q_cmd.copy_from_slice(&self.cmd.q);
         let (finger, force) = self.gripper.tick(self.dt);
@@ -209,7 +213,7 @@ impl<R: Robot> Controller<R> {
 
     /// Holds the current command for `ticks`.
     pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
-        let q = self.q_cmd.clone();
+        let q = self.q_target.clone();
         for _ in 0..ticks {
             if let Some(f) = self.servo_tick(&q)? {
                 return Ok(Some(f));
@@ -221,7 +225,7 @@ impl<R: Robot> Controller<R> {
     fn follow(&mut self, traj: &Trajectory) -> Result<Option<GuardFault>> {
         for i in 0..traj.len() {
             if let Some(f) = self.servo_tick(traj.sample(i))? {
-                // Let the guard bring the arm to rest.
+                // Let the guard bring the arm to rest, then re-arm it where the arm stopped.
                 let q = self.q_cmd.clone();
                 for _ in 0..1000 {
                     self.servo_tick(&q)?;
@@ -229,6 +233,9 @@ impl<R: Robot> Controller<R> {
                         break;
                     }
                 }
+                let q = self.q_cmd.clone();
+                self.guard.reset(&q);
+                self.q_target.copy_from_slice(&q);
                 return Ok(Some(f));
             }
         }
@@ -242,13 +249,13 @@ impl<R: Robot> Controller<R> {
             Step::JointToPose(p) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.
                 let q = self.kin.ik(p, &opts)?;
-                Some(Trajectory::joint_move(&self.q_cmd, &q, &self.speed, &self.accel, scale, self.dt))
+                Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale, self.dt))
             }
-            Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_cmd, q, &self.speed, &self.accel, scale, self.dt)),
+            Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_target, q, &self.speed, &self.accel, scale, self.dt)),
             Step::LineTo(p) => {
                 let c = &self.cfg.control;
                 let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
-                Some(Trajectory::line(&self.kin, &self.q_cmd, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt)?)
+                Some(Trajectory::line(&self.kin, &self.q_target, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt)?)
             }
             _ => None,
         })
@@ -295,7 +302,7 @@ impl<R: Robot> Controller<R> {
                     Err(e) => {
                         out.kind = OutcomeKind::Unreachable;
                         out.detail = Some(e.to_string());
-                        let home = Trajectory::joint_move(&self.q_cmd, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
+                        let home = Trajectory::joint_move(&self.q_target, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
                         self.gripper.command = super::GripperCommand::OPEN;
                         self.follow(&home)?;
                         break;
@@ -315,6 +322,11 @@ impl<R: Robot> Controller<R> {
     /// The bin pose: tool above the bin pointing down.
     pub fn bin_pose(&self) -> Isometry3<f64> {
         crate::robot::reach::top_down(self.cfg.control.bin, 0.0)
+    }
+
+    /// The arm's closing axis at its rest posture (world frame): primitives keep near it.
+    pub fn natural_closing(&self) -> nalgebra::Vector3<f64> {
+        self.kin.fk(&self.kin.rest).rotation * nalgebra::Vector3::y()
     }
 
     /// The parked posture.

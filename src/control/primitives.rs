@@ -38,25 +38,43 @@ pub enum PrimitiveKind {
     Grasp,
 }
 
-/// The tool pose for pushing: fingers down, closing axis across the push direction.
-fn push_pose(x: f64, y: f64, z: f64, theta: f64) -> Isometry3<f64> {
-    grasp_frame([x, y, z], -Vector3::z(), Vector3::new(-theta.sin(), theta.cos(), 0.0))
+/// The tool pose for pushing: fingers down, closing axis across the push direction, with the
+/// sign nearer `natural` (the arm's closing axis at rest), so the wrist never turns half a turn.
+fn push_pose(x: f64, y: f64, z: f64, theta: f64, natural: &Vector3<f64>) -> Isometry3<f64> {
+    let mut c = Vector3::new(-theta.sin(), theta.cos(), 0.0);
+    if c.dot(natural) < 0.0 {
+        c = -c;
+    }
+    grasp_frame([x, y, z], -Vector3::z(), c)
+}
+
+/// The same parallel-jaw grasp turned half a turn about its approach when that brings its
+/// closing axis nearer `natural` (a two-finger pinch is symmetric).
+pub fn prefer_closing(pose: &Isometry3<f64>, natural: &Vector3<f64>) -> Isometry3<f64> {
+    let c = pose.rotation * Vector3::y();
+    if c.dot(natural) < -1e-9 {
+        let a = pose.rotation * Vector3::x_axis();
+        let flip = nalgebra::UnitQuaternion::from_axis_angle(&a, std::f64::consts::PI);
+        Isometry3::from_parts(pose.translation, flip * pose.rotation)
+    } else {
+        *pose
+    }
 }
 
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
 /// `surface` + clearance (never below the table), 0.10 m along θ at constant height, retract.
 /// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach.
-pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: &[f64], c: &ControlConfig) -> Program {
+pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: &[f64], natural: &Vector3<f64>, c: &ControlConfig) -> Program {
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
     Program {
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
-            Step::JointToPose(push_pose(x, y, z + c.push_approach_m, theta)),
-            Step::LineTo(push_pose(x, y, z, theta)),
-            Step::LineTo(push_pose(x + dx, y + dy, z, theta)),
-            Step::LineTo(push_pose(x + dx, y + dy, z + c.push_approach_m, theta)),
+            Step::JointToPose(push_pose(x, y, z + c.push_approach_m, theta, natural)),
+            Step::LineTo(push_pose(x, y, z, theta, natural)),
+            Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
+            Step::LineTo(push_pose(x + dx, y + dy, z + c.push_approach_m, theta, natural)),
             Step::JointTo(home.to_vec()),
         ],
         on_failure: vec![],
@@ -66,7 +84,8 @@ pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: 
 /// A 6-DoF grasp: open to `width` + 2 cm, to the pre-grasp (0.10 m back along the approach),
 /// in along the approach, close with the force limit, lift 0.15 m, check the gap; if held,
 /// carry to the bin and open; then home.
-pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometry3<f64>, gripper: &super::GripperModel, c: &ControlConfig) -> Program {
+pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometry3<f64>, natural: &Vector3<f64>, gripper: &super::GripperModel, c: &ControlConfig) -> Program {
+    let pose = &prefer_closing(pose, natural);
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
     let lift = Translation3::new(0.0, 0.0, c.lift_m) * pose;

@@ -76,7 +76,8 @@ impl Trajectory {
         let ticks = ((t / dt).ceil() as usize).max(1);
         let every = 10usize;
         let mut knots: Vec<(usize, Vec<f64>)> = vec![(0, from.to_vec())];
-        let opts = IkOptions { restarts: 0, ..IkOptions::default() };
+        // No restarts and no posture pull: each knot stays next to the previous one.
+        let opts = IkOptions { restarts: 0, posture_gain: 0.0, ..IkOptions::default() };
         let mut q = from.to_vec();
         let mut i = every.min(ticks);
         loop {
@@ -96,13 +97,28 @@ impl Trajectory {
             }
             i = (i + every).min(ticks);
         }
+        // Cubic Hermite (Catmull–Rom) between knots: continuous joint velocity, so the guard's
+        // acceleration limit does not make the arm lag behind the line.
         let dof = from.len();
+        let n = knots.len();
+        let tangent = |k: usize, j: usize| -> f64 {
+            if k == 0 || k + 1 == n {
+                0.0
+            } else {
+                let (ta, a) = &knots[k - 1];
+                let (tb, b) = &knots[k + 1];
+                (b[j] - a[j]) / (*tb - *ta) as f64
+            }
+        };
         let mut samples = Vec::with_capacity(ticks * dof);
-        for w in knots.windows(2) {
-            let ((i0, a), (i1, b)) = (&w[0], &w[1]);
-            for k in (i0 + 1)..=*i1 {
-                let f = (k - i0) as f64 / (i1 - i0) as f64;
-                samples.extend((0..dof).map(|j| a[j] + (b[j] - a[j]) * f));
+        for k in 0..n - 1 {
+            let ((i0, a), (i1, b)) = (&knots[k], &knots[k + 1]);
+            let h = (i1 - i0) as f64;
+            for tick in (i0 + 1)..=*i1 {
+                let u = (tick - i0) as f64 / h;
+                let (u2, u3) = (u * u, u * u * u);
+                let (h00, h10, h01, h11) = (2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2);
+                samples.extend((0..dof).map(|j| h00 * a[j] + h10 * h * tangent(k, j) + h01 * b[j] + h11 * h * tangent(k + 1, j)));
             }
         }
         Ok(Self { dof, samples })
