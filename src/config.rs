@@ -264,7 +264,7 @@ impl Default for PerceptionConfig {
 pub struct RobotConfig {
     /// URDF; default (none) = the project's iiwa 14 + Robotiq pinch model.
     pub urdf: Option<std::path::PathBuf>,
-    /// Base position, m. Default [-0.5, -0.40, 0.28]: beside the workspace on a pedestal.
+    /// Base position, m. Default [-0.5, -0.40, 0.32]: beside the workspace on a pedestal.
     pub base: [f64; 3],
     /// Base yaw about +z, degrees. Default -90 (the arm's forward, base −x, faces +y).
     pub base_yaw_deg: f64,
@@ -292,7 +292,7 @@ impl Default for RobotConfig {
     fn default() -> Self {
         Self {
             urdf: None,
-            base: [-0.5, -0.40, 0.28],
+            base: [-0.5, -0.40, 0.32],
             base_yaw_deg: -90.0,
             pedestal: true,
             home: vec![0.0, 0.35, 0.0, -0.3, 0.0, 0.5, 0.0],

@@ -84,7 +84,7 @@
   </joint>
   <link name="hand">
     <inertial><origin xyz="0 0 0.03"/><mass value="1.2"/><inertia ixx="0.004" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.004"/></inertial>
-    <collision><origin xyz="0 0 0.03"/><geometry><box size="0.07 0.19 0.06"/></geometry></collision>
+    <collision><origin xyz="0 0 0.03"/><geometry><box size="0.07 0.12 0.06"/></geometry></collision>
   </link>
   <joint name="finger_left" type="prismatic">
     <parent link="hand"/><child link="finger_left"/>
