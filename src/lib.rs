@@ -12,6 +12,7 @@ pub(crate) mod ffi;
 pub mod perception;
 pub mod policy;
 pub mod rng;
+pub mod scripted;
 pub mod sim;
 
 pub use config::Config;

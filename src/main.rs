@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use serde::Serialize;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 use pushgrasp::config::Config;
@@ -30,6 +31,11 @@ enum Command {
     Scene(SceneArgs),
     /// Render the scene through the configured cameras and write what the robot sees.
     Render(RenderArgs),
+    /// Describe a robot (default: the project's iiwa 14 + Robotiq pinch) and check its reach.
+    Robot(RobotArgs),
+    /// Run the fixed-rate controller on the simulated plant: scripted pushes and grasps over
+    /// seeded scenes, exactly T·hz ticks, with tick-cost percentiles.
+    Control(ControlArgs),
     /// Measure a stage of the system.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -65,6 +71,55 @@ struct SceneSource {
     /// Directory that mesh names in an arrangement resolve against.
     #[arg(long, value_name = "DIR", default_value = ".")]
     mesh_dir: PathBuf,
+}
+
+fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}"))).collect::<std::result::Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!("expected X,Y,Z (three finite numbers), got '{s}'")),
+    }
+}
+
+#[derive(Args)]
+struct RobotArgs {
+    /// URDF of a serial arm (optionally ending in a gripper with finger joints).
+    #[arg(long, value_name = "FILE")]
+    urdf: Option<PathBuf>,
+    /// Base position X,Y,Z in metres (default: the config's `robot.base`).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz, allow_hyphen_values = true)]
+    base: Option<[f64; 3]>,
+    /// Grid spacing of the reachability check, m (the check uses 0.01).
+    #[arg(long, default_value_t = 0.01)]
+    spacing: f64,
+    /// Skip the reachability check.
+    #[arg(long)]
+    no_reach: bool,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct ControlArgs {
+    /// Servo rate, Hz (the physics steps at the same rate).
+    #[arg(long, default_value_t = 1000.0)]
+    hz: f64,
+    /// Run exactly seconds·hz ticks.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Objects per scene (test set).
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Pace ticks to real time (sleep/spin to each deadline) and run decisions on a worker thread.
+    #[arg(long)]
+    realtime: bool,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -200,6 +255,8 @@ fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Scene(a) => cmd_scene(cfg, a),
         Command::Render(a) => cmd_render(cfg, a),
+        Command::Robot(a) => cmd_robot(cfg, a),
+        Command::Control(a) => cmd_control(cfg, a),
         Command::Bench(BenchCommand::Perception(a)) => cmd_bench_perception(cfg, a),
         Command::Bench(BenchCommand::Nets(a)) => cmd_bench_nets(cfg, a),
         Command::Bench(BenchCommand::Sim(a)) => cmd_bench_sim(cfg, a),
@@ -353,6 +410,9 @@ fn cmd_render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     use pushgrasp::perception::{self, images};
     let mut world = World::new(&cfg.sim)?;
     let (source, _) = build_scene(&mut cfg, &a.scene, &mut world)?;
+    // The arm is in the world, parked out of view, as when the robot observes.
+    let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
+    let world = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?.world;
     let cams = perception::cameras(&cfg.perception)?;
     let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(cfg.seed).child("observation", 0))?;
     let t = Instant::now();
@@ -618,5 +678,310 @@ fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
     println!("  grasp forward ({} candidates) {:>9.1} ms", out.candidates, out.grasp_forward_ms);
     println!("  train step (push + grasp)      {:>9.1} ms", out.train_step_ms);
     println!("  parameters: push {}, grasp {}, total {}", out.push_params, out.grasp_params, out.total_params);
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct JointOut {
+    name: String,
+    kind: pushgrasp::robot::model::JointKind,
+    lower: f64,
+    upper: f64,
+    velocity: f64,
+    effort: f64,
+}
+
+#[derive(Serialize)]
+struct RobotOutput {
+    name: String,
+    urdf: PathBuf,
+    dof: usize,
+    gripper_dof: usize,
+    tool_link: String,
+    base: [f64; 3],
+    joints: Vec<JointOut>,
+    fingers: Vec<JointOut>,
+    reach_topdown: Option<f64>,
+    reach_side: Option<f64>,
+    reach_points: Option<(usize, usize)>,
+    reach_spacing_m: f64,
+    reach_ms: f64,
+}
+
+fn cmd_robot(mut cfg: Config, a: RobotArgs) -> Result<()> {
+    use pushgrasp::robot::{reach, IkOptions};
+    if let Some(u) = &a.urdf {
+        cfg.robot.urdf = Some(u.clone());
+    }
+    if let Some(b) = a.base {
+        cfg.robot.base = b;
+    }
+    if !(a.spacing.is_finite() && a.spacing >= 0.002) {
+        bail!("--spacing must be >= 0.002 m");
+    }
+    let model = Arc::new(match &cfg.robot.urdf {
+        Some(p) => pushgrasp::robot::RobotModel::load(p)?,
+        None => pushgrasp::robot::RobotModel::default_robot()?,
+    });
+    let joint = |j: usize| {
+        let jt = &model.joints[j];
+        JointOut { name: jt.name.clone(), kind: jt.kind, lower: jt.lower, upper: jt.upper, velocity: jt.velocity, effort: jt.effort }
+    };
+    let rest = if cfg.robot.rest.len() == model.dof() { cfg.robot.rest.clone() } else { vec![0.0; model.dof()] };
+    let kin = pushgrasp::robot::Kinematics::new(model.clone(), pushgrasp::plant::base_pose(&cfg), rest)?;
+    let t = Instant::now();
+    let r = (!a.no_reach).then(|| {
+        tracing::info!(spacing = a.spacing, "checking reachability");
+        reach::reachability(&kin, &cfg.workspace, a.spacing, &IkOptions::default())
+    });
+    let out = RobotOutput {
+        name: model.name.clone(),
+        urdf: model.source.clone(),
+        dof: model.dof(),
+        gripper_dof: model.fingers.len(),
+        tool_link: model.links[model.tool_link].name.clone(),
+        base: cfg.robot.base,
+        joints: model.arm.iter().map(|&j| joint(j)).collect(),
+        fingers: model.fingers.iter().map(|&j| joint(j)).collect(),
+        reach_topdown: r.as_ref().map(|r| r.topdown),
+        reach_side: r.as_ref().map(|r| r.side),
+        reach_points: r.as_ref().map(|r| r.points),
+        reach_spacing_m: a.spacing,
+        reach_ms: t.elapsed().as_secs_f64() * 1e3,
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("robot {} ({}): {} arm joints, {} gripper joints, tool frame '{}'", out.name, out.urdf.display(), out.dof, out.gripper_dof, out.tool_link);
+    for j in out.joints.iter().chain(&out.fingers) {
+        println!("  {:<14} {:<9} [{:>8.3}, {:>8.3}]  speed {:.3}  effort {:.0}", j.name, format!("{:?}", j.kind).to_lowercase(), j.lower, j.upper, j.velocity, j.effort);
+    }
+    if let (Some(t), Some(s)) = (out.reach_topdown, out.reach_side) {
+        println!("  reach (grid {:.3} m, heights 0.02/0.05): top-down {:.1} % of the workspace, side {:.1} % of its inner 80 %", a.spacing, t * 100.0, s * 100.0);
+    }
+    Ok(())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+#[derive(Serialize, Default)]
+struct PrimitiveStats {
+    pushes: usize,
+    grasps: usize,
+    grasp_successes: usize,
+    unreachable: usize,
+    table_collisions: usize,
+    guard_stops: usize,
+    interrupted: usize,
+    push_ticks_mean: f64,
+    grasp_ticks_mean: f64,
+    push_wall_ms_mean: f64,
+    grasp_wall_ms_mean: f64,
+}
+
+#[derive(Serialize)]
+struct ControlOutput {
+    hz: f64,
+    seconds: f64,
+    realtime: bool,
+    ticks: u64,
+    deadline_misses: u64,
+    tick_us_p50: f64,
+    tick_us_p99: f64,
+    tick_us_p999: f64,
+    tick_us_max: f64,
+    servo_us_p50: f64,
+    servo_us_p99: f64,
+    servo_us_max: f64,
+    jitter_us_p99: Option<f64>,
+    decisions: u64,
+    late_decisions: u64,
+    scenes: u64,
+    binned: usize,
+    trajectory_hash: String,
+    primitives: PrimitiveStats,
+    outcomes: Vec<pushgrasp::control::Outcome>,
+}
+
+fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
+    use pushgrasp::control::{primitives, Controller, OutcomeKind};
+    use pushgrasp::perception::{self, heightmap::Heightmap, raster};
+    use pushgrasp::scripted::{self, Action};
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    if !(a.hz.is_finite() && (10.0..=10_000.0).contains(&a.hz)) || !(a.seconds.is_finite() && a.seconds > 0.0) {
+        bail!("--hz must be in [10, 10000] and --seconds > 0");
+    }
+    cfg.sim.dt_s = 1.0 / a.hz;
+    cfg.validate()?;
+    let total = (a.seconds * a.hz).round() as u64;
+    let seeds = Seeds::new(cfg.seed);
+    let (model, kin) = pushgrasp::plant::robot_setup(&cfg)?;
+    let world = World::new(&cfg.sim)?;
+    let plant = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?;
+    let home = cfg.robot.home.clone();
+    let mut ctl = Controller::new(plant, kin, &cfg, &home);
+    ctl.stop_at = Some(total);
+    ctl.enable_timing();
+    if a.realtime {
+        ctl.enable_realtime();
+    }
+    let cams = perception::cameras(&cfg.perception)?;
+    let cam = cams[0];
+    let tip = 0.015;
+    let mut outcomes = Vec::new();
+    let mut walls: Vec<(pushgrasp::control::primitives::PrimitiveKind, f64)> = Vec::new();
+    let (mut decisions, mut late, mut scenes) = (0u64, 0u64, 0u64);
+    let progress = (!a.json && !a.realtime).then(|| total / 10).filter(|s| *s > 0);
+    while !ctl.out_of_ticks() {
+        if ctl.robot.world.is_empty() {
+            // A fresh seeded scene, dropped with the arm parked.
+            let scene_seeds = seeds.child("control_scene", scenes);
+            let drops = scene::plan_drops(ShapeSet::Test, a.objects, &scene_seeds, &cfg)?;
+            for d in &drops {
+                scene::add_drop(&mut ctl.robot.world, d, &cfg)?;
+                ctl.hold((cfg.scene.drop_interval_s * a.hz) as u64)?;
+                if ctl.out_of_ticks() {
+                    break;
+                }
+            }
+            scenes += 1;
+            continue;
+        }
+        // Decision task: requested now (T), applied at T + L.
+        let requested = ctl.tick;
+        let items = raster::world_items(&ctl.robot.world)?;
+        let decide = |items: Vec<raster::Item>| -> pushgrasp::Result<Option<Action>> {
+            let img = raster::render(&cam, &items);
+            let cloud = perception::cloud::Cloud::from_rgbd(&cam, &img);
+            let hm = Heightmap::from_clouds(&[&cloud], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+            Ok(scripted::decide(&hm, decisions))
+        };
+        let action = if a.realtime {
+            std::thread::scope(|s| -> Result<Option<Action>> {
+                let worker = s.spawn(move || decide(items));
+                while !worker.is_finished() || ctl.tick < requested + cfg.control.latency_ticks {
+                    if ctl.out_of_ticks() {
+                        break;
+                    }
+                    if worker.is_finished() && ctl.tick >= requested + cfg.control.latency_ticks {
+                        break;
+                    }
+                    ctl.hold(1)?;
+                }
+                if ctl.tick > requested + cfg.control.latency_ticks {
+                    late += 1;
+                }
+                worker.join().map_err(|_| anyhow::anyhow!("decision thread panicked"))?.map_err(Into::into)
+            })?
+        } else {
+            let action = decide(items)?;
+            ctl.hold(cfg.control.latency_ticks)?;
+            action
+        };
+        decisions += 1;
+        if ctl.out_of_ticks() {
+            break;
+        }
+        let Some(action) = action else {
+            // Nothing left in view (objects outside the workspace): start a new scene.
+            let ids: Vec<_> = ctl.robot.world.objects().map(|(id, _)| id).collect();
+            for id in ids {
+                ctl.robot.world.remove(id, "scene reset")?;
+            }
+            continue;
+        };
+        let program = match action {
+            Action::Push { x, y, theta, surface } => primitives::push(x, y, theta, surface, tip, ctl.home(), &ctl.natural_closing(), &cfg.control),
+            Action::Grasp { pose, width } => primitives::grasp(&pose, width, ctl.home(), &ctl.bin_pose(), &ctl.natural_closing(), &ctl.gripper_model(), &cfg.control),
+        };
+        let t = Instant::now();
+        let out = ctl.run(&program)?;
+        walls.push((out.primitive, t.elapsed().as_secs_f64() * 1e3));
+        outcomes.push(out);
+        if let Some(step) = progress {
+            if ctl.tick / step != (ctl.tick - outcomes.last().map_or(0, |o| o.ticks)) / step {
+                tracing::info!(tick = ctl.tick, total, primitives = outcomes.len(), "control run");
+            }
+        }
+    }
+    let times = ctl.times.take().unwrap_or_default();
+    let mut tick_us = times.tick_us.clone();
+    tick_us.sort_by(f64::total_cmp);
+    let mut servo = times.servo_us.clone();
+    servo.sort_by(f64::total_cmp);
+    let mut jitter = times.jitter_us.clone();
+    jitter.sort_by(f64::total_cmp);
+    let mut stats = PrimitiveStats::default();
+    let (mut pt, mut gt, mut pw, mut gw) = (0u64, 0u64, 0.0, 0.0);
+    for (o, (_, w)) in outcomes.iter().zip(&walls) {
+        match o.primitive {
+            primitives::PrimitiveKind::Push => {
+                stats.pushes += 1;
+                pt += o.ticks;
+                pw += w;
+            }
+            primitives::PrimitiveKind::Grasp => {
+                stats.grasps += 1;
+                gt += o.ticks;
+                gw += w;
+                if o.grasped == Some(true) {
+                    stats.grasp_successes += 1;
+                }
+            }
+        }
+        match o.kind {
+            OutcomeKind::Unreachable => stats.unreachable += 1,
+            OutcomeKind::TableCollision => stats.table_collisions += 1,
+            OutcomeKind::GuardStop => stats.guard_stops += 1,
+            OutcomeKind::Interrupted => stats.interrupted += 1,
+            OutcomeKind::Executed => {}
+        }
+    }
+    let mean = |sum: f64, n: usize| if n > 0 { sum / n as f64 } else { 0.0 };
+    stats.push_ticks_mean = mean(pt as f64, stats.pushes);
+    stats.grasp_ticks_mean = mean(gt as f64, stats.grasps);
+    stats.push_wall_ms_mean = mean(pw, stats.pushes);
+    stats.grasp_wall_ms_mean = mean(gw, stats.grasps);
+    let out = ControlOutput {
+        hz: a.hz,
+        seconds: a.seconds,
+        realtime: a.realtime,
+        ticks: ctl.tick,
+        deadline_misses: times.deadline_misses,
+        tick_us_p50: percentile(&tick_us, 0.5),
+        tick_us_p99: percentile(&tick_us, 0.99),
+        tick_us_p999: percentile(&tick_us, 0.999),
+        tick_us_max: tick_us.last().copied().unwrap_or(0.0),
+        servo_us_p50: percentile(&servo, 0.5),
+        servo_us_p99: percentile(&servo, 0.99),
+        servo_us_max: servo.last().copied().unwrap_or(0.0),
+        jitter_us_p99: a.realtime.then(|| percentile(&jitter, 0.99)),
+        decisions,
+        late_decisions: late,
+        scenes,
+        binned: ctl.robot.binned.len(),
+        trajectory_hash: format!("{:016x}", ctl.trajectory_hash),
+        primitives: stats,
+        outcomes,
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("control: {} ticks at {} Hz{} ({} scenes, {} decisions)", out.ticks, out.hz, if out.realtime { ", real time" } else { "" }, out.scenes, out.decisions);
+    println!("  tick   p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", out.tick_us_p50, out.tick_us_p99, out.tick_us_p999, out.tick_us_max);
+    println!("  servo  p50 {:.2} µs  p99 {:.2} µs  max {:.2} µs", out.servo_us_p50, out.servo_us_p99, out.servo_us_max);
+    println!("  deadline misses {}{}", out.deadline_misses, out.jitter_us_p99.map(|j| format!(", jitter p99 {j:.1} µs, late decisions {}", out.late_decisions)).unwrap_or_default());
+    let p = &out.primitives;
+    println!("  pushes {} ({:.0} ticks, {:.0} ms wall each), grasps {} ({} held; {:.0} ticks, {:.0} ms wall each), binned {}", p.pushes, p.push_ticks_mean, p.push_wall_ms_mean, p.grasps, p.grasp_successes, p.grasp_ticks_mean, p.grasp_wall_ms_mean, out.binned);
+    println!("  unreachable {}, table collisions {}, guard stops {}", p.unreachable, p.table_collisions, p.guard_stops);
+    println!("  trajectory hash {}", out.trajectory_hash);
     Ok(())
 }

@@ -29,6 +29,8 @@ pub enum OutcomeKind {
     TableCollision,
     /// The guard stopped the arm.
     GuardStop,
+    /// The run's tick budget ended it.
+    Interrupted,
 }
 
 /// What a primitive did.
@@ -90,6 +92,8 @@ pub struct Controller<R: Robot> {
     pub times: Option<TickTimes>,
     pacer: Option<Pacer>,
     table_ticks: u64,
+    /// Stop every motion at this tick (runs of exactly T·hz ticks).
+    pub stop_at: Option<u64>,
 }
 
 impl<R: Robot> Controller<R> {
@@ -122,6 +126,7 @@ impl<R: Robot> Controller<R> {
             times: None,
             pacer: None,
             table_ticks: 0,
+            stop_at: None,
         }
     }
 
@@ -215,6 +220,9 @@ impl<R: Robot> Controller<R> {
     pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
         let q = self.q_target.clone();
         for _ in 0..ticks {
+            if self.out_of_ticks() {
+                return Ok(None);
+            }
             if let Some(f) = self.servo_tick(&q)? {
                 return Ok(Some(f));
             }
@@ -222,8 +230,16 @@ impl<R: Robot> Controller<R> {
         Ok(None)
     }
 
+    /// Whether the tick budget is spent.
+    pub fn out_of_ticks(&self) -> bool {
+        self.stop_at.is_some_and(|s| self.tick >= s)
+    }
+
     fn follow(&mut self, traj: &Trajectory) -> Result<Option<GuardFault>> {
         for i in 0..traj.len() {
+            if self.out_of_ticks() {
+                return Ok(None);
+            }
             if let Some(f) = self.servo_tick(traj.sample(i))? {
                 // Let the guard bring the arm to rest, then re-arm it where the arm stopped.
                 let q = self.q_cmd.clone();
@@ -312,6 +328,9 @@ impl<R: Robot> Controller<R> {
         }
         out.ticks = self.tick - start;
         out.table_contact_ticks = self.table_ticks;
+        if self.out_of_ticks() {
+            out.kind = OutcomeKind::Interrupted;
+        }
         if out.kind == OutcomeKind::Executed && self.table_ticks > 0 {
             out.kind = OutcomeKind::TableCollision;
         }

@@ -14,6 +14,9 @@ use crate::sim::World;
 /// Colour of the table top, RGB in [0, 1].
 pub const TABLE_COLOR: [f32; 3] = [0.55, 0.55, 0.52];
 
+/// Colour of the robot's links.
+pub const ROBOT_COLOR: [f32; 3] = [0.85, 0.45, 0.1];
+
 /// One thing to draw: a mesh at a pose with a colour.
 #[derive(Clone, Debug)]
 pub struct Item {
@@ -46,6 +49,22 @@ pub fn world_items(world: &World) -> Result<Vec<Item>> {
     let mut items = vec![Item { mesh: Arc::new(table), pose: Isometry3::identity(), color: TABLE_COLOR }];
     for (id, o) in world.objects() {
         items.push(Item { mesh: o.model.render_mesh(), pose: world.pose(id)?, color: o.color });
+    }
+    if let Some(body) = world.robot_body() {
+        let body = body.clone();
+        let poses = world.robot_com_poses()?;
+        for (link, pose) in body.links.iter().zip(&poses) {
+            for (at, shape) in &link.shapes {
+                items.push(Item { mesh: Arc::new(crate::sim::robot::shape_mesh(shape)), pose: pose * at, color: ROBOT_COLOR });
+            }
+        }
+        for (at, shape) in &body.base_shapes {
+            items.push(Item { mesh: Arc::new(crate::sim::robot::shape_mesh(shape)), pose: body.base * at, color: ROBOT_COLOR });
+        }
+        if let Some((half, centre)) = body.pedestal {
+            let mesh = crate::sim::mesh::cuboid(2.0 * half[0], 2.0 * half[1], 2.0 * half[2]);
+            items.push(Item { mesh: Arc::new(mesh), pose: Isometry3::translation(centre[0], centre[1], centre[2]), color: ROBOT_COLOR });
+        }
     }
     Ok(items)
 }

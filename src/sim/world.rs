@@ -496,6 +496,12 @@ impl World {
         self.native.pin_mut().set_robot_joint_state(q, &vec![0.0; q.len()]).map_err(Error::bullet)
     }
 
+    /// World poses of every link's centre-of-mass frame (the frame its shapes are given in).
+    pub fn robot_com_poses(&self) -> Result<Vec<Isometry3<f64>>> {
+        let v = self.native.robot_link_poses().map_err(Error::bullet)?;
+        Ok(v.chunks_exact(7).map(|p| from_pose(&Pose { position: [p[0], p[1], p[2]], rotation: [p[3], p[4], p[5], p[6]] })).collect())
+    }
+
     /// World poses of every link's URDF frame.
     pub fn robot_link_poses(&self) -> Result<Vec<Isometry3<f64>>> {
         let body = self.robot.as_ref().ok_or_else(|| Error::invalid("robot", "none in the world"))?.body.clone();
