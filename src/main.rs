@@ -154,7 +154,8 @@ impl From<SetArg> for ShapeSet {
 
 #[derive(Subcommand)]
 enum BenchCommand {
-    /// Physics throughput: drop N objects as the scene generator does and time T simulated seconds.
+    /// Physics throughput: drop N objects as the scene generator does (the arm holding its home
+    /// pose) and time T simulated seconds.
     Sim(BenchSimArgs),
     /// Perception stages on a settled random scene: median wall time of each.
     Perception(BenchPerceptionArgs),
@@ -356,8 +357,17 @@ fn cmd_bench_sim(mut cfg: Config, a: BenchSimArgs) -> Result<()> {
     let steps = (a.seconds * a.hz).round() as u64;
     let mut rates = Vec::with_capacity(a.repeat);
     let mut left = 0;
+    let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
     for r in 0..a.repeat {
-        let mut world = World::new(&cfg.sim)?;
+        // The robot holds its home pose, as during a scene reset.
+        let mut plant = pushgrasp::plant::SimPlant::new(World::new(&cfg.sim)?, &model, &cfg, &cfg.robot.home)?;
+        {
+            use pushgrasp::control::Robot;
+            let n = cfg.robot.home.len();
+            let hold = pushgrasp::control::Command { q: cfg.robot.home.clone(), qd: vec![0.0; n], finger_target: 0.0775, finger_force: 20.0 };
+            plant.write(&hold)?;
+        }
+        let world = &mut plant.world;
         let drops = scene::plan_drops(ShapeSet::Train, a.objects, &Seeds::new(cfg.seed), &cfg)?;
         let interval = scene::drop_interval_ticks(&cfg, cfg.sim.dt_s).max(1);
         let mut stepping = std::time::Duration::ZERO;
@@ -365,7 +375,7 @@ fn cmd_bench_sim(mut cfg: Config, a: BenchSimArgs) -> Result<()> {
         for tick in 0..steps {
             if tick % interval == 0 {
                 if let Some(d) = next.next() {
-                    scene::add_drop(&mut world, d, &cfg)?;
+                    scene::add_drop(world, d, &cfg)?;
                 }
             }
             let t = Instant::now();
