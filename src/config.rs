@@ -228,7 +228,9 @@ impl Default for CameraConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PerceptionConfig {
-    /// The cameras (`[[perception.cameras]]`); default one, the paper's view.
+    /// The cameras (`[[perception.cameras]]`). Default two: the paper's view from (−0.1, 0, 0.6)
+    /// and an opposite one from (−0.9, 0, 0.6), so that objects show opposing faces to the
+    /// antipodal test (the paper's real set-up also fused a second, side-view camera).
     pub cameras: Vec<CameraConfig>,
     /// Heightmap pixel size, m. Default 0.002 (224 × 224 over the workspace).
     pub heightmap_resolution_m: f64,
@@ -247,7 +249,7 @@ pub struct PerceptionConfig {
 impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
-            cameras: vec![CameraConfig::default()],
+            cameras: vec![CameraConfig::default(), CameraConfig { eye: [-0.9, 0.0, 0.6], ..CameraConfig::default() }],
             heightmap_resolution_m: 0.002,
             table_clearance_m: 0.002,
             voxel_m: 0.003,

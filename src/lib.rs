@@ -8,6 +8,7 @@ pub mod control;
 pub mod plant;
 pub mod robot;
 pub mod error;
+pub mod grasp;
 pub(crate) mod ffi;
 pub mod perception;
 pub mod policy;

@@ -31,6 +31,8 @@ enum Command {
     Scene(SceneArgs),
     /// Render the scene through the configured cameras and write what the robot sees.
     Render(RenderArgs),
+    /// Generate 6-DoF grasp candidates (GPG-style) from a cloud or a scene.
+    Grasps(GraspsArgs),
     /// Describe a robot (default: the project's iiwa 14 + Robotiq pinch) and check its reach.
     Robot(RobotArgs),
     /// Run the fixed-rate controller on the simulated plant: scripted pushes and grasps over
@@ -79,6 +81,50 @@ fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
         _ => Err(format!("expected X,Y,Z (three finite numbers), got '{s}'")),
     }
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum HandArg {
+    /// The project's Robotiq 3-finger in pinch mode.
+    Robotiq,
+    /// GPG's default hand (for comparisons with GPG).
+    Gpg,
+}
+
+#[derive(Args)]
+struct GraspsArgs {
+    /// A world-frame PCD (x y z, optionally normal_x/y/z); needs --viewpoint unless it has normals.
+    #[arg(long, value_name = "FILE.pcd", conflicts_with_all = ["set", "case"])]
+    cloud: Option<PathBuf>,
+    /// Where the cloud was seen from (normals are flipped toward it), X,Y,Z.
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz, allow_hyphen_values = true)]
+    viewpoint: Option<[f64; 3]>,
+    #[command(flatten)]
+    scene: SceneSource,
+    /// Sample points.
+    #[arg(long, default_value_t = 1000)]
+    samples: usize,
+    /// Hand orientations about each sample's curvature axis.
+    #[arg(long, default_value_t = 8)]
+    orientations: usize,
+    /// Hand geometry.
+    #[arg(long, value_enum, default_value = "robotiq")]
+    hand: HandArg,
+    /// Threads for normals and the search (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Filter by the arm's IK (default: on for scenes, off for --cloud).
+    #[arg(long)]
+    ik: Option<bool>,
+    /// Repetitions; the median of each time is reported.
+    #[arg(long, default_value_t = 1)]
+    repeat: usize,
+    /// Write an overlay PNG of the best candidates on the heightmap.
+    #[arg(long, value_name = "FILE.png")]
+    out: Option<PathBuf>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -257,6 +303,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Scene(a) => cmd_scene(cfg, a),
         Command::Render(a) => cmd_render(cfg, a),
         Command::Robot(a) => cmd_robot(cfg, a),
+        Command::Grasps(a) => cmd_grasps(cfg, a),
         Command::Control(a) => cmd_control(cfg, a),
         Command::Bench(BenchCommand::Perception(a)) => cmd_bench_perception(cfg, a),
         Command::Bench(BenchCommand::Nets(a)) => cmd_bench_nets(cfg, a),
@@ -993,5 +1040,128 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
     println!("  pushes {} ({:.0} ticks, {:.0} ms wall each), grasps {} ({} held; {:.0} ticks, {:.0} ms wall each), binned {}", p.pushes, p.push_ticks_mean, p.push_wall_ms_mean, p.grasps, p.grasp_successes, p.grasp_ticks_mean, p.grasp_wall_ms_mean, out.binned);
     println!("  unreachable {}, table collisions {}, guard stops {}", p.unreachable, p.table_collisions, p.guard_stops);
     println!("  trajectory hash {}", out.trajectory_hash);
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct GraspsOutput {
+    source: String,
+    hand: String,
+    samples: usize,
+    orientations: usize,
+    threads: usize,
+    repeat: usize,
+    points: usize,
+    points_voxel: usize,
+    candidates: usize,
+    antipodal: usize,
+    after_filters: usize,
+    removed_workspace: usize,
+    removed_approach: usize,
+    removed_reach: usize,
+    normals_ms: f64,
+    search_ms: f64,
+    filter_ms: f64,
+    total_ms: f64,
+    best: Vec<pushgrasp::grasp::GraspCandidate>,
+    out: Option<PathBuf>,
+}
+
+fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
+    use pushgrasp::grasp::{self, GraspSearch, HandGeometry};
+    use pushgrasp::perception::{self, cloud::Cloud, heightmap::Heightmap};
+    if a.repeat == 0 || a.orientations == 0 {
+        bail!("--repeat and --orientations must be >= 1");
+    }
+    let threads = a.threads.unwrap_or(cfg.threads).max(1);
+    let search = GraspSearch {
+        hand: match a.hand {
+            HandArg::Robotiq => HandGeometry::robotiq_pinch(),
+            HandArg::Gpg => HandGeometry::gpg(),
+        },
+        samples: a.samples,
+        orientations: a.orientations,
+        threads,
+        ..GraspSearch::default()
+    };
+    let (source, views, normals, heightmap, use_ik) = match &a.cloud {
+        Some(path) => {
+            let (cloud, normals) = Cloud::read_pcd_with_normals(path)?;
+            if normals.is_none() && a.viewpoint.is_none() {
+                bail!("{}: the cloud has no normals; give --viewpoint X,Y,Z to estimate them", path.display());
+            }
+            let vp = a.viewpoint.unwrap_or([0.0; 3]).map(|v| v as f32);
+            let hm = Heightmap::from_clouds(&[&cloud], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+            (path.display().to_string(), vec![(cloud, vp)], normals, hm, a.ik.unwrap_or(false))
+        }
+        None => {
+            let mut world = World::new(&cfg.sim)?;
+            let (source, _) = build_scene(&mut cfg, &a.scene, &mut world)?;
+            let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
+            let world = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?.world;
+            let cams = perception::cameras(&cfg.perception)?;
+            let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(cfg.seed).child("observation", 0))?;
+            let views = grasp::observation_views(&obs, &cfg.workspace, cfg.perception.table_clearance_m as f32);
+            (source, views, None, obs.heightmap, a.ik.unwrap_or(true))
+        }
+    };
+    let (_, kin) = pushgrasp::plant::robot_setup(&cfg)?;
+    let kin = use_ik.then_some(&kin);
+    let seeds = Seeds::new(cfg.seed);
+    let mut runs = Vec::with_capacity(a.repeat);
+    for r in 0..a.repeat {
+        let vs: Vec<grasp::View> = views.iter().map(|(c, vp)| grasp::View { cloud: c, normals: normals.as_deref(), viewpoint: *vp }).collect();
+        let result = grasp::generate_views(&vs, &cfg.workspace, kin, &search, &seeds)?;
+        tracing::info!(repeat = r, total_ms = result.2.total_ms, kept = result.1.len(), "grasp search");
+        runs.push(result);
+    }
+    let med = |f: &dyn Fn(&grasp::SearchReport) -> f64| {
+        let mut v: Vec<f64> = runs.iter().map(|r| f(&r.2)).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (normals_ms, search_ms, filter_ms, total_ms) = (med(&|r| r.normals_ms), med(&|r| r.search_ms), med(&|r| r.filter_ms), med(&|r| r.total_ms));
+    let (_, kept, rep) = runs.pop().expect("one run");
+    let mut best = kept.clone();
+    best.sort_by(|x, y| y.quality.total_cmp(&x.quality));
+    best.truncate(10);
+    if let Some(out) = &a.out {
+        pushgrasp::grasp::overlay::write(&heightmap, &kept, out)?;
+    }
+    let out = GraspsOutput {
+        source,
+        hand: match a.hand {
+            HandArg::Robotiq => "robotiq".into(),
+            HandArg::Gpg => "gpg".into(),
+        },
+        samples: a.samples,
+        orientations: a.orientations,
+        threads,
+        repeat: a.repeat,
+        points: rep.points_in,
+        points_voxel: rep.points_voxel,
+        candidates: rep.candidates,
+        antipodal: rep.antipodal,
+        after_filters: rep.after_filters,
+        removed_workspace: rep.removed_workspace,
+        removed_approach: rep.removed_approach,
+        removed_reach: rep.removed_reach,
+        normals_ms,
+        search_ms,
+        filter_ms,
+        total_ms,
+        best,
+        out: a.out.clone(),
+    };
+    if a.json {
+        return print_json(&out);
+    }
+    println!("grasps on {} ({} hand, {} samples × {} orientations, {} threads)", out.source, out.hand, out.samples, out.orientations, out.threads);
+    println!("  points {} → voxel {}", out.points, out.points_voxel);
+    println!("  hands {} → antipodal {} → after filters {} (workspace −{}, approach −{}, reach −{})", out.candidates, out.antipodal, out.after_filters, out.removed_workspace, out.removed_approach, out.removed_reach);
+    println!("  normals {:.1} ms, search {:.1} ms, filters {:.1} ms, total {:.1} ms (median of {})", out.normals_ms, out.search_ms, out.filter_ms, out.total_ms, out.repeat);
+    if let Some(p) = &out.out {
+        println!("  overlay {}", p.display());
+    }
     Ok(())
 }

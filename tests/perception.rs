@@ -206,7 +206,7 @@ fn several_cameras_fuse_into_one_heightmap() {
     let cams = perception::cameras(&two).unwrap();
     let one = perception::observe(&world, &cams[..1], &cfg, &Seeds::new(0)).unwrap();
     let both = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
-    assert_eq!(both.images.len(), 2);
+    assert_eq!(both.images.len(), cams.len());
     assert!(both.cloud.len() > one.cloud.len());
     assert!(both.heightmap.empty_pixels() < one.heightmap.empty_pixels(), "a second view fills occlusion shadows");
 }

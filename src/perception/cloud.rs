@@ -190,6 +190,11 @@ impl Cloud {
 
     /// Reads a PCD file with x, y, z (F32 or F64) and optional rgb/rgba fields.
     pub fn read_pcd(path: &Path) -> Result<Cloud> {
+        Ok(Self::read_pcd_with_normals(path)?.0)
+    }
+
+    /// As [`Cloud::read_pcd`], also returning the normal_x/y/z fields when the file has them.
+    pub fn read_pcd_with_normals(path: &Path) -> Result<(Cloud, Option<Vec<[f32; 3]>>)> {
         let err = |reason: String| Error::Mesh { path: path.into(), reason };
         let reader = pcd_rs::DynReader::open(path).map_err(|e| err(format!("reading PCD: {e}")))?;
         let fields: Vec<String> = reader.meta().field_defs.iter().map(|f| f.name.clone()).collect();
@@ -200,6 +205,11 @@ impl Cloud {
             _ => return Err(err(format!("PCD needs x, y and z fields, has {fields:?}"))),
         };
         let irgb = find("rgb").or_else(|| find("rgba"));
+        let inormal = match (find("normal_x"), find("normal_y"), find("normal_z")) {
+            (Some(a), Some(b), Some(c)) => Some((a, b, c)),
+            _ => None,
+        };
+        let mut normals = inormal.map(|_| Vec::new());
         let mut cloud = Cloud::default();
         for rec in reader {
             let rec = rec.map_err(|e| err(format!("reading PCD: {e}")))?;
@@ -211,6 +221,9 @@ impl Cloud {
                 }
             };
             cloud.points.push([get(ix)?, get(iy)?, get(iz)?]);
+            if let (Some((a, b, c)), Some(ns)) = (inormal, normals.as_mut()) {
+                ns.push([get(a)?, get(b)?, get(c)?]);
+            }
             if let Some(i) = irgb {
                 let packed = match rec.0.get(i) {
                     Some(pcd_rs::Field::U32(v)) if v.len() == 1 => v[0],
@@ -224,7 +237,7 @@ impl Cloud {
         if h > 1 && w * h == cloud.points.len() {
             cloud.organised = Some((w, h));
         }
-        Ok(cloud)
+        Ok((cloud, normals))
     }
 }
 

@@ -1,0 +1,130 @@
+//! 6-DoF grasp candidates: a GPG-style sampler (ten Pas & Platt) in Rust over a PCL-filtered
+//! cloud with PCL normals, the workspace/approach/reachability filters, the candidates' feature
+//! vectors for the grasp net, and an overlay image.
+
+pub mod overlay;
+pub mod sampler;
+
+use nalgebra::{Isometry3, Vector3};
+use serde::{Deserialize, Serialize};
+
+pub use sampler::{generate, generate_views, GraspSearch, SearchReport, View};
+
+/// Each camera's workspace cloud (table removed) with its viewpoint, ready for
+/// [`generate_views`].
+pub fn observation_views(obs: &crate::perception::Observation, ws: &crate::config::Workspace, table_clearance: f32) -> Vec<(crate::perception::cloud::Cloud, [f32; 3])> {
+    obs.camera_clouds.iter().zip(&obs.cameras).map(|(c, cam)| (c.crop(ws).remove_table(table_clearance), cam.eye().map(|v| v as f32))).collect()
+}
+
+/// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
+pub const FEATURE_LEN: usize = 13;
+
+/// Hand geometry for the search, m.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandGeometry {
+    /// Finger (pad) thickness along the closing axis.
+    pub finger_width: f64,
+    /// Outer span across both fingers when fully open.
+    pub outer_diameter: f64,
+    /// Finger length along the approach.
+    pub depth: f64,
+    /// Finger extent along the hand axis.
+    pub height: f64,
+    /// How far the fingertips first reach past the sampled surface point.
+    pub init_bite: f64,
+    /// Grasp centre = this far back from the fingertips along the approach.
+    pub centre_from_tip: f64,
+}
+
+impl HandGeometry {
+    /// The project's Robotiq 3-finger in pinch mode: 12 mm pads, 60 mm long, 30 mm wide,
+    /// aperture 155 mm (outer span 179 mm); the grasp centre is the tool frame, 15 mm above
+    /// the fingertips.
+    pub fn robotiq_pinch() -> Self {
+        Self { finger_width: 0.012, outer_diameter: 0.179, depth: 0.06, height: 0.03, init_bite: 0.01, centre_from_tip: 0.015 }
+    }
+
+    /// GPG's default hand (DESIGN.md "Parameters"); the centre is mid-depth.
+    pub fn gpg() -> Self {
+        Self { finger_width: 0.01, outer_diameter: 0.12, depth: 0.06, height: 0.02, init_bite: 0.01, centre_from_tip: 0.03 }
+    }
+}
+
+/// One grasp candidate.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GraspCandidate {
+    /// Grasp centre and rotation with columns [approach, closing, hand axis], world frame.
+    #[serde(serialize_with = "ser_pose")]
+    pub pose: Isometry3<f64>,
+    /// Object width between the contacts along the closing axis, m.
+    pub width: f64,
+    /// The sampled surface point it came from, m.
+    pub sample: [f64; 3],
+    /// Fraction of closing-region points whose normals lie in the friction cone.
+    pub quality: f64,
+    /// Points between the fingers.
+    pub closing_points: usize,
+    /// Contacts inside the cone on each side (−closing, +closing).
+    pub contacts: (usize, usize),
+    /// Offset of the hand's centre line from the grasp centre along the closing axis, m
+    /// (the fingers' inner faces are at this ± (outer diameter / 2 − finger width)).
+    pub hand_offset: f64,
+    /// Whether the contacts' mean normal axis agrees with the closing axis (see `GraspSearch`).
+    pub aligned: bool,
+}
+
+fn ser_pose<S: serde::Serializer>(p: &Isometry3<f64>, s: S) -> Result<S::Ok, S::Error> {
+    let t = p.translation.vector;
+    let r = p.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    #[derive(Serialize)]
+    struct P {
+        position: [f64; 3],
+        approach: [f64; 3],
+        closing: [f64; 3],
+        hand_axis: [f64; 3],
+    }
+    P {
+        position: [t.x, t.y, t.z],
+        approach: [m[(0, 0)], m[(1, 0)], m[(2, 0)]],
+        closing: [m[(0, 1)], m[(1, 1)], m[(2, 1)]],
+        hand_axis: [m[(0, 2)], m[(1, 2)], m[(2, 2)]],
+    }
+    .serialize(s)
+}
+
+impl GraspCandidate {
+    /// Approach direction (unit), world frame.
+    pub fn approach(&self) -> Vector3<f64> {
+        self.pose.rotation * Vector3::x()
+    }
+    /// Closing direction (unit), world frame.
+    pub fn closing(&self) -> Vector3<f64> {
+        self.pose.rotation * Vector3::y()
+    }
+
+    /// The grasp net's 13 features (DESIGN.md "Conventions"): centre relative to the workspace
+    /// centre (3), approach (3), closing axis (3), width, antipodal quality, closing-region points
+    /// / 100, centre height above the table.
+    pub fn features(&self, workspace_centre: [f64; 3]) -> [f32; FEATURE_LEN] {
+        let t = self.pose.translation.vector;
+        let a = self.approach();
+        let c = self.closing();
+        [
+            (t.x - workspace_centre[0]) as f32,
+            (t.y - workspace_centre[1]) as f32,
+            (t.z - workspace_centre[2]) as f32,
+            a.x as f32,
+            a.y as f32,
+            a.z as f32,
+            c.x as f32,
+            c.y as f32,
+            c.z as f32,
+            self.width as f32,
+            self.quality as f32,
+            self.closing_points as f32 / 100.0,
+            t.z as f32,
+        ]
+    }
+}

@@ -1,0 +1,519 @@
+//! The GPG-style hand search. For each seeded sample point: a local frame from the normals in
+//! a radius (M = Σ n nᵀ: normal = largest eigenvector oriented with the mean normal, curvature
+//! axis = smallest), hand orientations about the curvature axis, finger placements across the
+//! aperture against the points, deepening toward the object, and GPD's antipodal test.
+//! Parallel over samples (rayon) with the output in sample order, so the result does not
+//! depend on the thread count.
+
+use kiddo::{KdTree, SquaredEuclidean};
+use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rand::seq::index::sample as sample_indices;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+use super::{GraspCandidate, HandGeometry};
+use crate::config::Workspace;
+use crate::error::{Error, Result};
+use crate::perception::cloud::Cloud;
+use crate::rng::Seeds;
+use crate::robot::{IkOptions, Kinematics};
+
+/// Search parameters (GPG's defaults, DESIGN.md "Parameters").
+#[derive(Clone, Debug, PartialEq)]
+pub struct GraspSearch {
+    pub hand: HandGeometry,
+    /// Sample points drawn from the cloud.
+    pub samples: usize,
+    /// Hand orientations about the curvature axis, evenly in [−π/2, π/2).
+    pub orientations: usize,
+    /// Finger placements across the aperture.
+    pub placements: usize,
+    /// Voxel leaf, m (0 = none).
+    pub voxel: f64,
+    /// Neighbourhood radius of the local frame, m.
+    pub frame_radius: f64,
+    /// Normal-estimation radius, m.
+    pub normal_radius: f64,
+    /// Half-angle of the friction cone, rad.
+    pub friction_cone: f64,
+    /// Minimum contacts inside the cone on each side.
+    pub min_contacts: usize,
+    /// Points whose surface variation exceeds this (edges, with blended normals) are not
+    /// contacts. Default 0.05.
+    pub max_contact_curvature: f64,
+    /// An antipodal grasp's contact normals must also agree with its closing axis: each side's
+    /// mean contact normal within this of ∓ closing (rad). Default 10°.
+    pub axis_tolerance: f64,
+    /// Step of the deepening search, m.
+    pub deepen_step: f64,
+    /// Pre-grasp offset along the approach, m (for the filters).
+    pub pregrasp: f64,
+    /// Threads (rayon and PCL).
+    pub threads: usize,
+}
+
+impl Default for GraspSearch {
+    fn default() -> Self {
+        Self {
+            hand: HandGeometry::robotiq_pinch(),
+            samples: 1000,
+            orientations: 8,
+            placements: 10,
+            voxel: 0.003,
+            frame_radius: 0.01,
+            normal_radius: 0.01,
+            friction_cone: 20f64.to_radians(),
+            min_contacts: 6,
+            max_contact_curvature: 0.05,
+            axis_tolerance: 10f64.to_radians(),
+            deepen_step: 0.005,
+            pregrasp: 0.10,
+            threads: 2,
+        }
+    }
+}
+
+/// What the search did, with stage times (wall clock, for reports).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct SearchReport {
+    /// Points in, after the crop, after the voxel grid.
+    pub points_in: usize,
+    pub points_cropped: usize,
+    pub points_voxel: usize,
+    /// Whether normals came with the cloud.
+    pub normals_given: bool,
+    /// Collision-free hands with a non-empty closing region.
+    pub candidates: usize,
+    /// Of those, antipodal.
+    pub antipodal: usize,
+    /// Removed by each filter.
+    pub removed_workspace: usize,
+    pub removed_approach: usize,
+    pub removed_reach: usize,
+    /// Kept after all filters.
+    pub after_filters: usize,
+    pub crop_ms: f64,
+    pub voxel_ms: f64,
+    pub normals_ms: f64,
+    pub search_ms: f64,
+    pub filter_ms: f64,
+    pub total_ms: f64,
+}
+
+/// A hand and its contacts' normal axis (world frame).
+struct Hand {
+    candidate: GraspCandidate,
+    contact_axis: Vector3<f64>,
+    /// Summed contact normals on each side (−closing, +closing), world frame.
+    sides: (Vector3<f64>, Vector3<f64>),
+    /// Points on each side within the wide cone.
+    wide: (usize, usize),
+}
+
+impl Hand {
+    /// Enough contacts in the friction cone on both sides.
+    fn antipodal(&self, min: usize) -> bool {
+        self.candidate.contacts.0 >= min && self.candidate.contacts.1 >= min
+    }
+    /// ... and each side's mean contact normal within `tol` (rad) of ∓ the closing axis.
+    fn aligned(&self, tol: f64) -> bool {
+        let c = self.candidate.closing();
+        let (l, r) = self.sides;
+        l.norm() > 0.0 && r.norm() > 0.0 && (-l.normalize()).dot(&c) >= tol.cos() && r.normalize().dot(&c) >= tol.cos()
+    }
+}
+
+/// A fixed generic rotation applied to the points stored in the kd-tree: radius queries are
+/// rotation-invariant, and it keeps the many equal coordinates of axis-aligned faces (which
+/// overflow kiddo's buckets) off the tree's split axes.
+fn tree_rotation() -> &'static Matrix3<f32> {
+    static R: std::sync::OnceLock<Matrix3<f32>> = std::sync::OnceLock::new();
+    R.get_or_init(|| *Rotation3::from_euler_angles(0.3f32, 0.7, 1.1).matrix())
+}
+
+fn to_tree(p: &[f32; 3]) -> [f32; 3] {
+    let v = tree_rotation() * Vector3::new(p[0], p[1], p[2]);
+    [v.x, v.y, v.z]
+}
+
+/// Per-thread scratch reused across samples (no allocation per candidate).
+#[derive(Default)]
+struct Scratch {
+    local: Vec<[f64; 3]>,
+    normals: Vec<[f64; 3]>,
+    /// Whether each local point may be a contact (flat enough).
+    flat: Vec<bool>,
+}
+
+struct Searcher<'a> {
+    points: &'a [[f32; 3]],
+    normals: &'a [[f32; 3]],
+    /// PCL surface variation per point (0 when the normals were given).
+    curvature: &'a [f32],
+    tree: &'a KdTree<f32, 3>,
+    s: &'a GraspSearch,
+}
+
+fn v3(p: &[f32; 3]) -> Vector3<f64> {
+    Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64)
+}
+
+impl Searcher<'_> {
+    fn tree_point(&self, i: usize) -> [f32; 3] {
+        to_tree(&self.points[i])
+    }
+
+    /// The local frame at point `i`: [normal, binormal, curvature axis], or None when degenerate.
+    fn frame(&self, i: usize) -> Option<Matrix3<f64>> {
+        let q = self.tree_point(i);
+        let r2 = (self.s.frame_radius * self.s.frame_radius) as f32;
+        let mut m = Matrix3::zeros();
+        let mut mean = Vector3::zeros();
+        let mut n_used = 0;
+        for nb in self.tree.within_unsorted::<SquaredEuclidean>(&q, r2) {
+            let n = v3(&self.normals[nb.item as usize]);
+            if !n.iter().all(|c| c.is_finite()) {
+                continue;
+            }
+            m += n * n.transpose();
+            mean += n;
+            n_used += 1;
+        }
+        if n_used < 3 {
+            return None;
+        }
+        let eig = m.symmetric_eigen();
+        let (mut lo, mut hi) = (0, 0);
+        for k in 1..3 {
+            if eig.eigenvalues[k] < eig.eigenvalues[lo] {
+                lo = k;
+            }
+            if eig.eigenvalues[k] > eig.eigenvalues[hi] {
+                hi = k;
+            }
+        }
+        if lo == hi {
+            return None;
+        }
+        let mut normal: Vector3<f64> = eig.eigenvectors.column(hi).into();
+        if normal.dot(&mean) < 0.0 {
+            normal = -normal;
+        }
+        let axis: Vector3<f64> = eig.eigenvectors.column(lo).into();
+        let binormal = axis.cross(&normal).normalize();
+        let axis = normal.cross(&binormal);
+        Some(Matrix3::from_columns(&[normal, binormal, axis]))
+    }
+
+    /// Hands at sample `i`, appended to `out`.
+    fn hands(&self, i: usize, scratch: &mut Scratch, out: &mut Vec<GraspCandidate>) {
+        let Some(frame) = self.frame(i) else { return };
+        let h = &self.s.hand;
+        let sample = v3(&self.points[i]);
+        let reach = ((h.outer_diameter / 2.0).powi(2) + (h.depth + 0.02).powi(2) + (h.height / 2.0).powi(2)).sqrt();
+        let neighbours = self.tree.within_unsorted::<SquaredEuclidean>(&self.tree_point(i), (reach * reach) as f32);
+        for o in 0..self.s.orientations {
+            let theta = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * o as f64 / self.s.orientations as f64;
+            // Rotate normal and binormal about the curvature axis; approach = −normal.
+            let (st, ct) = theta.sin_cos();
+            let n = frame.column(0) * ct + frame.column(1) * st;
+            let b = frame.column(1) * ct - frame.column(0) * st;
+            let approach: Vector3<f64> = -n;
+            let closing: Vector3<f64> = b.into();
+            let Some(mut best) = self.evaluate(approach, closing, sample, &neighbours, scratch) else { continue };
+            // An antipodal hand is turned so that it closes exactly along its contacts' mean
+            // normal axis, the approach re-orthogonalised to it (kept only if the hand stays
+            // collision-free and antipodal).
+            let min = self.s.min_contacts;
+            let already = best.antipodal(min) && best.aligned(self.s.axis_tolerance);
+            if !already && best.wide.0 >= min && best.wide.1 >= min && best.contact_axis.norm() > 1e-6 {
+                let c = best.contact_axis.normalize();
+                // First the exact alignment (approach re-orthogonalised), then a turn about the
+                // approach only.
+                let a = approach - c * c.dot(&approach);
+                let turned = c - approach * approach.dot(&c);
+                let tries = [(a, c), (approach, turned)];
+                for (ta, tc) in tries {
+                    if ta.norm() < 1e-3 || tc.norm() < 1e-3 {
+                        continue;
+                    }
+                    if let Some(refined) = self.evaluate(ta.normalize(), tc.normalize(), sample, &neighbours, scratch) {
+                        if refined.antipodal(min) {
+                            best = refined;
+                            break;
+                        }
+                    }
+                }
+            }
+            let aligned = best.aligned(self.s.axis_tolerance);
+            let mut g = best.candidate;
+            g.aligned = aligned;
+            out.push(g);
+        }
+    }
+
+    /// One hand at `sample` with the given approach and closing axes: finger placement,
+    /// deepening, closing region and contacts; `None` when no placement is free.
+    fn evaluate(&self, approach: Vector3<f64>, closing: Vector3<f64>, sample: Vector3<f64>, neighbours: &[kiddo::NearestNeighbour<f32, u64>], scratch: &mut Scratch) -> Option<Hand> {
+        let h = &self.s.hand;
+        let cos_cone = self.s.friction_cone.cos();
+        let base_thickness = 0.01;
+        let axis = approach.cross(&closing);
+        let rot = Matrix3::from_columns(&[approach, closing, axis]);
+        let rt = rot.transpose();
+        scratch.local.clear();
+        scratch.normals.clear();
+        scratch.flat.clear();
+        for nb in neighbours {
+            let k = nb.item as usize;
+            let p = rt * (v3(&self.points[k]) - sample);
+            if p.z.abs() <= h.height / 2.0 {
+                scratch.local.push([p.x, p.y, p.z]);
+                let nn = rt * v3(&self.normals[k]);
+                scratch.normals.push([nn.x, nn.y, nn.z]);
+                scratch.flat.push((self.curvature[k] as f64) <= self.s.max_contact_curvature);
+            }
+        }
+        let pts = &scratch.local;
+        // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them.
+        let finger_free = |tip: f64, c: f64| {
+            let (x0, x1) = (tip - h.depth, tip);
+            let (l0, l1) = (c - h.outer_diameter / 2.0, c - h.outer_diameter / 2.0 + h.finger_width);
+            let (r0, r1) = (c + h.outer_diameter / 2.0 - h.finger_width, c + h.outer_diameter / 2.0);
+            let mut closing = 0usize;
+            for p in pts {
+                if p[0] >= x0 - base_thickness && p[0] < x0 && p[1] >= l0 && p[1] <= r1 {
+                    return None; // the hand base
+                }
+                if p[0] >= x0 && p[0] <= x1 {
+                    if (p[1] >= l0 && p[1] <= l1) || (p[1] >= r0 && p[1] <= r1) {
+                        return None; // a finger
+                    }
+                    if p[1] > l1 && p[1] < r0 {
+                        closing += 1;
+                    }
+                }
+            }
+            (closing > 0).then_some(closing)
+        };
+        let tip0 = h.init_bite;
+        let span = h.outer_diameter / 2.0 - h.finger_width;
+        let np = self.s.placements.max(1);
+        let place = |k: usize| if np == 1 { 0.0 } else { -span + 2.0 * span * k as f64 / (np - 1) as f64 };
+        let (mut first_free, mut last_free) = (None, None);
+        for k in 0..np {
+            if finger_free(tip0, place(k)).is_some() {
+                first_free.get_or_insert(k);
+                last_free = Some(k);
+            } else if first_free.is_some() {
+                break;
+            }
+        }
+        let c = place((first_free? + last_free?) / 2);
+        // Deepen toward the object while the hand stays free.
+        let mut tip = tip0;
+        while tip + self.s.deepen_step <= h.depth && finger_free(tip + self.s.deepen_step, c).is_some() {
+            tip += self.s.deepen_step;
+        }
+        let (x0, x1) = (tip - h.depth, tip);
+        let (inner_l, inner_r) = (c - h.outer_diameter / 2.0 + h.finger_width, c + h.outer_diameter / 2.0 - h.finger_width);
+        let (mut ymin, mut ymax, mut count, mut left, mut right) = (f64::INFINITY, f64::NEG_INFINITY, 0usize, 0usize, 0usize);
+        let (mut nl, mut nr) = (Vector3::zeros(), Vector3::zeros());
+        // A wide (45°) cone finds the contact axis a hand could turn to.
+        let cos_wide = std::f64::consts::FRAC_1_SQRT_2;
+        let (mut wl, mut wr, mut nwl, mut nwr) = (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
+        for ((p, nn), flat) in pts.iter().zip(&scratch.normals).zip(&scratch.flat) {
+            if p[0] >= x0 && p[0] <= x1 && p[1] > inner_l && p[1] < inner_r {
+                count += 1;
+                ymin = ymin.min(p[1]);
+                ymax = ymax.max(p[1]);
+                if *flat && nn[1] <= -cos_cone {
+                    left += 1;
+                    nl += Vector3::from(*nn);
+                } else if *flat && nn[1] >= cos_cone {
+                    right += 1;
+                    nr += Vector3::from(*nn);
+                }
+                if nn[1] <= -cos_wide {
+                    wl += 1;
+                    nwl += Vector3::from(*nn);
+                } else if nn[1] >= cos_wide {
+                    wr += 1;
+                    nwr += Vector3::from(*nn);
+                }
+            }
+        }
+        if count == 0 {
+            return None;
+        }
+        let centre_local = Vector3::new(tip - h.centre_from_tip, (ymin + ymax) / 2.0, 0.0);
+        let centre = sample + rot * centre_local;
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+        let contact_axis = if wl > 0 && wr > 0 { rot * (nwr.normalize() - nwl.normalize()) } else { Vector3::zeros() };
+        let wide = (wl, wr);
+        Some(Hand {
+            candidate: GraspCandidate {
+                pose: Isometry3::from_parts(Translation3::from(centre), q),
+                width: ymax - ymin,
+                sample: sample.into(),
+                quality: (left + right) as f64 / count as f64,
+                closing_points: count,
+                contacts: (left, right),
+                hand_offset: c - (ymin + ymax) / 2.0,
+                aligned: false,
+            },
+            contact_axis,
+            sides: (rot * nl, rot * nr),
+            wide,
+        })
+    }
+}
+
+/// One camera's cloud: world-frame points, optional given normals, and where it was seen from
+/// (estimated normals are flipped toward it).
+#[derive(Clone, Copy, Debug)]
+pub struct View<'a> {
+    pub cloud: &'a Cloud,
+    pub normals: Option<&'a [[f32; 3]]>,
+    pub viewpoint: [f32; 3],
+}
+
+/// Runs the whole pipeline on one world-frame cloud (see [`generate_views`]).
+pub fn generate(
+    cloud: &Cloud,
+    normals: Option<&[[f32; 3]]>,
+    viewpoint: [f32; 3],
+    ws: &Workspace,
+    kin: Option<&Kinematics>,
+    search: &GraspSearch,
+    seeds: &Seeds,
+) -> Result<(Vec<GraspCandidate>, Vec<GraspCandidate>, SearchReport)> {
+    generate_views(&[View { cloud, normals, viewpoint }], ws, kin, search, seeds)
+}
+
+/// Runs the whole pipeline on one or several views: per view, crop to the workspace, voxel
+/// grid and normals (PCL, flipped toward that view's camera, unless given); then the hand
+/// search over all views' points, then the filters (workspace, approach from above the table,
+/// and IK when `kin` is given). Normals are oriented per view because a fused cloud has no
+/// single viewpoint that every surface faces. Returns (hands, antipodal hands kept, report).
+pub fn generate_views(
+    views: &[View],
+    ws: &Workspace,
+    kin: Option<&Kinematics>,
+    search: &GraspSearch,
+    seeds: &Seeds,
+) -> Result<(Vec<GraspCandidate>, Vec<GraspCandidate>, SearchReport)> {
+    let t0 = Instant::now();
+    let mut rep = SearchReport { normals_given: views.iter().any(|v| v.normals.is_some()), ..Default::default() };
+    let ms = |a: Instant| a.elapsed().as_secs_f64() * 1e3;
+    let inside = |p: &[f32; 3]| {
+        let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+        p.iter().all(|c| c.is_finite()) && x >= ws.x[0] && x <= ws.x[1] && y >= ws.y[0] && y <= ws.y[1] && z >= ws.z[0] && z <= ws.z[1]
+    };
+    let (mut points, mut pnormals, mut curvature) = (Vec::new(), Vec::new(), Vec::new());
+    for view in views {
+        rep.points_in += view.cloud.len();
+        if let Some(n) = view.normals {
+            if n.len() != view.cloud.points.len() {
+                return Err(Error::invalid("cloud normals", format!("{} normals for {} points", n.len(), view.cloud.points.len())));
+            }
+            if !n.is_empty() && n.iter().all(|v| !v.iter().all(|c| c.is_finite())) {
+                return Err(Error::invalid("cloud normals", "every normal is NaN: the file's normal fields are unusable"));
+            }
+        }
+        // Crop (keeping given normals aligned with their points).
+        let tc = Instant::now();
+        let mut pts = Vec::new();
+        let mut given = Vec::new();
+        for (i, p) in view.cloud.points.iter().enumerate() {
+            if inside(p) {
+                pts.push(*p);
+                if let Some(n) = view.normals {
+                    given.push(n[i]);
+                }
+            }
+        }
+        rep.points_cropped += pts.len();
+        rep.crop_ms += ms(tc);
+        if view.normals.is_some() {
+            // Given normals: no voxel grid (it would average points but not normals).
+            curvature.extend(std::iter::repeat_n(0.0, pts.len()));
+            points.extend(pts);
+            pnormals.extend(given);
+        } else {
+            let tv = Instant::now();
+            let c = Cloud::from_points(pts);
+            let c = if search.voxel > 0.0 { c.voxel_filter(search.voxel as f32)? } else { c };
+            rep.voxel_ms += ms(tv);
+            let tn = Instant::now();
+            let nr = c.normals(search.normal_radius as f32, view.viewpoint, search.threads)?;
+            rep.normals_ms += ms(tn);
+            points.extend(c.points);
+            pnormals.extend(nr.normals);
+            curvature.extend(nr.curvature);
+        }
+    }
+    rep.points_voxel = points.len();
+    if points.len() < 4 || search.samples == 0 {
+        rep.total_ms = ms(t0);
+        return Ok((Vec::new(), Vec::new(), rep));
+    }
+    let ts = Instant::now();
+    let rotated: Vec<[f32; 3]> = points.iter().map(to_tree).collect();
+    let tree: KdTree<f32, 3> = std::panic::catch_unwind(|| KdTree::from(&rotated))
+        .map_err(|_| Error::invalid("grasp cloud", "the kd-tree could not be built (too many coincident coordinates)"))?;
+    let mut rng = seeds.stream("grasp_samples");
+    let n = search.samples.min(points.len());
+    let picks: Vec<usize> = sample_indices(&mut rng, points.len(), n).into_vec();
+    let searcher = Searcher { points: &points, normals: &pnormals, curvature: &curvature, tree: &tree, s: search };
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(search.threads.max(1)).build().map_err(|e| Error::invalid("threads", e.to_string()))?;
+    let per_sample: Vec<Vec<GraspCandidate>> = pool.install(|| {
+        picks
+            .par_iter()
+            .map_init(Scratch::default, |scratch, &i| {
+                let mut out = Vec::new();
+                searcher.hands(i, scratch, &mut out);
+                out
+            })
+            .collect()
+    });
+    let hands: Vec<GraspCandidate> = per_sample.into_iter().flatten().collect();
+    rep.candidates = hands.len();
+    let antipodal: Vec<GraspCandidate> =
+        hands.iter().filter(|g| g.contacts.0 >= search.min_contacts && g.contacts.1 >= search.min_contacts && g.aligned).cloned().collect();
+    rep.antipodal = antipodal.len();
+    rep.search_ms = ms(ts);
+    // Filters.
+    let tf = Instant::now();
+    let in_ws = |p: &Vector3<f64>| p.x >= ws.x[0] && p.x <= ws.x[1] && p.y >= ws.y[0] && p.y <= ws.y[1] && p.z >= 0.0 && p.z <= ws.z[1] + search.pregrasp;
+    let mut kept = Vec::with_capacity(antipodal.len());
+    for g in antipodal {
+        let pre = g.pose.translation.vector - g.approach() * search.pregrasp;
+        if !in_ws(&g.pose.translation.vector) || !in_ws(&pre) {
+            rep.removed_workspace += 1;
+        } else if g.approach().z > 0.0 {
+            rep.removed_approach += 1;
+        } else {
+            kept.push(g);
+        }
+    }
+    if let Some(kin) = kin {
+        let opts = IkOptions { restarts: 2, ..IkOptions::default() };
+        let ok: Vec<bool> = pool.install(|| {
+            kept.par_iter()
+                .map(|g| {
+                    let pre = Isometry3::from_parts(Translation3::from(-g.approach() * search.pregrasp), UnitQuaternion::identity()) * g.pose;
+                    kin.ik(&g.pose, &opts).is_ok() && kin.ik(&pre, &opts).is_ok()
+                })
+                .collect()
+        });
+        let before = kept.len();
+        kept = kept.into_iter().zip(ok).filter_map(|(g, ok)| ok.then_some(g)).collect();
+        rep.removed_reach = before - kept.len();
+    }
+    rep.after_filters = kept.len();
+    rep.filter_ms = ms(tf);
+    rep.total_ms = ms(t0);
+    Ok((hands, kept, rep))
+}
