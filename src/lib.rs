@@ -5,9 +5,11 @@
 
 pub mod config;
 pub mod control;
+pub mod env;
 pub mod plant;
 pub mod robot;
 pub mod error;
+pub mod eval;
 pub mod grasp;
 pub(crate) mod ffi;
 pub mod perception;

@@ -31,6 +31,12 @@ enum Command {
     Scene(SceneArgs),
     /// Render the scene through the configured cameras and write what the robot sees.
     Render(RenderArgs),
+    /// Evaluate a policy on a suite of seeded trials (completion, grasp success, action efficiency).
+    Eval(EvalArgs),
+    /// Merge the records of eval shards into one result (identical to an unsharded run).
+    Merge(MergeArgs),
+    /// The main job: the geometric policy on a short seeded suite, printed as the paper's table.
+    Demo(DemoArgs),
     /// Generate 6-DoF grasp candidates (GPG-style) from a cloud or a scene.
     Grasps(GraspsArgs),
     /// Describe a robot (default: the project's iiwa 14 + Robotiq pinch) and check its reach.
@@ -81,6 +87,69 @@ fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
         _ => Err(format!("expected X,Y,Z (three finite numbers), got '{s}'")),
     }
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Policy: geometric (best antipodal candidate, else a push) or random (seeded floor).
+    #[arg(long, default_value = "geometric")]
+    policy: String,
+    /// Suite: random, fewer, adversarial, ycb, or cases:DIR.
+    #[arg(long, default_value = "random")]
+    suite: String,
+    /// Objects per scene for random and ycb.
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// Shape set for random: train or test.
+    #[arg(long, value_enum, default_value = "test")]
+    shapes: SetArg,
+    /// Trials (per arrangement for adversarial and cases:DIR, per N for fewer).
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Parallel workers (one world each).
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// Run shard i of n (1-based), e.g. 2/4; merge shards with `pushgrasp merge`.
+    #[arg(long, value_name = "I/N", default_value = "1/1")]
+    shard: String,
+    /// Directory for trials/, results.json, results.md, traces.jsonl, timing.json.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Keep trials already recorded in --out and run only the rest.
+    #[arg(long)]
+    resume: bool,
+    /// Directory that mesh names in arrangement files resolve against.
+    #[arg(long, value_name = "DIR", default_value = ".")]
+    mesh_dir: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// Shard output directories.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Output directory of the demo's records.
+    #[arg(long, value_name = "DIR", default_value = "target/demo")]
+    out: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -304,6 +373,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(a) => cmd_render(cfg, a),
         Command::Robot(a) => cmd_robot(cfg, a),
         Command::Grasps(a) => cmd_grasps(cfg, a),
+        Command::Eval(a) => cmd_eval(cfg, a),
+        Command::Merge(a) => cmd_merge(a),
+        Command::Demo(a) => cmd_demo(cfg, a),
         Command::Control(a) => cmd_control(cfg, a),
         Command::Bench(BenchCommand::Perception(a)) => cmd_bench_perception(cfg, a),
         Command::Bench(BenchCommand::Nets(a)) => cmd_bench_nets(cfg, a),
@@ -1164,4 +1236,99 @@ fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
         println!("  overlay {}", p.display());
     }
     Ok(())
+}
+
+#[derive(Serialize)]
+struct EvalOutput {
+    policy: String,
+    suite: String,
+    seed: u64,
+    completion: f64,
+    grasp_success: Option<f64>,
+    action_efficiency: Option<f64>,
+    grasp_to_push: Option<f64>,
+    n_trials: usize,
+    actions: usize,
+    sim_seconds_mean: f64,
+    wall_s: f64,
+    out: PathBuf,
+    trials: Vec<pushgrasp::eval::run::TrialSummary>,
+}
+
+fn eval_output(r: pushgrasp::eval::EvalReport, wall_s: f64, out: PathBuf) -> EvalOutput {
+    let m = r.metrics;
+    EvalOutput {
+        policy: r.policy,
+        suite: r.suite,
+        seed: r.seed,
+        completion: m.completion,
+        grasp_success: m.grasp_success,
+        action_efficiency: m.action_efficiency,
+        grasp_to_push: m.grasp_to_push,
+        n_trials: m.n_trials,
+        actions: m.actions,
+        sim_seconds_mean: m.sim_seconds_mean,
+        wall_s,
+        out,
+        trials: r.trials,
+    }
+}
+
+fn print_eval(out: &EvalOutput, json: bool) -> Result<()> {
+    if json {
+        return print_json(out);
+    }
+    let pct = |v: Option<f64>| v.map(|x| format!("{:.1} %", x * 100.0)).unwrap_or_else(|| "–".into());
+    println!("| Model | Objects | Completion | AE | GS | Trials | Actions |");
+    println!("|---|---|---|---|---|---|---|");
+    println!("| {} | {} | {} | {} | {} | {} | {} |", out.policy, out.suite, pct(Some(out.completion)), pct(out.action_efficiency), pct(out.grasp_success), out.n_trials, out.actions);
+    println!("records in {} ({:.1} s wall, {:.1} s simulated per trial)", out.out.display(), out.wall_s, out.sim_seconds_mean);
+    Ok(())
+}
+
+fn run_eval_cli(cfg: &Config, opts: &pushgrasp::eval::EvalOptions, quiet: bool) -> Result<pushgrasp::eval::EvalReport> {
+    let bar = (!quiet).then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} trials ({elapsed})").expect("style").progress_chars("=> "));
+        b.set_message(format!("{} on {}", opts.policy, opts.suite.name()));
+        b
+    });
+    let progress = |done: usize, total: usize| {
+        if let Some(b) = &bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        }
+    };
+    let r = pushgrasp::eval::run_eval(cfg, opts, &progress)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    Ok(r)
+}
+
+fn cmd_eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
+    if let Some(s) = a.seed {
+        cfg.seed = s;
+    }
+    let shard = a.shard.split_once('/').and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
+    let Some(shard) = shard else { bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard) };
+    let suite = pushgrasp::eval::Suite::parse(&a.suite, a.objects, a.shapes.into())?;
+    let opts = pushgrasp::eval::EvalOptions { policy: a.policy.clone(), suite, trials: a.trials, workers: a.workers, shard, out: a.out.clone(), resume: a.resume, mesh_dir: a.mesh_dir.clone() };
+    let t = Instant::now();
+    let r = run_eval_cli(&cfg, &opts, a.json)?;
+    print_eval(&eval_output(r, t.elapsed().as_secs_f64(), a.out), a.json)
+}
+
+fn cmd_merge(a: MergeArgs) -> Result<()> {
+    let t = Instant::now();
+    let r = pushgrasp::eval::merge(&a.dirs, &a.out)?;
+    print_eval(&eval_output(r, t.elapsed().as_secs_f64(), a.out), a.json)
+}
+
+fn cmd_demo(cfg: Config, a: DemoArgs) -> Result<()> {
+    let suite = pushgrasp::eval::Suite::Random { shapes: ShapeSet::Test, objects: 4 };
+    let opts = pushgrasp::eval::EvalOptions { policy: "geometric".into(), suite, trials: 2, workers: 1, shard: (1, 1), out: a.out.clone(), resume: false, mesh_dir: ".".into() };
+    let t = Instant::now();
+    let r = run_eval_cli(&cfg, &opts, a.json)?;
+    print_eval(&eval_output(r, t.elapsed().as_secs_f64(), a.out), a.json)
 }

@@ -9,3 +9,7 @@ pub mod trunk;
 pub mod vpg;
 
 pub use store::{Architecture, NetSpec, Nets, TargetNet};
+pub mod baselines;
+pub mod observation;
+
+pub use observation::{Action, Decision, Observation, Policy};

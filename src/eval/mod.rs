@@ -1,0 +1,10 @@
+//! The seeded evaluation harness (DESIGN.md "Parameters", "Suites"): suites of trials, the
+//! trial protocol, the paper's metrics, parallel workers, shards that merge exactly, records.
+
+pub mod metrics;
+pub mod run;
+pub mod suite;
+
+pub use metrics::{metrics, Metrics, StepRecord, TrialResult};
+pub use run::{merge, run_eval, EvalOptions, EvalReport};
+pub use suite::{Suite, TrialSpec};

@@ -1,0 +1,322 @@
+//! Running an evaluation: trials in parallel workers, deterministic shards, records on disk as
+//! each trial ends (so an interrupted run resumes), and merging shards.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use super::metrics::{metrics, Metrics, StepRecord, TrialResult};
+use super::suite::{Suite, TrialSpec};
+use crate::config::Config;
+use crate::env::Env;
+use crate::error::{Error, Result};
+use crate::policy::baselines::{Geometric, RandomPolicy};
+use crate::policy::Policy;
+use crate::rng::Seeds;
+
+/// How to run.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    pub policy: String,
+    pub suite: Suite,
+    /// Trials per scene.
+    pub trials: usize,
+    pub workers: usize,
+    /// (i, n): run trials whose index ≡ i − 1 (mod n).
+    pub shard: (usize, usize),
+    pub out: PathBuf,
+    pub resume: bool,
+    pub mesh_dir: PathBuf,
+}
+
+/// What `results.json` holds (no wall-clock fields: identical runs give identical files).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalReport {
+    pub policy: String,
+    pub suite: String,
+    pub seed: u64,
+    pub config_hash: String,
+    /// Trials in the whole suite (all shards).
+    pub suite_trials: usize,
+    pub metrics: Metrics,
+    pub trials: Vec<TrialSummary>,
+}
+
+/// A trial without its steps.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrialSummary {
+    pub index: usize,
+    pub scene: String,
+    pub objects: usize,
+    pub actions: usize,
+    pub grasps: usize,
+    pub grasp_successes: usize,
+    pub pushes: usize,
+    pub picked: usize,
+    pub lost: usize,
+    pub completed: bool,
+    pub ended: String,
+    pub sim_seconds: f64,
+}
+
+impl From<&TrialResult> for TrialSummary {
+    fn from(t: &TrialResult) -> Self {
+        Self {
+            index: t.index,
+            scene: t.scene.clone(),
+            objects: t.objects,
+            actions: t.actions,
+            grasps: t.grasps,
+            grasp_successes: t.grasp_successes,
+            pushes: t.pushes,
+            picked: t.picked,
+            lost: t.lost,
+            completed: t.completed,
+            ended: t.ended.clone(),
+            sim_seconds: t.sim_seconds,
+        }
+    }
+}
+
+/// Consecutive failed grasps that end a trial (DESIGN.md "Parameters": more than 10).
+pub const MAX_CONSECUTIVE_FAILURES: usize = 10;
+
+/// The action cap of a trial with `n` objects (docs/decisions.md).
+pub fn action_cap(n: usize) -> usize {
+    (5 * n).max(10)
+}
+
+fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
+    match name {
+        "geometric" => Ok(Box::new(Geometric)),
+        "random" => Ok(Box::new(RandomPolicy::new(seeds.stream("random_policy")))),
+        other => Err(Error::invalid("policy", format!("unknown policy '{other}': use geometric or random"))),
+    }
+}
+
+/// Runs one trial.
+pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
+    let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
+    let mut policy = make_policy(policy, &seeds)?;
+    let mut env = Env::new(cfg, seeds)?;
+    let objects = env.reset(&spec.scene)?;
+    let cap = action_cap(objects);
+    let mut r = TrialResult {
+        index: spec.index,
+        scene: spec.label.clone(),
+        objects,
+        actions: 0,
+        pushes: 0,
+        grasps: 0,
+        grasp_successes: 0,
+        picked: 0,
+        lost: 0,
+        completed: false,
+        ended: String::new(),
+        sim_seconds: 0.0,
+        steps: Vec::new(),
+    };
+    let mut fails = 0;
+    r.ended = loop {
+        if env.objects_left() == 0 {
+            break if r.picked > 0 || objects == 0 { "cleared" } else { "lost_all" }.to_string();
+        }
+        if fails > MAX_CONSECUTIVE_FAILURES {
+            break "failed_grasps".into();
+        }
+        if r.actions >= cap {
+            break "action_cap".into();
+        }
+        let obs = env.observe()?;
+        let d = policy.decide(&obs);
+        let out = env.step(&obs, &d.action)?;
+        r.actions += 1;
+        if out.primitive == "grasp" {
+            r.grasps += 1;
+            if out.grasped == Some(true) {
+                r.grasp_successes += 1;
+                fails = 0;
+            } else {
+                fails += 1;
+            }
+        } else {
+            r.pushes += 1;
+        }
+        r.picked += out.binned.len();
+        r.lost += out.gone.len();
+        r.steps.push(StepRecord {
+            action: d.action,
+            score: d.score,
+            primitive: out.primitive.into(),
+            grasped: out.grasped,
+            changed: out.changed,
+            outcome: format!("{:?}", out.kind),
+            ticks: out.ticks,
+            binned: out.binned,
+            gone: out.gone,
+            objects_left: out.objects_left,
+        });
+    };
+    r.completed = r.picked == objects && r.lost == 0 && env.objects_left() == 0;
+    r.sim_seconds = (env.sim_seconds() * 1e6).round() / 1e6;
+    Ok(r)
+}
+
+fn trial_path(out: &Path, index: usize) -> PathBuf {
+    out.join("trials").join(format!("trial_{index:05}.json"))
+}
+
+fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(v).map_err(|e| Error::invalid("record", e.to_string()))?;
+    std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
+}
+
+#[derive(Serialize, Deserialize)]
+struct RunMeta {
+    policy: String,
+    suite: String,
+    seed: u64,
+    config_hash: String,
+    suite_trials: usize,
+}
+
+/// Runs the evaluation and writes its records under `opts.out`.
+pub fn run_eval(cfg: &Config, opts: &EvalOptions, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<EvalReport> {
+    let (i, n) = opts.shard;
+    if n == 0 || i == 0 || i > n {
+        return Err(Error::invalid("--shard", format!("{i}/{n}: need 1 <= i <= n")));
+    }
+    make_policy(&opts.policy, &Seeds::new(0))?;
+    let specs = opts.suite.trials(opts.trials.max(1), &opts.mesh_dir, cfg)?;
+    let mine: Vec<&TrialSpec> = specs.iter().filter(|s| s.index % n == i - 1).collect();
+    std::fs::create_dir_all(opts.out.join("trials")).map_err(|e| Error::io(&opts.out, e))?;
+    let meta = RunMeta { policy: opts.policy.clone(), suite: opts.suite.name(), seed: cfg.seed, config_hash: cfg.hash(), suite_trials: specs.len() };
+    write_json(&opts.out.join("run.json"), &meta)?;
+    let results: Mutex<Vec<Option<TrialResult>>> = Mutex::new(vec![None; mine.len()]);
+    let wall: Mutex<Vec<(usize, f64)>> = Mutex::new(Vec::new());
+    let mut todo = Vec::new();
+    for (k, s) in mine.iter().enumerate() {
+        let p = trial_path(&opts.out, s.index);
+        if opts.resume && p.exists() {
+            let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: p.clone(), line: e.line(), reason: e.to_string() })?;
+            results.lock().expect("results")[k] = Some(t);
+        } else {
+            todo.push(k);
+        }
+    }
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(mine.len() - todo.len());
+    let first_error: Mutex<Option<Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..opts.workers.max(1).min(todo.len().max(1)) {
+            scope.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::SeqCst);
+                if j >= todo.len() || first_error.lock().expect("error").is_some() {
+                    break;
+                }
+                let k = todo[j];
+                let spec = mine[k];
+                let t0 = Instant::now();
+                match run_trial(&opts.policy, spec, cfg) {
+                    Ok(t) => {
+                        if let Err(e) = write_json(&trial_path(&opts.out, spec.index), &t) {
+                            *first_error.lock().expect("error") = Some(e);
+                            break;
+                        }
+                        wall.lock().expect("wall").push((spec.index, t0.elapsed().as_secs_f64()));
+                        results.lock().expect("results")[k] = Some(t);
+                        progress(done.fetch_add(1, Ordering::SeqCst) + 1, mine.len());
+                    }
+                    Err(e) => {
+                        *first_error.lock().expect("error") = Some(Error::invalid(format!("trial {}", spec.index), e.to_string()));
+                        break;
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().expect("error") {
+        return Err(e);
+    }
+    let trials: Vec<TrialResult> = results.into_inner().expect("results").into_iter().flatten().collect();
+    let mut wall = wall.into_inner().expect("wall");
+    wall.sort_by_key(|w| w.0);
+    write_json(&opts.out.join("timing.json"), &serde_json::json!({ "trial_wall_s": wall.iter().map(|(i, s)| serde_json::json!({"index": i, "wall_s": s})).collect::<Vec<_>>() }))?;
+    finish(&opts.out, meta, trials)
+}
+
+fn finish(out: &Path, meta: RunMeta, mut trials: Vec<TrialResult>) -> Result<EvalReport> {
+    trials.sort_by_key(|t| t.index);
+    let report = EvalReport {
+        policy: meta.policy,
+        suite: meta.suite,
+        seed: meta.seed,
+        config_hash: meta.config_hash,
+        suite_trials: meta.suite_trials,
+        metrics: metrics(&trials),
+        trials: trials.iter().map(TrialSummary::from).collect(),
+    };
+    write_json(&out.join("results.json"), &report)?;
+    let traces = out.join("traces.jsonl");
+    let mut lines = String::new();
+    for t in &trials {
+        for (k, s) in t.steps.iter().enumerate() {
+            lines += &serde_json::to_string(&serde_json::json!({"trial": t.index, "step": k, "record": s})).map_err(|e| Error::invalid("trace", e.to_string()))?;
+            lines.push('\n');
+        }
+    }
+    std::fs::write(&traces, lines).map_err(|e| Error::io(&traces, e))?;
+    let md = out.join("results.md");
+    std::fs::write(&md, table(&[&report])).map_err(|e| Error::io(&md, e))?;
+    Ok(report)
+}
+
+/// The paper's table layout: Model | Objects | Completion | AE | GS.
+pub fn table(reports: &[&EvalReport]) -> String {
+    let pct = |v: Option<f64>| v.map(|x| format!("{:.1} %", x * 100.0)).unwrap_or_else(|| "–".into());
+    let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions |\n|---|---|---|---|---|---|---|\n");
+    for r in reports {
+        let m = &r.metrics;
+        s += &format!("| {} | {} | {} | {} | {} | {} | {} |\n", r.policy, r.suite, pct(Some(m.completion)), pct(m.action_efficiency), pct(m.grasp_success), m.n_trials, m.actions);
+    }
+    s
+}
+
+/// Merges the trial records of several shard directories into `out` (identical to one run).
+pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<EvalReport> {
+    let mut meta: Option<RunMeta> = None;
+    let mut trials: Vec<TrialResult> = Vec::new();
+    for d in dirs {
+        let mp = d.join("run.json");
+        let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
+        let m: RunMeta = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: mp.clone(), line: e.line(), reason: e.to_string() })?;
+        if let Some(first) = &meta {
+            if (first.policy.as_str(), first.suite.as_str(), first.seed, first.config_hash.as_str()) != (m.policy.as_str(), m.suite.as_str(), m.seed, m.config_hash.as_str()) {
+                return Err(Error::invalid("merge", format!("{} is from another run (policy, suite, seed or config differ)", d.display())));
+            }
+        } else {
+            meta = Some(m);
+        }
+        let td = d.join("trials");
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&td).map_err(|e| Error::io(&td, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        files.sort();
+        for f in files {
+            let text = std::fs::read_to_string(&f).map_err(|e| Error::io(&f, e))?;
+            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: f.clone(), line: e.line(), reason: e.to_string() })?;
+            if trials.iter().any(|x| x.index == t.index) {
+                return Err(Error::invalid("merge", format!("trial {} appears in more than one directory", t.index)));
+            }
+            trials.push(t);
+        }
+    }
+    let meta = meta.ok_or_else(|| Error::invalid("merge", "no directories given"))?;
+    std::fs::create_dir_all(out.join("trials")).map_err(|e| Error::io(out, e))?;
+    for t in &trials {
+        write_json(&trial_path(out, t.index), t)?;
+    }
+    write_json(&out.join("run.json"), &meta)?;
+    finish(out, meta, trials)
+}

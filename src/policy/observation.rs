@@ -1,0 +1,43 @@
+//! What a policy sees and what it may do: heightmaps, the workspace cloud's grasp candidates
+//! (already filtered for reachability), and the two primitives' action spaces.
+
+use crate::grasp::GraspCandidate;
+use crate::perception::heightmap::Heightmap;
+
+/// One decision's observation.
+#[derive(Clone, Debug)]
+pub struct Observation {
+    /// Colour and depth heightmaps of the workspace.
+    pub heightmap: Heightmap,
+    /// Reachable antipodal grasp candidates.
+    pub candidates: Vec<GraspCandidate>,
+    /// Push rotations (16 in the paper).
+    pub rotations: usize,
+}
+
+/// An action (paper: push pixel + rotation, or a 6-DoF candidate; VPG: top-down grasp pixel).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Action {
+    /// Push from heightmap pixel (row, col) along rotation k (θ_k = k·360°/R from +x).
+    Push { pixel: (usize, usize), rotation: usize },
+    /// Grasp candidate `index` of the observation.
+    Grasp { candidate: usize },
+    /// VPG's top-down grasp at a pixel with the closing axis at rotation k.
+    GraspTopDown { pixel: (usize, usize), rotation: usize },
+}
+
+/// A decision and the score it was chosen by (Q value, quality), for traces.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decision {
+    pub action: Action,
+    pub score: f64,
+}
+
+/// A policy: observation in, action out.
+pub trait Policy: Send {
+    /// Short name for tables and traces.
+    fn name(&self) -> &str;
+    /// Chooses an action.
+    fn decide(&mut self, obs: &Observation) -> Decision;
+}
