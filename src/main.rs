@@ -1326,7 +1326,7 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
 }
 
 fn cmd_demo(cfg: Config, a: DemoArgs) -> Result<()> {
-    let suite = pushgrasp::eval::Suite::Random { shapes: ShapeSet::Test, objects: 4 };
+    let suite = pushgrasp::eval::Suite::Random { shapes: ShapeSet::Train, objects: 4 };
     let opts = pushgrasp::eval::EvalOptions { policy: "geometric".into(), suite, trials: 2, workers: 1, shard: (1, 1), out: a.out.clone(), resume: false, mesh_dir: ".".into() };
     let t = Instant::now();
     let r = run_eval_cli(&cfg, &opts, a.json)?;

@@ -66,7 +66,7 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
     run_eval(&cfg, &resume, &count).unwrap();
     assert_eq!(ran.load(std::sync::atomic::Ordering::SeqCst), 4, "progress counts the kept trials too");
     assert_eq!(results(&tmp.path().join("a")), results(&b));
-    for f in ["results.md", "traces.jsonl", "timing.json", "run.json"] {
+    for f in ["results.md", "traces.jsonl", "timing.json", "run.json", "trials.png"] {
         assert!(b.join(f).exists(), "{f} missing");
     }
 }

@@ -2,6 +2,7 @@
 //! trial protocol, the paper's metrics, parallel workers, shards that merge exactly, records.
 
 pub mod metrics;
+pub mod plot;
 pub mod run;
 pub mod suite;
 

@@ -269,6 +269,7 @@ fn finish(out: &Path, meta: RunMeta, mut trials: Vec<TrialResult>) -> Result<Eva
         }
     }
     std::fs::write(&traces, lines).map_err(|e| Error::io(&traces, e))?;
+    super::plot::per_trial(&trials, &out.join("trials.png"))?;
     let md = out.join("results.md");
     std::fs::write(&md, table(&[&report])).map_err(|e| Error::io(&md, e))?;
     Ok(report)
