@@ -328,6 +328,11 @@ pub struct ControlConfig {
     pub pregrasp_m: f64,
     /// Lift after closing, m. Default 0.15.
     pub lift_m: f64,
+    /// Tool height the arm rises to before moving across the table (to the bin, or onto a
+    /// pre-grasp), m. Default 0.30.
+    pub transfer_height_m: f64,
+    /// Fraction of the planned joint speed used while carrying an object. Default 0.35.
+    pub carry_speed_scale: f64,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
@@ -353,6 +358,8 @@ impl Default for ControlConfig {
             push_clearance_m: 0.005,
             pregrasp_m: 0.10,
             lift_m: 0.15,
+            transfer_height_m: 0.30,
+            carry_speed_scale: 0.35,
             close_ticks: 500,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
@@ -545,11 +552,15 @@ impl Config {
             ("control.push_approach_m", c.push_approach_m),
             ("control.pregrasp_m", c.pregrasp_m),
             ("control.lift_m", c.lift_m),
+            ("control.transfer_height_m", c.transfer_height_m),
             ("control.grasp_gap_threshold_m", c.grasp_gap_threshold_m),
         ] {
             if !pos(v) {
                 return Err(bad(o, name, "must be > 0"));
             }
+        }
+        if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
+            return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
         }
         if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
             return Err(bad(o, "control.close_ticks", "close_ticks must be > 0 and push_clearance_m >= 0"));

@@ -262,10 +262,11 @@ impl<R: Robot> Controller<R> {
         let scale = self.cfg.robot.speed_scale;
         let opts = IkOptions::default();
         Ok(match step {
-            Step::JointToPose(p) => {
+            Step::JointToPose(p) | Step::JointToPoseScaled(p, _) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.
                 let q = self.kin.ik(p, &opts)?;
-                Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale, self.dt))
+                let f = if let Step::JointToPoseScaled(_, f) = step { f.clamp(0.05, 1.0) } else { 1.0 };
+                Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale * f, self.dt))
             }
             Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_target, q, &self.speed, &self.accel, scale, self.dt)),
             Step::LineTo(p) => {
@@ -318,8 +319,15 @@ impl<R: Robot> Controller<R> {
                     Err(e) => {
                         out.kind = OutcomeKind::Unreachable;
                         out.detail = Some(e.to_string());
-                        let home = Trajectory::joint_move(&self.q_target, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
+                        // Rise straight up first (when the arm can), so going home sweeps nothing.
+                        let here = self.kin.fk(&self.q_target);
+                        let up = nalgebra::Translation3::new(0.0, 0.0, (self.cfg.control.transfer_height_m - here.translation.vector.z).max(0.0)) * here;
+                        let speeds: Vec<f64> = self.speed.iter().map(|s| s * self.cfg.robot.speed_scale).collect();
+                        if let Ok(rise) = Trajectory::line(&self.kin, &self.q_target, &up, self.cfg.control.line_speed_m_s, self.cfg.control.line_accel_m_s2, &speeds, self.dt) {
+                            self.follow(&rise)?;
+                        }
                         self.gripper.command = super::GripperCommand::OPEN;
+                        let home = Trajectory::joint_move(&self.q_target, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
                         self.follow(&home)?;
                         break;
                     }

@@ -12,6 +12,8 @@ use crate::robot::reach::grasp_frame;
 pub enum Step {
     /// Joint move to the IK solution of a tool pose.
     JointToPose(Isometry3<f64>),
+    /// As `JointToPose`, at this fraction of the planned speed (carrying an object).
+    JointToPoseScaled(Isometry3<f64>, f64),
     /// Joint move to joint values.
     JointTo(Vec<f64>),
     /// Straight line of the tool.
@@ -71,7 +73,8 @@ pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: 
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
-            Step::JointToPose(push_pose(x, y, z + c.push_approach_m, theta, natural)),
+            Step::JointToPose(push_pose(x, y, c.transfer_height_m.max(z + c.push_approach_m), theta, natural)),
+            Step::LineTo(push_pose(x, y, z + c.push_approach_m, theta, natural)),
             Step::LineTo(push_pose(x, y, z, theta, natural)),
             Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
             Step::LineTo(push_pose(x + dx, y + dy, z + c.push_approach_m, theta, natural)),
@@ -88,21 +91,26 @@ pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometr
     let pose = &prefer_closing(pose, natural);
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
+    // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter.
+    let above_pre = Translation3::new(0.0, 0.0, c.transfer_height_m.max(pre.translation.vector.z + 0.05) - pre.translation.vector.z) * pre;
     let lift = Translation3::new(0.0, 0.0, c.lift_m) * pose;
+    let transfer = Translation3::new(0.0, 0.0, (c.transfer_height_m - lift.translation.vector.z).max(0.0)) * lift;
     let open = GripperCommand { position: gripper.position_for(width + 0.02), ..GripperCommand::OPEN };
     Program {
         kind: PrimitiveKind::Grasp,
         steps: vec![
             Step::Gripper(open, 150),
-            Step::JointToPose(pre),
+            Step::JointToPose(above_pre),
+            Step::LineTo(pre),
             Step::LineTo(*pose),
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
             Step::LineTo(lift),
             Step::CheckGrasp,
-            Step::JointToPose(*bin_pose),
+            Step::LineTo(transfer),
+            Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, 300),
             Step::JointTo(home.to_vec()),
         ],
-        on_failure: vec![Step::Gripper(GripperCommand::OPEN, 200), Step::JointTo(home.to_vec())],
+        on_failure: vec![Step::Gripper(GripperCommand::OPEN, 200), Step::LineTo(transfer), Step::JointTo(home.to_vec())],
     }
 }
