@@ -269,6 +269,21 @@ impl<R: Robot> Controller<R> {
                 Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale * f, self.dt))
             }
             Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_target, q, &self.speed, &self.accel, scale, self.dt)),
+            Step::JointToFirst(poses) => {
+                let mut last = None;
+                for p in poses {
+                    match self.kin.ik(p, &opts) {
+                        Ok(q) => return Ok(Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale, self.dt))),
+                        Err(e) => last = Some(e),
+                    }
+                }
+                return Err(last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given")));
+            }
+            Step::LineToFirst(poses) => {
+                let c = &self.cfg.control;
+                let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
+                poses.iter().find_map(|p| Trajectory::line(&self.kin, &self.q_target, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt).ok())
+            }
             Step::LineTo(p) => {
                 let c = &self.cfg.control;
                 let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();

@@ -18,6 +18,10 @@ pub enum Step {
     JointTo(Vec<f64>),
     /// Straight line of the tool.
     LineTo(Isometry3<f64>),
+    /// Joint move to the first reachable of these poses (high waypoints first).
+    JointToFirst(Vec<Isometry3<f64>>),
+    /// Straight line to the first reachable of these poses; none reachable = stay.
+    LineToFirst(Vec<Isometry3<f64>>),
     /// Set the gripper registers and hold for this many ticks.
     Gripper(GripperCommand, u64),
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
@@ -38,6 +42,12 @@ pub struct Program {
 pub enum PrimitiveKind {
     Push,
     Grasp,
+}
+
+/// Waypoint heights from `top` down toward `low` (the last is `low` itself): near the base the
+/// arm cannot rise as high.
+fn heights(top: f64, low: f64) -> impl Iterator<Item = f64> {
+    [top, (top + low) / 2.0, low].into_iter().filter(move |h| *h >= low)
 }
 
 /// The tool pose for pushing: fingers down, closing axis across the push direction, with the
@@ -73,7 +83,7 @@ pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: 
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
-            Step::JointToPose(push_pose(x, y, c.transfer_height_m.max(z + c.push_approach_m), theta, natural)),
+            Step::JointToFirst(heights(c.transfer_height_m, z + c.push_approach_m).map(|h| push_pose(x, y, h, theta, natural)).collect()),
             Step::LineTo(push_pose(x, y, z + c.push_approach_m, theta, natural)),
             Step::LineTo(push_pose(x, y, z, theta, natural)),
             Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
@@ -92,25 +102,26 @@ pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometr
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
     // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter.
-    let above_pre = Translation3::new(0.0, 0.0, c.transfer_height_m.max(pre.translation.vector.z + 0.05) - pre.translation.vector.z) * pre;
+    let raise = |p: &Isometry3<f64>, h: f64| Translation3::new(0.0, 0.0, h - p.translation.vector.z) * p;
+    let above_pre: Vec<Isometry3<f64>> = heights(c.transfer_height_m, pre.translation.vector.z).map(|h| raise(&pre, h)).collect();
     let lift = Translation3::new(0.0, 0.0, c.lift_m) * pose;
-    let transfer = Translation3::new(0.0, 0.0, (c.transfer_height_m - lift.translation.vector.z).max(0.0)) * lift;
+    let transfer: Vec<Isometry3<f64>> = heights(c.transfer_height_m, lift.translation.vector.z).map(|h| raise(&lift, h)).collect();
     let open = GripperCommand { position: gripper.position_for(width + 0.02), ..GripperCommand::OPEN };
     Program {
         kind: PrimitiveKind::Grasp,
         steps: vec![
             Step::Gripper(open, 150),
-            Step::JointToPose(above_pre),
+            Step::JointToFirst(above_pre),
             Step::LineTo(pre),
             Step::LineTo(*pose),
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
             Step::LineTo(lift),
             Step::CheckGrasp,
-            Step::LineTo(transfer),
+            Step::LineToFirst(transfer.clone()),
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, 300),
             Step::JointTo(home.to_vec()),
         ],
-        on_failure: vec![Step::Gripper(GripperCommand::OPEN, 200), Step::LineTo(transfer), Step::JointTo(home.to_vec())],
+        on_failure: vec![Step::Gripper(GripperCommand::OPEN, 200), Step::LineToFirst(transfer), Step::JointTo(home.to_vec())],
     }
 }
