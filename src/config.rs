@@ -341,7 +341,9 @@ pub struct ControlConfig {
     /// Where held objects are released: tool position, m. Default [-0.12, -0.25, 0.25] (beside the
     /// workspace, near the base, outside the camera's crop).
     pub bin: [f64; 3],
-    /// Bodies whose centre comes within this box (x, y half sizes about `bin`) are removed as binned, m.
+    /// Bodies whose centre comes within this box (x, y half sizes about `bin`) below 0.3 m are
+    /// removed as binned, m. Default [0.14, 0.14]: wide enough that a released can cannot roll
+    /// out before it is caught (it stays clear of the workspace and the pedestal).
     pub bin_half: [f64; 2],
     /// Stop after this many consecutive ticks of real-time deadline misses (0 = never). Default 0.
     pub max_consecutive_misses: u64,
@@ -363,7 +365,7 @@ impl Default for ControlConfig {
             close_ticks: 500,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
-            bin_half: [0.07, 0.1],
+            bin_half: [0.14, 0.14],
             max_consecutive_misses: 0,
         }
     }

@@ -79,11 +79,16 @@ impl SimPlant {
         Ok(Self { world, arm, fingers, motors, q: vec![0.0; n], qd: vec![0.0; n], kp: cfg.robot.kp, kd: cfg.robot.kd, bin, binned: Vec::new() })
     }
 
+    /// Whether the fingers are near fully open (so a body over the bin has been released).
+    fn fingers_open(&self) -> bool {
+        self.fingers.iter().all(|&l| self.q[l] > 0.05)
+    }
+
     fn remove_binned(&mut self) -> Result<()> {
         let mut gone = Vec::new();
         for (id, o) in self.world.objects() {
             let c = self.world.centre_of_mass(id)?;
-            if c.x >= self.bin.0[0] && c.x <= self.bin.0[1] && c.y >= self.bin.1[0] && c.y <= self.bin.1[1] && c.z < 0.15 {
+            if c.x >= self.bin.0[0] && c.x <= self.bin.0[1] && c.y >= self.bin.1[0] && c.y <= self.bin.1[1] && c.z < 0.3 && self.fingers_open() {
                 gone.push((id, o.model.name.clone()));
             }
         }
@@ -135,8 +140,10 @@ impl Robot for SimPlant {
 
     fn tick(&mut self) -> Result<()> {
         self.world.step(1)?;
-        if self.world.tick() % 20 == 0 {
+        if self.world.tick() % 5 == 0 {
             self.remove_binned()?;
+        }
+        if self.world.tick() % 20 == 0 {
             self.world.remove_fallen()?;
         }
         Ok(())
