@@ -13,12 +13,24 @@ fn probe(name: &str) -> pkg_config::Library {
     pkg_config::Config::new()
         .cargo_metadata(true)
         .probe(name)
-        .unwrap_or_else(|e| panic!("pkg-config could not find {name} ({e}); run scripts/setup-deps"))
+        .unwrap_or_else(|e| {
+            panic!("pkg-config could not find {name} ({e}); run scripts/setup-deps")
+        })
 }
 
-fn shim(bridge: &str, source: &str, lib: &str, includes: &[std::path::PathBuf], defines: &[(String, Option<String>)]) {
+fn shim(
+    bridge: &str,
+    source: &str,
+    lib: &str,
+    includes: &[std::path::PathBuf],
+    defines: &[(String, Option<String>)],
+) {
     let mut build = cxx_build::bridge(bridge);
-    build.file(source).std("c++17").flag_if_supported("-w").opt_level(2);
+    build
+        .file(source)
+        .std("c++17")
+        .flag_if_supported("-w")
+        .opt_level(2);
     if lib == "pushgrasp_pcl" {
         build.flag("-fopenmp");
     }
@@ -38,30 +50,57 @@ fn main() {
     let _ = env_var("LIBTORCH");
 
     // The shared structs are compiled once, with no native dependency.
-    cxx_build::bridge("src/ffi/common.rs").std("c++17").compile("pushgrasp_common");
+    cxx_build::bridge("src/ffi/common.rs")
+        .std("c++17")
+        .compile("pushgrasp_common");
     println!("cargo:rerun-if-changed=src/ffi/common.rs");
 
     // Bullet, double precision: flags and libraries both from bullet-float64 (never mix).
     let bullet = probe("bullet-float64");
-    let bullet_defines: Vec<(String, Option<String>)> = bullet.defines.clone().into_iter().collect();
-    shim("src/ffi/bullet.rs", "cpp/bullet_shim.cc", "pushgrasp_bullet", &bullet.include_paths, &bullet_defines);
+    let bullet_defines: Vec<(String, Option<String>)> =
+        bullet.defines.clone().into_iter().collect();
+    shim(
+        "src/ffi/bullet.rs",
+        "cpp/bullet_shim.cc",
+        "pushgrasp_bullet",
+        &bullet.include_paths,
+        &bullet_defines,
+    );
     // Extras have no .pc file: link by name.
     println!("cargo:rustc-link-lib=HACD-float64");
 
     // PCL 1.13 (pkg-config names carry no version suffix).
     let mut pcl_includes = Vec::new();
-    for name in ["pcl_features", "pcl_filters", "pcl_search", "pcl_kdtree", "pcl_common"] {
+    for name in [
+        "pcl_features",
+        "pcl_filters",
+        "pcl_search",
+        "pcl_kdtree",
+        "pcl_common",
+    ] {
         let lib = probe(name);
         pcl_includes.extend(lib.include_paths);
     }
     pcl_includes.sort();
     pcl_includes.dedup();
-    shim("src/ffi/pcl.rs", "cpp/pcl_shim.cc", "pushgrasp_pcl", &pcl_includes, &[]);
+    shim(
+        "src/ffi/pcl.rs",
+        "cpp/pcl_shim.cc",
+        "pushgrasp_pcl",
+        &pcl_includes,
+        &[],
+    );
     println!("cargo:rustc-link-lib=gomp");
 
     // OpenCV 4.6: only core and imgproc are used.
     let cv_inc = env_var("OPENCV_INCLUDE").unwrap_or_else(|| "/usr/include/opencv4".into());
-    shim("src/ffi/opencv.rs", "cpp/opencv_shim.cc", "pushgrasp_opencv", &[cv_inc.into()], &[]);
+    shim(
+        "src/ffi/opencv.rs",
+        "cpp/opencv_shim.cc",
+        "pushgrasp_opencv",
+        &[cv_inc.into()],
+        &[],
+    );
     println!("cargo:rustc-link-lib=opencv_imgproc");
     println!("cargo:rustc-link-lib=opencv_core");
 }

@@ -2,10 +2,10 @@
 //! inputs from a fixed seed (as MuJoCo's step benchmark does).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use std::time::{Duration, Instant};
 use pushgrasp::config::Config;
 use pushgrasp::rng::Seeds;
 use pushgrasp::sim::{scene, ShapeSet, World};
+use std::time::{Duration, Instant};
 
 fn step_scene(c: &mut Criterion) {
     let cfg = Config::default();

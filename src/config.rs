@@ -32,7 +32,17 @@ pub struct Config {
 
 impl Default for Config {
     fn default() -> Self {
-        Self { seed: 0, threads: 2, workspace: Workspace::default(), sim: SimConfig::default(), scene: SceneConfig::default(), perception: PerceptionConfig::default(), policy: PolicyConfig::default(), robot: RobotConfig::default(), control: ControlConfig::default() }
+        Self {
+            seed: 0,
+            threads: 2,
+            workspace: Workspace::default(),
+            sim: SimConfig::default(),
+            scene: SceneConfig::default(),
+            perception: PerceptionConfig::default(),
+            policy: PolicyConfig::default(),
+            robot: RobotConfig::default(),
+            control: ControlConfig::default(),
+        }
     }
 }
 
@@ -50,14 +60,22 @@ pub struct Workspace {
 
 impl Default for Workspace {
     fn default() -> Self {
-        Self { x: [-0.724, -0.276], y: [-0.224, 0.224], z: [-0.0001, 0.4] }
+        Self {
+            x: [-0.724, -0.276],
+            y: [-0.224, 0.224],
+            z: [-0.0001, 0.4],
+        }
     }
 }
 
 impl Workspace {
     /// Centre of the workspace on the table, m.
     pub fn centre(&self) -> [f64; 3] {
-        [(self.x[0] + self.x[1]) / 2.0, (self.y[0] + self.y[1]) / 2.0, 0.0]
+        [
+            (self.x[0] + self.x[1]) / 2.0,
+            (self.y[0] + self.y[1]) / 2.0,
+            0.0,
+        ]
     }
     /// Whether an arrangement may place an object's origin here: inside the x/y bounds and
     /// the z range (VPG's files park unused objects far below the table).
@@ -136,7 +154,12 @@ pub struct SettleConfig {
 
 impl Default for SettleConfig {
     fn default() -> Self {
-        Self { linear_m_s: 0.005, angular_rad_s: 0.05, still_ticks: 50, max_ticks: 20_000 }
+        Self {
+            linear_m_s: 0.005,
+            angular_rad_s: 0.05,
+            still_ticks: 50,
+            max_ticks: 20_000,
+        }
     }
 }
 
@@ -159,7 +182,13 @@ pub struct HacdConfig {
 
 impl Default for HacdConfig {
     fn default() -> Self {
-        Self { min_clusters: 2, max_vertices_per_hull: 64, concavity: 100.0, compacity_weight: 0.1, volume_weight: 0.0 }
+        Self {
+            min_clusters: 2,
+            max_vertices_per_hull: 64,
+            concavity: 100.0,
+            compacity_weight: 0.1,
+            volume_weight: 0.0,
+        }
     }
 }
 
@@ -177,7 +206,11 @@ pub struct SceneConfig {
 
 impl Default for SceneConfig {
     fn default() -> Self {
-        Self { drop_inset_m: 0.08, drop_gap_m: 0.01, drop_interval_s: 0.1 }
+        Self {
+            drop_inset_m: 0.08,
+            drop_gap_m: 0.01,
+            drop_interval_s: 0.1,
+        }
     }
 }
 
@@ -249,7 +282,13 @@ pub struct PerceptionConfig {
 impl Default for PerceptionConfig {
     fn default() -> Self {
         Self {
-            cameras: vec![CameraConfig::default(), CameraConfig { eye: [-0.9, 0.0, 0.6], ..CameraConfig::default() }],
+            cameras: vec![
+                CameraConfig::default(),
+                CameraConfig {
+                    eye: [-0.9, 0.0, 0.6],
+                    ..CameraConfig::default()
+                },
+            ],
             heightmap_resolution_m: 0.002,
             table_clearance_m: 0.002,
             voxel_m: 0.003,
@@ -408,7 +447,11 @@ impl Config {
 }
 
 fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
-    Error::Config { path: path.into(), field: field.into(), reason: reason.into() }
+    Error::Config {
+        path: path.into(),
+        field: field.into(),
+        reason: reason.into(),
+    }
 }
 
 impl Config {
@@ -422,7 +465,9 @@ impl Config {
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
         let cfg: Config = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| text[..s.start].matches('\n').count() + 1);
-            let at = line.map(|l| format!("line {l}")).unwrap_or_else(|| "?".into());
+            let at = line
+                .map(|l| format!("line {l}"))
+                .unwrap_or_else(|| "?".into());
             bad(origin, &at, e.message().to_string())
         })?;
         cfg.validate_as(origin)?;
@@ -440,9 +485,17 @@ impl Config {
         if self.threads == 0 || self.threads > 256 {
             return Err(bad(o, "threads", "must be in 1..=256"));
         }
-        for (name, r) in [("workspace.x", self.workspace.x), ("workspace.y", self.workspace.y), ("workspace.z", self.workspace.z)] {
+        for (name, r) in [
+            ("workspace.x", self.workspace.x),
+            ("workspace.y", self.workspace.y),
+            ("workspace.z", self.workspace.z),
+        ] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
-                return Err(bad(o, name, format!("must be [min, max] with min < max, got {r:?}")));
+                return Err(bad(
+                    o,
+                    name,
+                    format!("must be [min, max] with min < max, got {r:?}"),
+                ));
             }
         }
         let s = &self.sim;
@@ -504,15 +557,27 @@ impl Config {
             if !(c.near_m > 0.0 && c.far_m > c.near_m && c.far_m.is_finite()) {
                 return Err(bad(o, &f("near_m"), "need 0 < near_m < far_m"));
             }
-            if c.eye.iter().chain(&c.target).chain(&c.up).any(|v| !v.is_finite()) {
+            if c.eye
+                .iter()
+                .chain(&c.target)
+                .chain(&c.up)
+                .any(|v| !v.is_finite())
+            {
                 return Err(bad(o, &f("eye"), "eye, target and up must be finite"));
             }
             if !nonneg(c.noise_sigma0_m) || !nonneg(c.noise_sigma2_per_m) {
-                return Err(bad(o, &f("noise_sigma0_m"), "noise coefficients must be >= 0"));
+                return Err(bad(
+                    o,
+                    &f("noise_sigma0_m"),
+                    "noise coefficients must be >= 0",
+                ));
             }
         }
         for (name, v) in [
-            ("perception.heightmap_resolution_m", p.heightmap_resolution_m),
+            (
+                "perception.heightmap_resolution_m",
+                p.heightmap_resolution_m,
+            ),
             ("perception.voxel_m", p.voxel_m),
             ("perception.normal_radius_m", p.normal_radius_m),
             ("perception.outlier_std", p.outlier_std),
@@ -533,12 +598,31 @@ impl Config {
         }
         let r = &self.robot;
         if r.home.len() != r.rest.len() {
-            return Err(bad(o, "robot.home", "home and rest need one value per arm joint"));
+            return Err(bad(
+                o,
+                "robot.home",
+                "home and rest need one value per arm joint",
+            ));
         }
-        if r.base.iter().chain(r.home.iter()).chain(r.rest.iter()).any(|v| !v.is_finite()) || !r.base_yaw_deg.is_finite() {
-            return Err(bad(o, "robot.base", "base, base_yaw_deg, home and rest must be finite"));
+        if r.base
+            .iter()
+            .chain(r.home.iter())
+            .chain(r.rest.iter())
+            .any(|v| !v.is_finite())
+            || !r.base_yaw_deg.is_finite()
+        {
+            return Err(bad(
+                o,
+                "robot.base",
+                "base, base_yaw_deg, home and rest must be finite",
+            ));
         }
-        for (name, v) in [("robot.accel_limit", r.accel_limit), ("robot.kp", r.kp), ("robot.kd", r.kd), ("robot.finger_friction", r.finger_friction)] {
+        for (name, v) in [
+            ("robot.accel_limit", r.accel_limit),
+            ("robot.kp", r.kp),
+            ("robot.kd", r.kd),
+            ("robot.finger_friction", r.finger_friction),
+        ] {
             if !pos(v) {
                 return Err(bad(o, name, "must be > 0"));
             }
@@ -565,12 +649,22 @@ impl Config {
             return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
         }
         if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
-            return Err(bad(o, "control.close_ticks", "close_ticks must be > 0 and push_clearance_m >= 0"));
+            return Err(bad(
+                o,
+                "control.close_ticks",
+                "close_ticks must be > 0 and push_clearance_m >= 0",
+            ));
         }
         let sc = &self.scene;
-        let half_w = (self.workspace.x[1] - self.workspace.x[0]).min(self.workspace.y[1] - self.workspace.y[0]) / 2.0;
+        let half_w = (self.workspace.x[1] - self.workspace.x[0])
+            .min(self.workspace.y[1] - self.workspace.y[0])
+            / 2.0;
         if !nonneg(sc.drop_inset_m) || sc.drop_inset_m >= half_w {
-            return Err(bad(o, "scene.drop_inset_m", "must be >= 0 and leave room inside the workspace"));
+            return Err(bad(
+                o,
+                "scene.drop_inset_m",
+                "must be >= 0 and leave room inside the workspace",
+            ));
         }
         if !nonneg(sc.drop_interval_s) || sc.drop_interval_s > 10.0 {
             return Err(bad(o, "scene.drop_interval_s", "must be in [0, 10] s"));
@@ -596,15 +690,24 @@ mod tests {
 
     #[test]
     fn unknown_key_is_rejected_with_line() {
-        let e = Config::from_toml("seed = 1\n[sim]\ndt = 0.001\n", "cfg.toml").unwrap_err().to_string();
-        assert!(e.contains("cfg.toml") && e.contains("line 3") && e.contains("dt"), "{e}");
+        let e = Config::from_toml("seed = 1\n[sim]\ndt = 0.001\n", "cfg.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("cfg.toml") && e.contains("line 3") && e.contains("dt"),
+            "{e}"
+        );
     }
 
     #[test]
     fn bad_value_names_field() {
-        let e = Config::from_toml("[sim]\ndt_s = -1.0\n", "c").unwrap_err().to_string();
+        let e = Config::from_toml("[sim]\ndt_s = -1.0\n", "c")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sim.dt_s"), "{e}");
-        let e = Config::from_toml("[sim.settle]\nstill_ticks = 0\n", "c").unwrap_err().to_string();
+        let e = Config::from_toml("[sim.settle]\nstill_ticks = 0\n", "c")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("sim.settle"), "{e}");
     }
 }

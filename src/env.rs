@@ -50,6 +50,27 @@ pub struct StepOutcome {
     pub objects_left: usize,
 }
 
+/// Removes every object whose centre is outside the workspace's x/y bounds, recording `reason`.
+fn remove_outside(
+    world: &mut World,
+    ws: &crate::config::Workspace,
+    reason: &'static str,
+) -> Result<()> {
+    let outside: Vec<_> = world
+        .objects()
+        .map(|(id, _)| id)
+        .filter(|&id| {
+            world
+                .centre_of_mass(id)
+                .is_ok_and(|c| !ws.contains_xy(c.into()))
+        })
+        .collect();
+    for id in outside {
+        world.remove(id, reason)?;
+    }
+    Ok(())
+}
+
 /// The environment.
 pub struct Env {
     cfg: Config,
@@ -69,8 +90,21 @@ impl Env {
         let (model, kin) = robot_setup(cfg)?;
         let plant = SimPlant::new(World::new(&cfg.sim)?, &model, cfg, &cfg.robot.home)?;
         let ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
-        let search = GraspSearch { threads: cfg.threads, ..GraspSearch::default() };
-        Ok(Self { cfg: cfg.clone(), model, cams: perception::cameras(&cfg.perception)?, search, seeds, ctl, observations: 0, last_heights: None, reset_tick: 0 })
+        let search = GraspSearch {
+            threads: cfg.threads,
+            ..GraspSearch::default()
+        };
+        Ok(Self {
+            cfg: cfg.clone(),
+            model,
+            cams: perception::cameras(&cfg.perception)?,
+            search,
+            seeds,
+            ctl,
+            observations: 0,
+            last_heights: None,
+            reset_tick: 0,
+        })
     }
 
     /// Builds a fresh scene (the arm parked); returns the objects in the workspace.
@@ -85,10 +119,11 @@ impl Env {
             }
         }
         // Objects that landed outside the workspace are not part of the trial.
-        let outside: Vec<_> = world.objects().map(|(id, _)| id).filter(|&id| world.centre_of_mass(id).is_ok_and(|c| !self.cfg.workspace.contains_xy(c.into()))).collect();
-        for id in outside {
-            world.remove(id, "outside the workspace at reset")?;
-        }
+        remove_outside(
+            &mut world,
+            &self.cfg.workspace,
+            "outside the workspace at reset",
+        )?;
         let plant = SimPlant::new(world, &self.model, &self.cfg, &self.cfg.robot.home)?;
         let kin = self.ctl.kin.clone();
         self.ctl = Controller::new(plant, kin, &self.cfg, &self.cfg.robot.home);
@@ -100,7 +135,12 @@ impl Env {
     /// Objects whose centre is inside the workspace.
     pub fn objects_left(&self) -> usize {
         let w = &self.ctl.robot.world;
-        w.objects().filter(|(id, _)| w.centre_of_mass(*id).is_ok_and(|c| self.cfg.workspace.contains_xy(c.into()))).count()
+        w.objects()
+            .filter(|(id, _)| {
+                w.centre_of_mass(*id)
+                    .is_ok_and(|c| self.cfg.workspace.contains_xy(c.into()))
+            })
+            .count()
     }
 
     /// Simulated seconds since the last reset.
@@ -110,18 +150,44 @@ impl Env {
 
     fn render(&mut self) -> Result<perception::Observation> {
         self.observations += 1;
-        perception::observe(&self.ctl.robot.world, &self.cams, &self.cfg, &self.seeds.child("observation", self.observations))
+        perception::observe(
+            &self.ctl.robot.world,
+            &self.cams,
+            &self.cfg,
+            &self.seeds.child("observation", self.observations),
+        )
     }
 
     /// Renders the heightmaps and samples the reachable antipodal grasp candidates.
     pub fn observe(&mut self) -> Result<Observation> {
         let obs = self.render()?;
-        let views = grasp::observation_views(&obs, &self.cfg.workspace, self.cfg.perception.table_clearance_m as f32);
-        let vs: Vec<grasp::View> = views.iter().map(|(c, vp)| grasp::View { cloud: c, normals: None, viewpoint: *vp }).collect();
+        let views = grasp::observation_views(
+            &obs,
+            &self.cfg.workspace,
+            self.cfg.perception.table_clearance_m as f32,
+        );
+        let vs: Vec<grasp::View> = views
+            .iter()
+            .map(|(c, vp)| grasp::View {
+                cloud: c,
+                normals: None,
+                viewpoint: *vp,
+            })
+            .collect();
         let seeds = self.seeds.child("grasp_sampling", self.observations);
-        let (_, candidates, _) = grasp::generate_views(&vs, &self.cfg.workspace, Some(&self.ctl.kin), &self.search, &seeds)?;
+        let (_, candidates, _) = grasp::generate_views(
+            &vs,
+            &self.cfg.workspace,
+            Some(&self.ctl.kin),
+            &self.search,
+            &seeds,
+        )?;
         self.last_heights = Some(obs.heightmap.filled(0.0));
-        Ok(Observation { heightmap: obs.heightmap, candidates, rotations: self.cfg.policy.rotations as usize })
+        Ok(Observation {
+            heightmap: obs.heightmap,
+            candidates,
+            rotations: self.cfg.policy.rotations as usize,
+        })
     }
 
     /// Executes `action` (chosen on `obs`).
@@ -133,7 +199,10 @@ impl Env {
         let tip = self.search.hand.centre_from_tip;
         let check_pixel = |p: (usize, usize)| {
             if p.0 >= h.rows || p.1 >= h.cols {
-                Err(Error::invalid("action pixel", format!("{p:?} outside the {} × {} heightmap", h.rows, h.cols)))
+                Err(Error::invalid(
+                    "action pixel",
+                    format!("{p:?} outside the {} × {} heightmap", h.rows, h.cols),
+                ))
             } else {
                 Ok(h.world_of(p.0, p.1))
             }
@@ -143,17 +212,47 @@ impl Env {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let surface = local_max(h, x, y, 0.01);
-                (primitives::push(x, y, theta(*rotation), surface, tip, &home, &natural, c), "push")
+                (
+                    primitives::push(x, y, theta(*rotation), surface, tip, &home, &natural, c),
+                    "push",
+                )
             }
             Action::Grasp { candidate } => {
-                let g = obs.candidates.get(*candidate).ok_or_else(|| Error::invalid("grasp candidate", format!("{candidate} of {}", obs.candidates.len())))?;
-                (primitives::grasp(&g.pose, g.width, &home, &self.ctl.bin_pose(), &natural, &self.ctl.gripper_model(), c), "grasp")
+                let g = obs.candidates.get(*candidate).ok_or_else(|| {
+                    Error::invalid(
+                        "grasp candidate",
+                        format!("{candidate} of {}", obs.candidates.len()),
+                    )
+                })?;
+                (
+                    primitives::grasp(
+                        &g.pose,
+                        g.width,
+                        &home,
+                        &self.ctl.bin_pose(),
+                        &natural,
+                        &self.ctl.gripper_model(),
+                        c,
+                    ),
+                    "grasp",
+                )
             }
             Action::GraspTopDown { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let top = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64;
                 let pose = top_down([x, y, (top - 0.02).max(0.02)], theta(*rotation));
-                (primitives::grasp(&pose, 0.06, &home, &self.ctl.bin_pose(), &natural, &self.ctl.gripper_model(), c), "grasp")
+                (
+                    primitives::grasp(
+                        &pose,
+                        0.06,
+                        &home,
+                        &self.ctl.bin_pose(),
+                        &natural,
+                        &self.ctl.gripper_model(),
+                        c,
+                    ),
+                    "grasp",
+                )
             }
         };
         let binned_before = self.ctl.robot.binned.len();
@@ -161,10 +260,7 @@ impl Env {
         let out = self.ctl.run(&program)?;
         // Anything now outside the workspace is gone (pushed or dropped out).
         let w = &mut self.ctl.robot.world;
-        let outside: Vec<_> = w.objects().map(|(id, _)| id).filter(|&id| w.centre_of_mass(id).is_ok_and(|c| !self.cfg.workspace.contains_xy(c.into()))).collect();
-        for id in outside {
-            w.remove(id, "left the workspace")?;
-        }
+        remove_outside(w, &self.cfg.workspace, "left the workspace")?;
         w.settle()?;
         let binned = self.ctl.robot.binned[binned_before..].to_vec();
         let gone = self.ctl.robot.world.removals()[removed_before..]
@@ -173,8 +269,12 @@ impl Env {
             .map(|r| format!("{} ({})", r.name, r.reason))
             .collect();
         let after = self.render()?;
-        let before = self.last_heights.clone().unwrap_or_else(|| obs.heightmap.filled(0.0));
-        let change = ChangeTest::default().compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
+        let before = self
+            .last_heights
+            .clone()
+            .unwrap_or_else(|| obs.heightmap.filled(0.0));
+        let change =
+            ChangeTest::default().compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
         Ok(StepOutcome {
             primitive,
             grasped: out.grasped,

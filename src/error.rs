@@ -8,15 +8,26 @@ use std::path::PathBuf;
 pub enum Error {
     /// A file could not be read or written.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 
     /// A configuration file or value is invalid.
     #[error("config {path}: {field}: {reason}")]
-    Config { path: String, field: String, reason: String },
+    Config {
+        path: String,
+        field: String,
+        reason: String,
+    },
 
     /// A scene/arrangement file is malformed.
     #[error("{path}:{line}: {reason}")]
-    SceneFile { path: PathBuf, line: usize, reason: String },
+    SceneFile {
+        path: PathBuf,
+        line: usize,
+        reason: String,
+    },
 
     /// A mesh file is malformed or unusable.
     #[error("mesh {path}: {reason}")]
@@ -28,7 +39,11 @@ pub enum Error {
 
     /// The simulation produced a non-finite or exploding state.
     #[error("simulation diverged at tick {tick}: body {body} ({what})")]
-    SimDiverged { tick: u64, body: usize, what: String },
+    SimDiverged {
+        tick: u64,
+        body: usize,
+        what: String,
+    },
 
     /// A caller passed a value outside what the operation accepts.
     #[error("invalid {what}: {reason}")]
@@ -40,24 +55,42 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
     pub(crate) fn bullet(e: cxx::Exception) -> Self {
-        Error::Native { lib: "bullet", message: e.what().to_string() }
+        Error::Native {
+            lib: "bullet",
+            message: e.what().to_string(),
+        }
     }
     pub(crate) fn pcl(e: cxx::Exception) -> Self {
-        Error::Native { lib: "pcl", message: e.what().to_string() }
+        Error::Native {
+            lib: "pcl",
+            message: e.what().to_string(),
+        }
     }
     pub(crate) fn opencv(e: cxx::Exception) -> Self {
-        Error::Native { lib: "opencv", message: e.what().to_string() }
+        Error::Native {
+            lib: "opencv",
+            message: e.what().to_string(),
+        }
     }
     pub(crate) fn invalid(what: impl Into<String>, reason: impl Into<String>) -> Self {
-        Error::Invalid { what: what.into(), reason: reason.into() }
+        Error::Invalid {
+            what: what.into(),
+            reason: reason.into(),
+        }
     }
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
 }
 
 impl From<tch::TchError> for Error {
     fn from(e: tch::TchError) -> Self {
-        Error::Native { lib: "libtorch", message: e.to_string() }
+        Error::Native {
+            lib: "libtorch",
+            message: e.to_string(),
+        }
     }
 }

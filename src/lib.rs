@@ -6,15 +6,15 @@
 pub mod config;
 pub mod control;
 pub mod env;
-pub mod plant;
-pub mod robot;
 pub mod error;
 pub mod eval;
-pub mod grasp;
 pub(crate) mod ffi;
+pub mod grasp;
 pub mod perception;
+pub mod plant;
 pub mod policy;
 pub mod rng;
+pub mod robot;
 pub mod scripted;
 pub mod sim;
 

@@ -82,7 +82,10 @@ struct SceneSource {
 }
 
 fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
-    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}"))).collect::<std::result::Result<_, _>>()?;
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}")))
+        .collect::<std::result::Result<_, _>>()?;
     match v.as_slice() {
         [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
         _ => Err(format!("expected X,Y,Z (three finite numbers), got '{s}'")),
@@ -359,8 +362,13 @@ fn init_logging(verbose: u8) {
         1 => "debug",
         _ => "trace",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).with_target(false).init();
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -399,7 +407,11 @@ struct SceneOutput {
 }
 
 /// Builds the scene a command asked for; returns its description and report.
-fn build_scene(cfg: &mut Config, a: &SceneSource, world: &mut World) -> Result<(String, scene::SceneReport)> {
+fn build_scene(
+    cfg: &mut Config,
+    a: &SceneSource,
+    world: &mut World,
+) -> Result<(String, scene::SceneReport)> {
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -407,18 +419,30 @@ fn build_scene(cfg: &mut Config, a: &SceneSource, world: &mut World) -> Result<(
         (Some(case), _) => {
             let arrangement = scene::load_arrangement(case, &a.mesh_dir, cfg)?;
             tracing::info!(file = %case.display(), objects = arrangement.placements.len(), skipped = arrangement.skipped, "placing arrangement");
-            Ok((case.display().to_string(), scene::place_and_settle(world, &arrangement, cfg)?))
+            Ok((
+                case.display().to_string(),
+                scene::place_and_settle(world, &arrangement, cfg)?,
+            ))
         }
         (None, Some(set)) => {
-            tracing::info!(objects = a.objects, seed = cfg.seed, "dropping random clutter");
+            tracing::info!(
+                objects = a.objects,
+                seed = cfg.seed,
+                "dropping random clutter"
+            );
             let name = match set {
                 SetArg::Train => "train",
                 SetArg::Test => "test",
                 SetArg::Ycb => "ycb",
             };
-            Ok((format!("random:{name}"), scene::random_clutter(world, set.into(), a.objects, &Seeds::new(cfg.seed), cfg)?))
+            Ok((
+                format!("random:{name}"),
+                scene::random_clutter(world, set.into(), a.objects, &Seeds::new(cfg.seed), cfg)?,
+            ))
         }
-        (None, None) => bail!("give --set S (with --objects N --seed S) or --case FILE; see --help"),
+        (None, None) => {
+            bail!("give --set S (with --objects N --seed S) or --case FILE; see --help")
+        }
     }
 }
 
@@ -429,7 +453,13 @@ fn cmd_scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
     if let Some(out) = &a.out {
         scene::write_scene(&world, out).with_context(|| format!("writing {}", out.display()))?;
     }
-    let out = SceneOutput { source, seed: cfg.seed, report, wall_ms: start.elapsed().as_secs_f64() * 1e3, out: a.out.clone() };
+    let out = SceneOutput {
+        source,
+        seed: cfg.seed,
+        report,
+        wall_ms: start.elapsed().as_secs_f64() * 1e3,
+        out: a.out.clone(),
+    };
     if a.json {
         return print_json(&out);
     }
@@ -439,8 +469,15 @@ fn cmd_scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
     println!("  in workspace         {}", r.objects_in_workspace);
     println!("  skipped (outside)    {}", r.skipped);
     println!("  fell off the table   {}", r.fallen);
-    println!("  settled              {} after {} ticks", if r.settled { "yes" } else { "NO (tick cap)" }, r.settle_ticks);
-    println!("  simulated            {:.3} s in {:.0} ms wall", r.sim_seconds, out.wall_ms);
+    println!(
+        "  settled              {} after {} ticks",
+        if r.settled { "yes" } else { "NO (tick cap)" },
+        r.settle_ticks
+    );
+    println!(
+        "  simulated            {:.3} s in {:.0} ms wall",
+        r.sim_seconds, out.wall_ms
+    );
     println!("  state hash           {}", r.state_hash);
     if let Some(p) = &out.out {
         println!("  written              {}", p.display());
@@ -479,11 +516,17 @@ fn cmd_bench_sim(mut cfg: Config, a: BenchSimArgs) -> Result<()> {
     let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
     for r in 0..a.repeat {
         // The robot holds its home pose, as during a scene reset.
-        let mut plant = pushgrasp::plant::SimPlant::new(World::new(&cfg.sim)?, &model, &cfg, &cfg.robot.home)?;
+        let mut plant =
+            pushgrasp::plant::SimPlant::new(World::new(&cfg.sim)?, &model, &cfg, &cfg.robot.home)?;
         {
             use pushgrasp::control::Robot;
             let n = cfg.robot.home.len();
-            let hold = pushgrasp::control::Command { q: cfg.robot.home.clone(), qd: vec![0.0; n], finger_target: 0.0775, finger_force: 20.0 };
+            let hold = pushgrasp::control::Command {
+                q: cfg.robot.home.clone(),
+                qd: vec![0.0; n],
+                finger_target: 0.0775,
+                finger_force: 20.0,
+            };
             plant.write(&hold)?;
         }
         let world = &mut plant.world;
@@ -510,12 +553,27 @@ fn cmd_bench_sim(mut cfg: Config, a: BenchSimArgs) -> Result<()> {
     let mut sorted = rates.clone();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
-    let out = BenchSimOutput { objects: a.objects, hz: a.hz, seconds: a.seconds, steps, repeat: a.repeat, steps_per_s: median, all_steps_per_s: rates, objects_left: left };
+    let out = BenchSimOutput {
+        objects: a.objects,
+        hz: a.hz,
+        seconds: a.seconds,
+        steps,
+        repeat: a.repeat,
+        steps_per_s: median,
+        all_steps_per_s: rates,
+        objects_left: left,
+    };
     if a.json {
         return print_json(&out);
     }
-    println!("bench sim: {} objects at {} Hz for {} s ({} steps)", out.objects, out.hz, out.seconds, out.steps);
-    println!("  steps/s (median of {})  {:.0}", out.repeat, out.steps_per_s);
+    println!(
+        "bench sim: {} objects at {} Hz for {} s ({} steps)",
+        out.objects, out.hz, out.seconds, out.steps
+    );
+    println!(
+        "  steps/s (median of {})  {:.0}",
+        out.repeat, out.steps_per_s
+    );
     Ok(())
 }
 
@@ -543,21 +601,45 @@ fn cmd_render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
     let world = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?.world;
     let cams = perception::cameras(&cfg.perception)?;
-    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(cfg.seed).child("observation", 0))?;
+    let obs = perception::observe(
+        &world,
+        &cams,
+        &cfg,
+        &Seeds::new(cfg.seed).child("observation", 0),
+    )?;
     let t = Instant::now();
     let view = cams[0].eye().map(|v| v as f32);
     let grasp_cloud = obs.cloud.voxel_filter(cfg.perception.voxel_m as f32)?;
     let normals = grasp_cloud.normals(cfg.perception.normal_radius_m as f32, view, cfg.threads)?;
     let normals_ms = t.elapsed().as_secs_f64() * 1e3;
-    tracing::debug!(points = grasp_cloud.len(), normals = normals.normals.len(), "grasp cloud");
+    tracing::debug!(
+        points = grasp_cloud.len(),
+        normals = normals.normals.len(),
+        "grasp cloud"
+    );
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut files = Vec::new();
     for (i, (img, cloud)) in obs.images.iter().zip(&obs.camera_clouds).enumerate() {
-        let sfx = if i == 0 { String::new() } else { format!("_{i}") };
+        let sfx = if i == 0 {
+            String::new()
+        } else {
+            format!("_{i}")
+        };
         for (name, result) in [
-            (format!("rgb{sfx}.png"), images::write_rgb(img, &a.out.join(format!("rgb{sfx}.png")))),
-            (format!("depth{sfx}.png"), images::write_depth(img, &a.out.join(format!("depth{sfx}.png")))),
-            (format!("cloud{sfx}.pcd"), cloud.crop(&cfg.workspace).write_pcd(&a.out.join(format!("cloud{sfx}.pcd")))),
+            (
+                format!("rgb{sfx}.png"),
+                images::write_rgb(img, &a.out.join(format!("rgb{sfx}.png"))),
+            ),
+            (
+                format!("depth{sfx}.png"),
+                images::write_depth(img, &a.out.join(format!("depth{sfx}.png"))),
+            ),
+            (
+                format!("cloud{sfx}.pcd"),
+                cloud
+                    .crop(&cfg.workspace)
+                    .write_pcd(&a.out.join(format!("cloud{sfx}.pcd"))),
+            ),
         ] {
             result?;
             files.push(name);
@@ -565,7 +647,10 @@ fn cmd_render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     }
     images::write_heightmap_color(&obs.heightmap, &a.out.join("heightmap_color.png"))?;
     images::write_heightmap_depth(&obs.heightmap, &a.out.join("heightmap_depth.png"))?;
-    files.extend(["heightmap_color.png".to_string(), "heightmap_depth.png".to_string()]);
+    files.extend([
+        "heightmap_color.png".to_string(),
+        "heightmap_depth.png".to_string(),
+    ]);
     let out = RenderOutput {
         source,
         seed: cfg.seed,
@@ -582,13 +667,23 @@ fn cmd_render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("render {} (seed {}), {} camera(s)", out.source, out.seed, out.cameras);
+    println!(
+        "render {} (seed {}), {} camera(s)",
+        out.source, out.seed, out.cameras
+    );
     println!("  workspace points   {}", out.points);
     println!("  render             {:.1} ms", out.render_ms);
     println!("  cloud              {:.1} ms", out.cloud_ms);
     println!("  voxel + normals    {:.1} ms", out.normals_ms);
-    println!("  heightmap          {:.1} ms ({} empty pixels)", out.heightmap_ms, out.heightmap_empty_pixels);
-    println!("  wrote              {} in {}", out.files.join(", "), out.out.display());
+    println!(
+        "  heightmap          {:.1} ms ({} empty pixels)",
+        out.heightmap_ms, out.heightmap_empty_pixels
+    );
+    println!(
+        "  wrote              {} in {}",
+        out.files.join(", "),
+        out.out.display()
+    );
     Ok(())
 }
 
@@ -625,7 +720,9 @@ struct BenchPerceptionOutput {
 }
 
 fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
-    use pushgrasp::perception::{self, change::ChangeTest, cloud::Cloud, heightmap::Heightmap, raster};
+    use pushgrasp::perception::{
+        self, change::ChangeTest, cloud::Cloud, heightmap::Heightmap, raster,
+    };
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
@@ -634,7 +731,13 @@ fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
     }
     let threads = a.threads.unwrap_or(cfg.threads);
     let mut world = World::new(&cfg.sim)?;
-    scene::random_clutter(&mut world, ShapeSet::Test, a.objects, &Seeds::new(cfg.seed), &cfg)?;
+    scene::random_clutter(
+        &mut world,
+        ShapeSet::Test,
+        a.objects,
+        &Seeds::new(cfg.seed),
+        &cfg,
+    )?;
     let cams = perception::cameras(&cfg.perception)?;
     let cam = cams[0];
     let items = raster::world_items(&world)?;
@@ -653,7 +756,9 @@ fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
     let mut cloud = Cloud::default();
     let cloud_ms = median_ms(a.repeat, || {
         organised = Cloud::from_rgbd(&cam, &img);
-        cloud = organised.crop(&cfg.workspace).remove_table(cfg.perception.table_clearance_m as f32);
+        cloud = organised
+            .crop(&cfg.workspace)
+            .remove_table(cfg.perception.table_clearance_m as f32);
         Ok(())
     })?;
     let mut voxel = Cloud::default();
@@ -661,19 +766,46 @@ fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
         voxel = cloud.voxel_filter(cfg.perception.voxel_m as f32)?;
         Ok(())
     })?;
-    let outliers_ms = median_ms(a.repeat, || cloud.remove_outliers(20, 1.0).map(|_| ()).map_err(Into::into))?;
+    let outliers_ms = median_ms(a.repeat, || {
+        cloud
+            .remove_outliers(20, 1.0)
+            .map(|_| ())
+            .map_err(Into::into)
+    })?;
     let view = cam.eye().map(|v| v as f32);
-    let normals_radius_ms = median_ms(a.repeat, || voxel.normals(cfg.perception.normal_radius_m as f32, view, threads).map(|_| ()).map_err(Into::into))?;
-    let normals_integral_ms = median_ms(a.repeat, || organised.integral_normals(view, 0.02, 10.0).map(|_| ()).map_err(Into::into))?;
-    let mut hm = Heightmap::from_clouds(&[&organised], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+    let normals_radius_ms = median_ms(a.repeat, || {
+        voxel
+            .normals(cfg.perception.normal_radius_m as f32, view, threads)
+            .map(|_| ())
+            .map_err(Into::into)
+    })?;
+    let normals_integral_ms = median_ms(a.repeat, || {
+        organised
+            .integral_normals(view, 0.02, 10.0)
+            .map(|_| ())
+            .map_err(Into::into)
+    })?;
+    let mut hm = Heightmap::from_clouds(
+        &[&organised],
+        &cfg.workspace,
+        cfg.perception.heightmap_resolution_m,
+    )?;
     let heightmap_ms = median_ms(a.repeat, || {
-        hm = Heightmap::from_clouds(&[&organised], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+        hm = Heightmap::from_clouds(
+            &[&organised],
+            &cfg.workspace,
+            cfg.perception.heightmap_resolution_m,
+        )?;
         Ok(())
     })?;
     let before = hm.filled(0.0);
     let after: Vec<f32> = before.iter().map(|h| h + 0.02).collect();
     let test = ChangeTest::default();
-    let difference_ms = median_ms(a.repeat, || test.compare(&before, &after, hm.rows, hm.cols).map(|_| ()).map_err(Into::into))?;
+    let difference_ms = median_ms(a.repeat, || {
+        test.compare(&before, &after, hm.rows, hm.cols)
+            .map(|_| ())
+            .map_err(Into::into)
+    })?;
     let out = BenchPerceptionOutput {
         objects: a.objects,
         repeat: a.repeat,
@@ -696,7 +828,10 @@ fn cmd_bench_perception(mut cfg: Config, a: BenchPerceptionArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("bench perception: {} objects, {}x{} px, {} triangles, median of {}", out.objects, out.width, out.height, out.triangles, out.repeat);
+    println!(
+        "bench perception: {} objects, {}x{} px, {} triangles, median of {}",
+        out.objects, out.width, out.height, out.triangles, out.repeat
+    );
     for (name, v) in [
         ("render (rasteriser)", out.render_ms),
         ("render (Bullet rays)", out.render_raycast_ms),
@@ -732,7 +867,9 @@ struct BenchNetsOutput {
 }
 
 fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
-    use pushgrasp::policy::{self, grasp_net, push_net, store::NetsKind, Architecture, NetSpec, Nets};
+    use pushgrasp::policy::{
+        self, grasp_net, push_net, store::NetsKind, Architecture, NetSpec, Nets,
+    };
     use tch::nn::OptimizerConfig;
     use tch::{Device, Kind, Tensor};
     if a.repeat == 0 || a.candidates < 1 {
@@ -755,7 +892,10 @@ fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
     let side = 224;
     let color = Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu));
     let depth = Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu));
-    let feats = Tensor::randn(&[a.candidates, grasp_net::GRASP_FEATURES], (Kind::Float, Device::Cpu));
+    let feats = Tensor::randn(
+        &[a.candidates, grasp_net::GRASP_FEATURES],
+        (Kind::Float, Device::Cpu),
+    );
     let pixels = Tensor::randint(side, &[a.candidates, 2], (Kind::Int64, Device::Cpu));
     let timed = |f: &mut dyn FnMut() -> Result<()>| -> Result<f64> {
         f()?; // warm-up
@@ -763,7 +903,9 @@ fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
     };
     tracing::info!(trunk = a.trunk.name(), threads, "timing push forward");
     let push_forward_ms = timed(&mut || {
-        tch::no_grad(|| push.forward_t(&color, &depth, false)).map(|_| ()).map_err(Into::into)
+        tch::no_grad(|| push.forward_t(&color, &depth, false))
+            .map(|_| ())
+            .map_err(Into::into)
     })?;
     let grasp_forward_ms = timed(&mut || {
         tch::no_grad(|| -> pushgrasp::Result<()> {
@@ -773,7 +915,12 @@ fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
         })
         .map_err(Into::into)
     })?;
-    let mut opt = tch::nn::Sgd { momentum: 0.9, wd: 2e-5, ..Default::default() }.build(&nets.vs, 1e-4)?;
+    let mut opt = tch::nn::Sgd {
+        momentum: 0.9,
+        wd: 2e-5,
+        ..Default::default()
+    }
+    .build(&nets.vs, 1e-4)?;
     tracing::info!("timing train step");
     let train_step_ms = timed(&mut || {
         let q = push.forward_t(&color, &depth, true)?;
@@ -802,11 +949,26 @@ fn cmd_bench_nets(cfg: Config, a: BenchNetsArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("bench nets: trunk {} (width {}), rotate {}, {} rotations, {} threads, median of {}", out.trunk, out.light_width, out.rotate, out.rotations, out.threads, out.repeat);
-    println!("  push forward (all rotations)   {:>9.1} ms", out.push_forward_ms);
-    println!("  grasp forward ({} candidates) {:>9.1} ms", out.candidates, out.grasp_forward_ms);
-    println!("  train step (push + grasp)      {:>9.1} ms", out.train_step_ms);
-    println!("  parameters: push {}, grasp {}, total {}", out.push_params, out.grasp_params, out.total_params);
+    println!(
+        "bench nets: trunk {} (width {}), rotate {}, {} rotations, {} threads, median of {}",
+        out.trunk, out.light_width, out.rotate, out.rotations, out.threads, out.repeat
+    );
+    println!(
+        "  push forward (all rotations)   {:>9.1} ms",
+        out.push_forward_ms
+    );
+    println!(
+        "  grasp forward ({} candidates) {:>9.1} ms",
+        out.candidates, out.grasp_forward_ms
+    );
+    println!(
+        "  train step (push + grasp)      {:>9.1} ms",
+        out.train_step_ms
+    );
+    println!(
+        "  parameters: push {}, grasp {}, total {}",
+        out.push_params, out.grasp_params, out.total_params
+    );
     Ok(())
 }
 
@@ -854,10 +1016,22 @@ fn cmd_robot(mut cfg: Config, a: RobotArgs) -> Result<()> {
     });
     let joint = |j: usize| {
         let jt = &model.joints[j];
-        JointOut { name: jt.name.clone(), kind: jt.kind, lower: jt.lower, upper: jt.upper, velocity: jt.velocity, effort: jt.effort }
+        JointOut {
+            name: jt.name.clone(),
+            kind: jt.kind,
+            lower: jt.lower,
+            upper: jt.upper,
+            velocity: jt.velocity,
+            effort: jt.effort,
+        }
     };
-    let rest = if cfg.robot.rest.len() == model.dof() { cfg.robot.rest.clone() } else { vec![0.0; model.dof()] };
-    let kin = pushgrasp::robot::Kinematics::new(model.clone(), pushgrasp::plant::base_pose(&cfg), rest)?;
+    let rest = if cfg.robot.rest.len() == model.dof() {
+        cfg.robot.rest.clone()
+    } else {
+        vec![0.0; model.dof()]
+    };
+    let kin =
+        pushgrasp::robot::Kinematics::new(model.clone(), pushgrasp::plant::base_pose(&cfg), rest)?;
     let t = Instant::now();
     let r = (!a.no_reach).then(|| {
         tracing::info!(spacing = a.spacing, "checking reachability");
@@ -881,9 +1055,24 @@ fn cmd_robot(mut cfg: Config, a: RobotArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("robot {} ({}): {} arm joints, {} gripper joints, tool frame '{}'", out.name, out.urdf.display(), out.dof, out.gripper_dof, out.tool_link);
+    println!(
+        "robot {} ({}): {} arm joints, {} gripper joints, tool frame '{}'",
+        out.name,
+        out.urdf.display(),
+        out.dof,
+        out.gripper_dof,
+        out.tool_link
+    );
     for j in out.joints.iter().chain(&out.fingers) {
-        println!("  {:<14} {:<9} [{:>8.3}, {:>8.3}]  speed {:.3}  effort {:.0}", j.name, format!("{:?}", j.kind).to_lowercase(), j.lower, j.upper, j.velocity, j.effort);
+        println!(
+            "  {:<14} {:<9} [{:>8.3}, {:>8.3}]  speed {:.3}  effort {:.0}",
+            j.name,
+            format!("{:?}", j.kind).to_lowercase(),
+            j.lower,
+            j.upper,
+            j.velocity,
+            j.effort
+        );
     }
     if let (Some(t), Some(s)) = (out.reach_topdown, out.reach_side) {
         println!("  reach (grid {:.3} m, heights 0.02/0.05): top-down {:.1} % of the workspace, side {:.1} % of its inner 80 %", a.spacing, t * 100.0, s * 100.0);
@@ -945,7 +1134,9 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
-    if !(a.hz.is_finite() && (10.0..=10_000.0).contains(&a.hz)) || !(a.seconds.is_finite() && a.seconds > 0.0) {
+    if !(a.hz.is_finite() && (10.0..=10_000.0).contains(&a.hz))
+        || !(a.seconds.is_finite() && a.seconds > 0.0)
+    {
         bail!("--hz must be in [10, 10000] and --seconds > 0");
     }
     cfg.sim.dt_s = 1.0 / a.hz;
@@ -968,7 +1159,9 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
     let mut outcomes = Vec::new();
     let mut walls: Vec<(pushgrasp::control::primitives::PrimitiveKind, f64)> = Vec::new();
     let (mut decisions, mut late, mut scenes) = (0u64, 0u64, 0u64);
-    let progress = (!a.json && !a.realtime).then(|| total / 10).filter(|s| *s > 0);
+    let progress = (!a.json && !a.realtime)
+        .then(|| total / 10)
+        .filter(|s| *s > 0);
     while !ctl.out_of_ticks() {
         if ctl.robot.world.is_empty() {
             // A fresh seeded scene, dropped with the arm parked.
@@ -990,7 +1183,11 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
         let decide = |items: Vec<raster::Item>| -> pushgrasp::Result<Option<Action>> {
             let img = raster::render(&cam, &items);
             let cloud = perception::cloud::Cloud::from_rgbd(&cam, &img);
-            let hm = Heightmap::from_clouds(&[&cloud], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+            let hm = Heightmap::from_clouds(
+                &[&cloud],
+                &cfg.workspace,
+                cfg.perception.heightmap_resolution_m,
+            )?;
             Ok(scripted::decide(&hm, decisions))
         };
         let action = if a.realtime {
@@ -1008,7 +1205,10 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
                 if ctl.tick > requested + cfg.control.latency_ticks {
                     late += 1;
                 }
-                worker.join().map_err(|_| anyhow::anyhow!("decision thread panicked"))?.map_err(Into::into)
+                worker
+                    .join()
+                    .map_err(|_| anyhow::anyhow!("decision thread panicked"))?
+                    .map_err(Into::into)
             })?
         } else {
             let action = decide(items)?;
@@ -1028,8 +1228,30 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
             continue;
         };
         let program = match action {
-            Action::Push { x, y, theta, surface } => primitives::push(x, y, theta, surface, tip, ctl.home(), &ctl.natural_closing(), &cfg.control),
-            Action::Grasp { pose, width } => primitives::grasp(&pose, width, ctl.home(), &ctl.bin_pose(), &ctl.natural_closing(), &ctl.gripper_model(), &cfg.control),
+            Action::Push {
+                x,
+                y,
+                theta,
+                surface,
+            } => primitives::push(
+                x,
+                y,
+                theta,
+                surface,
+                tip,
+                ctl.home(),
+                &ctl.natural_closing(),
+                &cfg.control,
+            ),
+            Action::Grasp { pose, width } => primitives::grasp(
+                &pose,
+                width,
+                ctl.home(),
+                &ctl.bin_pose(),
+                &ctl.natural_closing(),
+                &ctl.gripper_model(),
+                &cfg.control,
+            ),
         };
         let t = Instant::now();
         let out = ctl.run(&program)?;
@@ -1037,7 +1259,12 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
         outcomes.push(out);
         if let Some(step) = progress {
             if ctl.tick / step != (ctl.tick - outcomes.last().map_or(0, |o| o.ticks)) / step {
-                tracing::info!(tick = ctl.tick, total, primitives = outcomes.len(), "control run");
+                tracing::info!(
+                    tick = ctl.tick,
+                    total,
+                    primitives = outcomes.len(),
+                    "control run"
+                );
             }
         }
     }
@@ -1104,13 +1331,38 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("control: {} ticks at {} Hz{} ({} scenes, {} decisions)", out.ticks, out.hz, if out.realtime { ", real time" } else { "" }, out.scenes, out.decisions);
-    println!("  tick   p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs", out.tick_us_p50, out.tick_us_p99, out.tick_us_p999, out.tick_us_max);
-    println!("  servo  p50 {:.2} µs  p99 {:.2} µs  max {:.2} µs", out.servo_us_p50, out.servo_us_p99, out.servo_us_max);
-    println!("  deadline misses {}{}", out.deadline_misses, out.jitter_us_p99.map(|j| format!(", jitter p99 {j:.1} µs, late decisions {}", out.late_decisions)).unwrap_or_default());
+    println!(
+        "control: {} ticks at {} Hz{} ({} scenes, {} decisions)",
+        out.ticks,
+        out.hz,
+        if out.realtime { ", real time" } else { "" },
+        out.scenes,
+        out.decisions
+    );
+    println!(
+        "  tick   p50 {:.1} µs  p99 {:.1} µs  p99.9 {:.1} µs  max {:.1} µs",
+        out.tick_us_p50, out.tick_us_p99, out.tick_us_p999, out.tick_us_max
+    );
+    println!(
+        "  servo  p50 {:.2} µs  p99 {:.2} µs  max {:.2} µs",
+        out.servo_us_p50, out.servo_us_p99, out.servo_us_max
+    );
+    println!(
+        "  deadline misses {}{}",
+        out.deadline_misses,
+        out.jitter_us_p99
+            .map(|j| format!(
+                ", jitter p99 {j:.1} µs, late decisions {}",
+                out.late_decisions
+            ))
+            .unwrap_or_default()
+    );
     let p = &out.primitives;
     println!("  pushes {} ({:.0} ticks, {:.0} ms wall each), grasps {} ({} held; {:.0} ticks, {:.0} ms wall each), binned {}", p.pushes, p.push_ticks_mean, p.push_wall_ms_mean, p.grasps, p.grasp_successes, p.grasp_ticks_mean, p.grasp_wall_ms_mean, out.binned);
-    println!("  unreachable {}, table collisions {}, guard stops {}", p.unreachable, p.table_collisions, p.guard_stops);
+    println!(
+        "  unreachable {}, table collisions {}, guard stops {}",
+        p.unreachable, p.table_collisions, p.guard_stops
+    );
     println!("  trajectory hash {}", out.trajectory_hash);
     Ok(())
 }
@@ -1160,20 +1412,43 @@ fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
         Some(path) => {
             let (cloud, normals) = Cloud::read_pcd_with_normals(path)?;
             if normals.is_none() && a.viewpoint.is_none() {
-                bail!("{}: the cloud has no normals; give --viewpoint X,Y,Z to estimate them", path.display());
+                bail!(
+                    "{}: the cloud has no normals; give --viewpoint X,Y,Z to estimate them",
+                    path.display()
+                );
             }
             let vp = a.viewpoint.unwrap_or([0.0; 3]).map(|v| v as f32);
-            let hm = Heightmap::from_clouds(&[&cloud], &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
-            (path.display().to_string(), vec![(cloud, vp)], normals, hm, a.ik.unwrap_or(false))
+            let hm = Heightmap::from_clouds(
+                &[&cloud],
+                &cfg.workspace,
+                cfg.perception.heightmap_resolution_m,
+            )?;
+            (
+                path.display().to_string(),
+                vec![(cloud, vp)],
+                normals,
+                hm,
+                a.ik.unwrap_or(false),
+            )
         }
         None => {
             let mut world = World::new(&cfg.sim)?;
             let (source, _) = build_scene(&mut cfg, &a.scene, &mut world)?;
             let (model, _) = pushgrasp::plant::robot_setup(&cfg)?;
-            let world = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?.world;
+            let world =
+                pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home)?.world;
             let cams = perception::cameras(&cfg.perception)?;
-            let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(cfg.seed).child("observation", 0))?;
-            let views = grasp::observation_views(&obs, &cfg.workspace, cfg.perception.table_clearance_m as f32);
+            let obs = perception::observe(
+                &world,
+                &cams,
+                &cfg,
+                &Seeds::new(cfg.seed).child("observation", 0),
+            )?;
+            let views = grasp::observation_views(
+                &obs,
+                &cfg.workspace,
+                cfg.perception.table_clearance_m as f32,
+            );
             (source, views, None, obs.heightmap, a.ik.unwrap_or(true))
         }
     };
@@ -1182,9 +1457,21 @@ fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
     let seeds = Seeds::new(cfg.seed);
     let mut runs = Vec::with_capacity(a.repeat);
     for r in 0..a.repeat {
-        let vs: Vec<grasp::View> = views.iter().map(|(c, vp)| grasp::View { cloud: c, normals: normals.as_deref(), viewpoint: *vp }).collect();
+        let vs: Vec<grasp::View> = views
+            .iter()
+            .map(|(c, vp)| grasp::View {
+                cloud: c,
+                normals: normals.as_deref(),
+                viewpoint: *vp,
+            })
+            .collect();
         let result = grasp::generate_views(&vs, &cfg.workspace, kin, &search, &seeds)?;
-        tracing::info!(repeat = r, total_ms = result.2.total_ms, kept = result.1.len(), "grasp search");
+        tracing::info!(
+            repeat = r,
+            total_ms = result.2.total_ms,
+            kept = result.1.len(),
+            "grasp search"
+        );
         runs.push(result);
     }
     let med = |f: &dyn Fn(&grasp::SearchReport) -> f64| {
@@ -1192,7 +1479,12 @@ fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (normals_ms, search_ms, filter_ms, total_ms) = (med(&|r| r.normals_ms), med(&|r| r.search_ms), med(&|r| r.filter_ms), med(&|r| r.total_ms));
+    let (normals_ms, search_ms, filter_ms, total_ms) = (
+        med(&|r| r.normals_ms),
+        med(&|r| r.search_ms),
+        med(&|r| r.filter_ms),
+        med(&|r| r.total_ms),
+    );
     let (_, kept, rep) = runs.pop().expect("one run");
     let mut best = kept.clone();
     best.sort_by(|x, y| y.quality.total_cmp(&x.quality));
@@ -1228,10 +1520,24 @@ fn cmd_grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
     if a.json {
         return print_json(&out);
     }
-    println!("grasps on {} ({} hand, {} samples × {} orientations, {} threads)", out.source, out.hand, out.samples, out.orientations, out.threads);
+    println!(
+        "grasps on {} ({} hand, {} samples × {} orientations, {} threads)",
+        out.source, out.hand, out.samples, out.orientations, out.threads
+    );
     println!("  points {} → voxel {}", out.points, out.points_voxel);
-    println!("  hands {} → antipodal {} → after filters {} (workspace −{}, approach −{}, reach −{})", out.candidates, out.antipodal, out.after_filters, out.removed_workspace, out.removed_approach, out.removed_reach);
-    println!("  normals {:.1} ms, search {:.1} ms, filters {:.1} ms, total {:.1} ms (median of {})", out.normals_ms, out.search_ms, out.filter_ms, out.total_ms, out.repeat);
+    println!(
+        "  hands {} → antipodal {} → after filters {} (workspace −{}, approach −{}, reach −{})",
+        out.candidates,
+        out.antipodal,
+        out.after_filters,
+        out.removed_workspace,
+        out.removed_approach,
+        out.removed_reach
+    );
+    println!(
+        "  normals {:.1} ms, search {:.1} ms, filters {:.1} ms, total {:.1} ms (median of {})",
+        out.normals_ms, out.search_ms, out.filter_ms, out.total_ms, out.repeat
+    );
     if let Some(p) = &out.out {
         println!("  overlay {}", p.display());
     }
@@ -1253,9 +1559,13 @@ struct EvalOutput {
     wall_s: f64,
     out: PathBuf,
     trials: Vec<pushgrasp::eval::run::TrialSummary>,
+    /// The paper's table for the human-readable output.
+    #[serde(skip)]
+    table: String,
 }
 
 fn eval_output(r: pushgrasp::eval::EvalReport, wall_s: f64, out: PathBuf) -> EvalOutput {
+    let table = pushgrasp::eval::run::table(&[&r]);
     let m = r.metrics;
     EvalOutput {
         policy: r.policy,
@@ -1271,6 +1581,7 @@ fn eval_output(r: pushgrasp::eval::EvalReport, wall_s: f64, out: PathBuf) -> Eva
         wall_s,
         out,
         trials: r.trials,
+        table,
     }
 }
 
@@ -1278,18 +1589,30 @@ fn print_eval(out: &EvalOutput, json: bool) -> Result<()> {
     if json {
         return print_json(out);
     }
-    let pct = |v: Option<f64>| v.map(|x| format!("{:.1} %", x * 100.0)).unwrap_or_else(|| "–".into());
-    println!("| Model | Objects | Completion | AE | GS | Trials | Actions |");
-    println!("|---|---|---|---|---|---|---|");
-    println!("| {} | {} | {} | {} | {} | {} | {} |", out.policy, out.suite, pct(Some(out.completion)), pct(out.action_efficiency), pct(out.grasp_success), out.n_trials, out.actions);
-    println!("records in {} ({:.1} s wall, {:.1} s simulated per trial)", out.out.display(), out.wall_s, out.sim_seconds_mean);
+    print!("{}", out.table);
+    println!(
+        "records in {} ({:.1} s wall, {:.1} s simulated per trial)",
+        out.out.display(),
+        out.wall_s,
+        out.sim_seconds_mean
+    );
     Ok(())
 }
 
-fn run_eval_cli(cfg: &Config, opts: &pushgrasp::eval::EvalOptions, quiet: bool) -> Result<pushgrasp::eval::EvalReport> {
+fn run_eval_cli(
+    cfg: &Config,
+    opts: &pushgrasp::eval::EvalOptions,
+    quiet: bool,
+) -> Result<pushgrasp::eval::EvalReport> {
     let bar = (!quiet).then(|| {
         let b = indicatif::ProgressBar::new(0);
-        b.set_style(indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} trials ({elapsed})").expect("style").progress_chars("=> "));
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:30}] {pos}/{len} trials ({elapsed})",
+            )
+            .expect("style")
+            .progress_chars("=> "),
+        );
         b.set_message(format!("{} on {}", opts.policy, opts.suite.name()));
         b
     });
@@ -1310,10 +1633,26 @@ fn cmd_eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
     if let Some(s) = a.seed {
         cfg.seed = s;
     }
-    let shard = a.shard.split_once('/').and_then(|(i, n)| Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?)));
-    let Some(shard) = shard else { bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard) };
+    let shard = a.shard.split_once('/').and_then(|(i, n)| {
+        Some((
+            i.trim().parse::<usize>().ok()?,
+            n.trim().parse::<usize>().ok()?,
+        ))
+    });
+    let Some(shard) = shard else {
+        bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard)
+    };
     let suite = pushgrasp::eval::Suite::parse(&a.suite, a.objects, a.shapes.into())?;
-    let opts = pushgrasp::eval::EvalOptions { policy: a.policy.clone(), suite, trials: a.trials, workers: a.workers, shard, out: a.out.clone(), resume: a.resume, mesh_dir: a.mesh_dir.clone() };
+    let opts = pushgrasp::eval::EvalOptions {
+        policy: a.policy.clone(),
+        suite,
+        trials: a.trials,
+        workers: a.workers,
+        shard,
+        out: a.out.clone(),
+        resume: a.resume,
+        mesh_dir: a.mesh_dir.clone(),
+    };
     let t = Instant::now();
     let r = run_eval_cli(&cfg, &opts, a.json)?;
     print_eval(&eval_output(r, t.elapsed().as_secs_f64(), a.out), a.json)
@@ -1326,8 +1665,20 @@ fn cmd_merge(a: MergeArgs) -> Result<()> {
 }
 
 fn cmd_demo(cfg: Config, a: DemoArgs) -> Result<()> {
-    let suite = pushgrasp::eval::Suite::Random { shapes: ShapeSet::Train, objects: 4 };
-    let opts = pushgrasp::eval::EvalOptions { policy: "geometric".into(), suite, trials: 2, workers: 1, shard: (1, 1), out: a.out.clone(), resume: false, mesh_dir: ".".into() };
+    let suite = pushgrasp::eval::Suite::Random {
+        shapes: ShapeSet::Train,
+        objects: 4,
+    };
+    let opts = pushgrasp::eval::EvalOptions {
+        policy: "geometric".into(),
+        suite,
+        trials: 2,
+        workers: 1,
+        shard: (1, 1),
+        out: a.out.clone(),
+        resume: false,
+        mesh_dir: ".".into(),
+    };
     let t = Instant::now();
     let r = run_eval_cli(&cfg, &opts, a.json)?;
     print_eval(&eval_output(r, t.elapsed().as_secs_f64(), a.out), a.json)

@@ -38,7 +38,11 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
         return Err(Error::Config {
             path: "<config>".into(),
             field: "robot.rest".into(),
-            reason: format!("{} values for a {}-joint arm", cfg.robot.rest.len(), model.dof()),
+            reason: format!(
+                "{} values for a {}-joint arm",
+                cfg.robot.rest.len(),
+                model.dof()
+            ),
         });
     }
     let kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
@@ -48,17 +52,33 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
 /// The configured base pose.
 pub fn base_pose(cfg: &Config) -> Isometry3<f64> {
     let [x, y, z] = cfg.robot.base;
-    Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, cfg.robot.base_yaw_deg.to_radians()))
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(x, y, z),
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, cfg.robot.base_yaw_deg.to_radians()),
+    )
 }
 
 impl SimPlant {
     /// Adds the robot to `world` at the arm posture `q_arm`, fingers open.
     pub fn new(mut world: World, model: &RobotModel, cfg: &Config, q_arm: &[f64]) -> Result<Self> {
-        let mount = crate::robot::model::Mount { base: base_pose(cfg), pedestal: cfg.robot.pedestal, finger_friction: cfg.robot.finger_friction, link_friction: cfg.sim.friction };
+        let mount = crate::robot::model::Mount {
+            base: base_pose(cfg),
+            pedestal: cfg.robot.pedestal,
+            finger_friction: cfg.robot.finger_friction,
+            link_friction: cfg.sim.friction,
+        };
         let body = Arc::new(model.body(&mount));
         let map = model.body_links();
-        let arm: Vec<usize> = model.arm.iter().map(|&j| map[j].expect("arm joints are physical")).collect();
-        let fingers: Vec<usize> = model.fingers.iter().map(|&j| map[j].expect("finger joints are physical")).collect();
+        let arm: Vec<usize> = model
+            .arm
+            .iter()
+            .map(|&j| map[j].expect("arm joints are physical"))
+            .collect();
+        let fingers: Vec<usize> = model
+            .fingers
+            .iter()
+            .map(|&j| map[j].expect("finger joints are physical"))
+            .collect();
         let n = body.links.len();
         let mut q0 = vec![0.0; n];
         for (k, &l) in arm.iter().enumerate() {
@@ -68,15 +88,35 @@ impl SimPlant {
             q0[l] = model.joints[model.fingers[k]].upper;
         }
         world.add_robot(body.clone(), &q0)?;
-        let mut motors = MotorCommand { position: q0.clone(), velocity: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], max_force: vec![0.0; n] };
+        let mut motors = MotorCommand {
+            position: q0.clone(),
+            velocity: vec![0.0; n],
+            kp: vec![0.0; n],
+            kd: vec![0.0; n],
+            max_force: vec![0.0; n],
+        };
         for (i, l) in body.links.iter().enumerate() {
             motors.max_force[i] = l.max_force;
             motors.kp[i] = cfg.robot.kp;
             motors.kd[i] = cfg.robot.kd;
         }
         let c = &cfg.control;
-        let bin = ([c.bin[0] - c.bin_half[0], c.bin[0] + c.bin_half[0]], [c.bin[1] - c.bin_half[1], c.bin[1] + c.bin_half[1]]);
-        Ok(Self { world, arm, fingers, motors, q: vec![0.0; n], qd: vec![0.0; n], kp: cfg.robot.kp, kd: cfg.robot.kd, bin, binned: Vec::new() })
+        let bin = (
+            [c.bin[0] - c.bin_half[0], c.bin[0] + c.bin_half[0]],
+            [c.bin[1] - c.bin_half[1], c.bin[1] + c.bin_half[1]],
+        );
+        Ok(Self {
+            world,
+            arm,
+            fingers,
+            motors,
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            kp: cfg.robot.kp,
+            kd: cfg.robot.kd,
+            bin,
+            binned: Vec::new(),
+        })
     }
 
     /// Whether the fingers are near fully open (so a body over the bin has been released).
@@ -88,7 +128,13 @@ impl SimPlant {
         let mut gone = Vec::new();
         for (id, o) in self.world.objects() {
             let c = self.world.centre_of_mass(id)?;
-            if c.x >= self.bin.0[0] && c.x <= self.bin.0[1] && c.y >= self.bin.1[0] && c.y <= self.bin.1[1] && c.z < 0.3 && self.fingers_open() {
+            if c.x >= self.bin.0[0]
+                && c.x <= self.bin.0[1]
+                && c.y >= self.bin.1[0]
+                && c.y <= self.bin.1[1]
+                && c.z < 0.3
+                && self.fingers_open()
+            {
                 gone.push((id, o.model.name.clone()));
             }
         }

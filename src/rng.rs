@@ -38,7 +38,9 @@ impl Seeds {
 
     /// Seeds derived for a sub-task, e.g. trial `i` of an evaluation.
     pub fn child(&self, name: &str, index: u64) -> Seeds {
-        Seeds { master: splitmix(splitmix(self.master ^ fnv1a(name.as_bytes())) ^ index) }
+        Seeds {
+            master: splitmix(splitmix(self.master ^ fnv1a(name.as_bytes())) ^ index),
+        }
     }
 
     fn key(&self, name: &str) -> [u8; 32] {
@@ -79,7 +81,10 @@ mod tests {
         let s = Seeds::new(0);
         assert_eq!(s.stream("scene").next_u64(), s.stream("scene").next_u64());
         assert_ne!(s.stream("scene").next_u64(), s.stream("explore").next_u64());
-        assert_ne!(Seeds::new(1).stream("scene").next_u64(), s.stream("scene").next_u64());
+        assert_ne!(
+            Seeds::new(1).stream("scene").next_u64(),
+            s.stream("scene").next_u64()
+        );
         assert_ne!(s.child("trial", 0), s.child("trial", 1));
     }
 }

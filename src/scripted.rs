@@ -11,7 +11,12 @@ use crate::robot::reach::top_down;
 #[derive(Clone, Debug, PartialEq)]
 pub enum Action {
     /// Push from (x, y) along θ (rad); `surface` is the local heightmap maximum, m.
-    Push { x: f64, y: f64, theta: f64, surface: f64 },
+    Push {
+        x: f64,
+        y: f64,
+        theta: f64,
+        surface: f64,
+    },
     /// Grasp at a tool pose with an expected width, m.
     Grasp { pose: Isometry3<f64>, width: f64 },
 }
@@ -19,7 +24,9 @@ pub enum Action {
 /// The highest heightmap value within `radius` (m) of (x, y), 0 when empty.
 pub fn local_max(h: &Heightmap, x: f64, y: f64, radius: f64) -> f64 {
     let r = (radius / h.resolution).ceil() as i64;
-    let Some((row, col)) = h.pixel_of(x, y) else { return 0.0 };
+    let Some((row, col)) = h.pixel_of(x, y) else {
+        return 0.0;
+    };
     let mut best = 0.0f32;
     for dr in -r..=r {
         for dc in -r..=r {
@@ -50,10 +57,18 @@ pub fn decide(h: &Heightmap, n: u64) -> Option<Action> {
     let top = best.1 as f64;
     if n % 2 == 0 {
         let z = (top - 0.02).max(0.02);
-        Some(Action::Grasp { pose: top_down([x, y, z], 0.0), width: 0.06 })
+        Some(Action::Grasp {
+            pose: top_down([x, y, z], 0.0),
+            width: 0.06,
+        })
     } else {
         let theta = ((n / 2) % 16) as f64 * std::f64::consts::TAU / 16.0;
         let (sx, sy) = (x - 0.08 * theta.cos(), y - 0.08 * theta.sin());
-        Some(Action::Push { x: sx, y: sy, theta, surface: local_max(h, sx, sy, 0.01) })
+        Some(Action::Push {
+            x: sx,
+            y: sy,
+            theta,
+            surface: local_max(h, sx, sy, 0.01),
+        })
     }
 }

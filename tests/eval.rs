@@ -8,8 +8,13 @@ use std::path::{Path, PathBuf};
 fn lone_cases(dir: &Path) -> PathBuf {
     let cases = dir.join("cases");
     std::fs::create_dir_all(&cases).unwrap();
-    for (name, kind, z) in [("cube.json", "cube", 0.021), ("cylinder.json", "cylinder", 0.026)] {
-        let text = format!(r#"{{"format":"pushgrasp-scene","version":1,"objects":[{{"kind":"{kind}","color":[0.8,0.3,0.2],"position":[-0.5,0.0,{z}],"orientation":[0,0,0,1]}}]}}"#);
+    for (name, kind, z) in [
+        ("cube.json", "cube", 0.021),
+        ("cylinder.json", "cylinder", 0.026),
+    ] {
+        let text = format!(
+            r#"{{"format":"pushgrasp-scene","version":1,"objects":[{{"kind":"{kind}","color":[0.8,0.3,0.2],"position":[-0.5,0.0,{z}],"orientation":[0,0,0,1]}}]}}"#
+        );
         std::fs::write(cases.join(name), text).unwrap();
     }
     cases
@@ -41,18 +46,32 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
     let a = run_eval(&cfg, &opts(&cases, tmp.path().join("a"), 1, (1, 1)), &none).unwrap();
     assert_eq!(a.metrics.n_trials, 4);
     for t in &a.trials {
-        assert!(t.completed, "trial {} ({}) not cleared: {t:?}", t.index, t.scene);
+        assert!(
+            t.completed,
+            "trial {} ({}) not cleared: {t:?}",
+            t.index, t.scene
+        );
     }
     assert_eq!(a.metrics.completion, 1.0);
     assert_eq!(a.metrics.grasp_success, Some(1.0));
     // Same run again, with two workers: byte-identical results.
     run_eval(&cfg, &opts(&cases, tmp.path().join("b"), 2, (1, 1)), &none).unwrap();
-    assert_eq!(results(&tmp.path().join("a")), results(&tmp.path().join("b")));
+    assert_eq!(
+        results(&tmp.path().join("a")),
+        results(&tmp.path().join("b"))
+    );
     // Two shards merged equal the unsharded run.
     run_eval(&cfg, &opts(&cases, tmp.path().join("s1"), 1, (1, 2)), &none).unwrap();
     run_eval(&cfg, &opts(&cases, tmp.path().join("s2"), 1, (2, 2)), &none).unwrap();
-    merge(&[tmp.path().join("s1"), tmp.path().join("s2")], &tmp.path().join("m")).unwrap();
-    assert_eq!(results(&tmp.path().join("a")), results(&tmp.path().join("m")));
+    merge(
+        &[tmp.path().join("s1"), tmp.path().join("s2")],
+        &tmp.path().join("m"),
+    )
+    .unwrap();
+    assert_eq!(
+        results(&tmp.path().join("a")),
+        results(&tmp.path().join("m"))
+    );
     // An interrupted run keeps its finished trials; --resume runs only the rest.
     let b = tmp.path().join("b");
     std::fs::remove_file(b.join("trials/trial_00003.json")).unwrap();
@@ -64,9 +83,19 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
         ran.store(done, std::sync::atomic::Ordering::SeqCst);
     };
     run_eval(&cfg, &resume, &count).unwrap();
-    assert_eq!(ran.load(std::sync::atomic::Ordering::SeqCst), 4, "progress counts the kept trials too");
+    assert_eq!(
+        ran.load(std::sync::atomic::Ordering::SeqCst),
+        4,
+        "progress counts the kept trials too"
+    );
     assert_eq!(results(&tmp.path().join("a")), results(&b));
-    for f in ["results.md", "traces.jsonl", "timing.json", "run.json", "trials.png"] {
+    for f in [
+        "results.md",
+        "traces.jsonl",
+        "timing.json",
+        "run.json",
+        "trials.png",
+    ] {
         assert!(b.join(f).exists(), "{f} missing");
     }
 }
@@ -74,25 +103,37 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
 #[test]
 fn bad_suites_and_case_directories_are_named() {
     let cfg = Config::default();
-    let e = Suite::parse("nonsense", 10, pushgrasp::sim::ShapeSet::Test).unwrap_err().to_string();
+    let e = Suite::parse("nonsense", 10, pushgrasp::sim::ShapeSet::Test)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("nonsense"), "{e}");
     let tmp = tempfile::tempdir().unwrap();
     let empty = tmp.path().join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     let none = |_: usize, _: usize| {};
-    let e = run_eval(&cfg, &opts(&empty, tmp.path().join("o1"), 1, (1, 1)), &none).unwrap_err().to_string();
+    let e = run_eval(&cfg, &opts(&empty, tmp.path().join("o1"), 1, (1, 1)), &none)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("empty") && e.contains("no .json or .txt"), "{e}");
     let bad = tmp.path().join("bad");
     std::fs::create_dir_all(&bad).unwrap();
     std::fs::write(bad.join("broken.txt"), "cube.obj 0.1 0.2\n").unwrap();
-    let e = run_eval(&cfg, &opts(&bad, tmp.path().join("o2"), 1, (1, 1)), &none).unwrap_err().to_string();
+    let e = run_eval(&cfg, &opts(&bad, tmp.path().join("o2"), 1, (1, 1)), &none)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("broken.txt:1"), "{e}");
     let mut o = opts(&bad, tmp.path().join("o3"), 1, (3, 2));
     o.suite = Suite::Adversarial;
-    assert!(run_eval(&cfg, &o, &none).unwrap_err().to_string().contains("--shard"));
+    assert!(run_eval(&cfg, &o, &none)
+        .unwrap_err()
+        .to_string()
+        .contains("--shard"));
     let mut o = opts(&bad, tmp.path().join("o4"), 1, (1, 1));
     o.policy = "oracle".into();
-    assert!(run_eval(&cfg, &o, &none).unwrap_err().to_string().contains("oracle"));
+    assert!(run_eval(&cfg, &o, &none)
+        .unwrap_err()
+        .to_string()
+        .contains("oracle"));
     // The shipped adversarial arrangements all load: 3–6 packed blocks plus one isolated object.
     let specs = Suite::Adversarial.trials(1, Path::new("."), &cfg).unwrap();
     assert!(specs.len() >= 8);

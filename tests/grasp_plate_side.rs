@@ -17,9 +17,21 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
     let mut world = World::new(&cfg.sim).unwrap();
     let (cx, cy) = (-0.45, -0.15);
     let block = Arc::new(ObjectModel::cuboid("block", 0.08, 0.08, 0.05, 0.3));
-    world.add(block, &Isometry3::translation(cx, cy, 0.025), [0.3, 0.3, 0.8]).unwrap();
+    world
+        .add(
+            block,
+            &Isometry3::translation(cx, cy, 0.025),
+            [0.3, 0.3, 0.8],
+        )
+        .unwrap();
     let plate = catalogue("029_plate", &cfg.sim.hacd).unwrap().unwrap();
-    let plate_id = world.add(plate, &Isometry3::translation(cx, cy, 0.052), [0.9, 0.9, 0.9]).unwrap();
+    let plate_id = world
+        .add(
+            plate,
+            &Isometry3::translation(cx, cy, 0.052),
+            [0.9, 0.9, 0.9],
+        )
+        .unwrap();
     world.settle().unwrap();
     let rest = world.pose(plate_id).unwrap().translation.vector;
     assert!(rest.z > 0.045, "the plate lies on the block: {rest}");
@@ -35,10 +47,22 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
     assert!(kin.ik(&pose, &opts).is_ok(), "side grasp pose unreachable");
     let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
     let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
-    let program = primitives::grasp(&pose, 0.012, ctl.home(), &ctl.bin_pose(), &ctl.natural_closing(), &ctl.gripper_model(), &cfg.control);
+    let program = primitives::grasp(
+        &pose,
+        0.012,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.natural_closing(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
     let out = ctl.run(&program).unwrap();
     eprintln!("{out:?}");
     assert_eq!(out.grasped, Some(true), "{out:?}");
-    assert_eq!(ctl.robot.binned, vec!["029_plate".to_string()], "the plate ends in the bin: {out:?}");
+    assert_eq!(
+        ctl.robot.binned,
+        vec!["029_plate".to_string()],
+        "the plate ends in the bin: {out:?}"
+    );
     assert_eq!(ctl.robot.world.len(), 1, "the block stays");
 }

@@ -16,11 +16,24 @@ use std::sync::Arc;
 fn observe(world: &World, cfg: &Config) -> (Vec<(Cloud, [f32; 3])>, Cloud) {
     let cams = perception::cameras(&cfg.perception).unwrap();
     let obs = perception::observe(world, &cams, cfg, &Seeds::new(0)).unwrap();
-    (pushgrasp::grasp::observation_views(&obs, &cfg.workspace, cfg.perception.table_clearance_m as f32), obs.cloud)
+    (
+        pushgrasp::grasp::observation_views(
+            &obs,
+            &cfg.workspace,
+            cfg.perception.table_clearance_m as f32,
+        ),
+        obs.cloud,
+    )
 }
 
 fn views(v: &[(Cloud, [f32; 3])]) -> Vec<View<'_>> {
-    v.iter().map(|(c, vp)| View { cloud: c, normals: None, viewpoint: *vp }).collect()
+    v.iter()
+        .map(|(c, vp)| View {
+            cloud: c,
+            normals: None,
+            viewpoint: *vp,
+        })
+        .collect()
 }
 
 fn lone(model: ObjectModel, pose: Isometry3<f64>) -> World {
@@ -38,8 +51,14 @@ fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
     let inv = g.pose.inverse();
     let (x1, x0) = (h.centre_from_tip, h.centre_from_tip - h.depth);
     let o = g.hand_offset;
-    let (l0, l1) = (o - h.outer_diameter / 2.0, o - h.outer_diameter / 2.0 + h.finger_width);
-    let (r0, r1) = (o + h.outer_diameter / 2.0 - h.finger_width, o + h.outer_diameter / 2.0);
+    let (l0, l1) = (
+        o - h.outer_diameter / 2.0,
+        o - h.outer_diameter / 2.0 + h.finger_width,
+    );
+    let (r0, r1) = (
+        o + h.outer_diameter / 2.0 - h.finger_width,
+        o + h.outer_diameter / 2.0,
+    );
     let (mut below, mut above) = (0, 0);
     for p in cloud {
         let q = inv * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
@@ -47,7 +66,8 @@ fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
             continue;
         }
         if q.x >= x0 && q.x <= x1 {
-            let in_finger = (q.y >= l0 + 1e-6 && q.y <= l1 - 1e-6) || (q.y >= r0 + 1e-6 && q.y <= r1 - 1e-6);
+            let in_finger =
+                (q.y >= l0 + 1e-6 && q.y <= l1 - 1e-6) || (q.y >= r0 + 1e-6 && q.y <= r1 - 1e-6);
             assert!(!in_finger, "a cloud point inside a finger: {q:?} (fingers [{l0:.3},{l1:.3}] [{r0:.3},{r1:.3}])");
             if q.y > l1 && q.y < r0 {
                 if q.y < 0.0 {
@@ -58,7 +78,10 @@ fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
             }
         }
     }
-    assert!(below > 0 && above > 0, "closing region one-sided: {below} / {above}");
+    assert!(
+        below > 0 && above > 0,
+        "closing region one-sided: {below} / {above}"
+    );
     assert!(g.contacts.0 >= s.min_contacts && g.contacts.1 >= s.min_contacts);
 }
 
@@ -72,13 +95,28 @@ fn lone_box_and_cylinder_get_collision_free_antipodal_grasps() {
     let s = search();
     let (_, kin) = robot_setup(&cfg).unwrap();
     let yaw = 0.4f64;
-    let box_pose = Isometry3::from_parts(nalgebra::Translation3::new(-0.5, 0.02, 0.03), nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw));
+    let box_pose = Isometry3::from_parts(
+        nalgebra::Translation3::new(-0.5, 0.02, 0.03),
+        nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+    );
     for (name, world, is_box) in [
-        ("box", lone(ObjectModel::cuboid("box", 0.06, 0.04, 0.06, 0.1), box_pose), true),
-        ("cylinder", lone(ObjectModel::cylinder("can", 0.025, 0.08, 0.1), Isometry3::translation(-0.5, 0.0, 0.04)), false),
+        (
+            "box",
+            lone(ObjectModel::cuboid("box", 0.06, 0.04, 0.06, 0.1), box_pose),
+            true,
+        ),
+        (
+            "cylinder",
+            lone(
+                ObjectModel::cylinder("can", 0.025, 0.08, 0.1),
+                Isometry3::translation(-0.5, 0.0, 0.04),
+            ),
+            false,
+        ),
     ] {
         let (vs, fused) = observe(&world, &cfg);
-        let (hands, kept, rep) = generate_views(&views(&vs), &cfg.workspace, Some(&kin), &s, &Seeds::new(1)).unwrap();
+        let (hands, kept, rep) =
+            generate_views(&views(&vs), &cfg.workspace, Some(&kin), &s, &Seeds::new(1)).unwrap();
         assert!(!hands.is_empty() && !kept.is_empty(), "{name}: {rep:?}");
         let voxel = fused.voxel_filter(s.voxel as f32).unwrap();
         for g in &kept {
@@ -93,16 +131,32 @@ fn lone_box_and_cylinder_get_collision_free_antipodal_grasps() {
             let pose = world.pose(pushgrasp::sim::ObjectId(0)).unwrap();
             let across = |g: &GraspCandidate| {
                 let c = g.closing();
-                (0..3).map(|k| (pose.rotation * Vector3::ith(k, 1.0)).dot(&c).abs()).fold(0.0, f64::max) > 10f64.to_radians().cos()
+                (0..3)
+                    .map(|k| (pose.rotation * Vector3::ith(k, 1.0)).dot(&c).abs())
+                    .fold(0.0, f64::max)
+                    > 10f64.to_radians().cos()
             };
             let mut by_quality: Vec<&GraspCandidate> = kept.iter().collect();
             by_quality.sort_by(|a, b| b.quality.total_cmp(&a.quality));
             for g in by_quality.iter().take(10) {
-                assert!(across(g), "{name}: closing {:?} not across a pair of faces (quality {})", g.closing().as_slice(), g.quality);
+                assert!(
+                    across(g),
+                    "{name}: closing {:?} not across a pair of faces (quality {})",
+                    g.closing().as_slice(),
+                    g.quality
+                );
             }
             let share = kept.iter().filter(|g| across(g)).count() as f64 / kept.len() as f64;
-            eprintln!("{name}: {} kept, {:.0} % across a pair of faces", kept.len(), share * 100.0);
-            assert!(share >= 0.8, "{name}: only {:.0} % of grasps close across a pair of faces", share * 100.0);
+            eprintln!(
+                "{name}: {} kept, {:.0} % across a pair of faces",
+                kept.len(),
+                share * 100.0
+            );
+            assert!(
+                share >= 0.8,
+                "{name}: only {:.0} % of grasps close across a pair of faces",
+                share * 100.0
+            );
         }
     }
 }
@@ -111,33 +165,93 @@ fn lone_box_and_cylinder_get_collision_free_antipodal_grasps() {
 fn a_plate_on_top_of_another_object_gets_side_candidates() {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
-    world.add(Arc::new(ObjectModel::cuboid("block", 0.08, 0.08, 0.05, 0.3)), &Isometry3::translation(-0.45, -0.1, 0.025), [0.3, 0.3, 0.8]).unwrap();
-    world.add(catalogue("029_plate", &cfg.sim.hacd).unwrap().unwrap(), &Isometry3::translation(-0.45, -0.1, 0.052), [0.9, 0.9, 0.9]).unwrap();
+    world
+        .add(
+            Arc::new(ObjectModel::cuboid("block", 0.08, 0.08, 0.05, 0.3)),
+            &Isometry3::translation(-0.45, -0.1, 0.025),
+            [0.3, 0.3, 0.8],
+        )
+        .unwrap();
+    world
+        .add(
+            catalogue("029_plate", &cfg.sim.hacd).unwrap().unwrap(),
+            &Isometry3::translation(-0.45, -0.1, 0.052),
+            [0.9, 0.9, 0.9],
+        )
+        .unwrap();
     world.settle().unwrap();
     let (vs, _) = observe(&world, &cfg);
     // Collision-free hands: the plate's underside is hidden from every camera above the table,
     // so its rim cannot pass the two-sided antipodal test from this cloud.
-    let (hands, _, rep) = generate_views(&views(&vs), &cfg.workspace, None, &search(), &Seeds::new(2)).unwrap();
-    let side: Vec<_> = hands.iter().filter(|g| g.approach().z.abs() < 30f64.to_radians().sin()).collect();
-    assert!(!side.is_empty(), "no side candidates among {} ({rep:?})", hands.len());
+    let (hands, _, rep) =
+        generate_views(&views(&vs), &cfg.workspace, None, &search(), &Seeds::new(2)).unwrap();
+    let side: Vec<_> = hands
+        .iter()
+        .filter(|g| g.approach().z.abs() < 30f64.to_radians().sin())
+        .collect();
+    assert!(
+        !side.is_empty(),
+        "no side candidates among {} ({rep:?})",
+        hands.len()
+    );
     // ... and some of them are on the plate's rim (far from the block under it).
-    assert!(side.iter().any(|g| { let t = g.pose.translation.vector; ((t.x + 0.45).powi(2) + (t.y + 0.1).powi(2)).sqrt() > 0.09 && t.z > 0.05 }));
+    assert!(side.iter().any(|g| {
+        let t = g.pose.translation.vector;
+        ((t.x + 0.45).powi(2) + (t.y + 0.1).powi(2)).sqrt() > 0.09 && t.z > 0.05
+    }));
 }
 
 #[test]
 fn same_seed_same_candidates_with_one_and_two_threads() {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
-    pushgrasp::sim::scene::random_clutter(&mut world, pushgrasp::sim::ShapeSet::Test, 10, &Seeds::new(4), &cfg).unwrap();
+    pushgrasp::sim::scene::random_clutter(
+        &mut world,
+        pushgrasp::sim::ShapeSet::Test,
+        10,
+        &Seeds::new(4),
+        &cfg,
+    )
+    .unwrap();
     let (vs, _) = observe(&world, &cfg);
-    let run = |threads| generate_views(&views(&vs), &cfg.workspace, None, &GraspSearch { threads, ..search() }, &Seeds::new(9)).unwrap();
+    let run = |threads| {
+        generate_views(
+            &views(&vs),
+            &cfg.workspace,
+            None,
+            &GraspSearch {
+                threads,
+                ..search()
+            },
+            &Seeds::new(9),
+        )
+        .unwrap()
+    };
     let (h1, k1, _) = run(1);
     let (h2, k2, _) = run(2);
     assert!(!h1.is_empty());
-    let bits = |v: &[GraspCandidate]| v.iter().map(|g| (g.pose.translation.vector.map(f64::to_bits), g.pose.rotation.coords.map(f64::to_bits), g.width.to_bits(), g.quality.to_bits())).collect::<Vec<_>>();
+    let bits = |v: &[GraspCandidate]| {
+        v.iter()
+            .map(|g| {
+                (
+                    g.pose.translation.vector.map(f64::to_bits),
+                    g.pose.rotation.coords.map(f64::to_bits),
+                    g.width.to_bits(),
+                    g.quality.to_bits(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
     assert_eq!(bits(&h1), bits(&h2));
     assert_eq!(bits(&k1), bits(&k2));
-    let (h3, _, _) = generate_views(&views(&vs), &cfg.workspace, None, &search(), &Seeds::new(10)).unwrap();
+    let (h3, _, _) = generate_views(
+        &views(&vs),
+        &cfg.workspace,
+        None,
+        &search(),
+        &Seeds::new(10),
+    )
+    .unwrap();
     assert_ne!(bits(&h1), bits(&h3), "another seed samples other points");
 }
 
@@ -146,13 +260,25 @@ fn empty_nan_and_normal_less_clouds_are_handled() {
     let cfg = Config::default();
     let s = search();
     let vp = [-0.1f32, 0.0, 0.6];
-    let (h, k, _) = generate(&Cloud::default(), None, vp, &cfg.workspace, None, &s, &Seeds::new(0)).unwrap();
+    let (h, k, _) = generate(
+        &Cloud::default(),
+        None,
+        vp,
+        &cfg.workspace,
+        None,
+        &s,
+        &Seeds::new(0),
+    )
+    .unwrap();
     assert!(h.is_empty() && k.is_empty());
     let nan = Cloud::from_points(vec![[f32::NAN; 3]; 100]);
     let (h, _, _) = generate(&nan, None, vp, &cfg.workspace, None, &s, &Seeds::new(0)).unwrap();
     assert!(h.is_empty());
     // A PCD without normals: estimated. With all-NaN normals: an error naming the cause.
-    let world = lone(ObjectModel::cuboid("box", 0.05, 0.05, 0.05, 0.1), Isometry3::translation(-0.5, 0.0, 0.025));
+    let world = lone(
+        ObjectModel::cuboid("box", 0.05, 0.05, 0.05, 0.1),
+        Isometry3::translation(-0.5, 0.0, 0.025),
+    );
     let (vs, _) = observe(&world, &cfg);
     let (cloud, vp) = (&vs[0].0, vs[0].1);
     let dir = tempfile::tempdir().unwrap();
@@ -163,11 +289,24 @@ fn empty_nan_and_normal_less_clouds_are_handled() {
     let (h, _, rep) = generate(&back, None, vp, &cfg.workspace, None, &s, &Seeds::new(0)).unwrap();
     assert!(!h.is_empty() && !rep.normals_given);
     let header = format!("VERSION .7\nFIELDS x y z normal_x normal_y normal_z\nSIZE 4 4 4 4 4 4\nTYPE F F F F F F\nCOUNT 1 1 1 1 1 1\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n", n = back.points.len());
-    let body: String = back.points.iter().map(|p| format!("{} {} {} nan nan nan\n", p[0], p[1], p[2])).collect();
+    let body: String = back
+        .points
+        .iter()
+        .map(|p| format!("{} {} {} nan nan nan\n", p[0], p[1], p[2]))
+        .collect();
     let bad = dir.path().join("nan_normals.pcd");
     std::fs::write(&bad, header + &body).unwrap();
     let (c, n) = Cloud::read_pcd_with_normals(&bad).unwrap();
-    let e = generate(&c, n.as_deref(), vp, &cfg.workspace, None, &s, &Seeds::new(0)).unwrap_err().to_string();
+    let e = generate(
+        &c,
+        n.as_deref(),
+        vp,
+        &cfg.workspace,
+        None,
+        &s,
+        &Seeds::new(0),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("NaN"), "{e}");
 }
-

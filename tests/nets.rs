@@ -16,16 +16,35 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|p| p.into_inner())
 }
 
-fn spec(architecture: Architecture, trunk: TrunkKind, rotations: i64, rotate: RotateMode) -> NetSpec {
-    NetSpec { architecture, trunk, light_width: 16, rotations, rotate }
+fn spec(
+    architecture: Architecture,
+    trunk: TrunkKind,
+    rotations: i64,
+    rotate: RotateMode,
+) -> NetSpec {
+    NetSpec {
+        architecture,
+        trunk,
+        light_width: 16,
+        rotations,
+        rotate,
+    }
 }
 
 fn inputs(side: i64, seed: i64) -> (Tensor, Tensor) {
     tch::manual_seed(seed);
-    (Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu)), Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu)))
+    (
+        Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu)),
+        Tensor::randn(&[1, 3, side, side], (Kind::Float, Device::Cpu)),
+    )
 }
 
-fn paper(nets: &Nets) -> (&pushgrasp::policy::push_net::RotatedFcn, &pushgrasp::policy::grasp_net::GraspNet) {
+fn paper(
+    nets: &Nets,
+) -> (
+    &pushgrasp::policy::push_net::RotatedFcn,
+    &pushgrasp::policy::grasp_net::GraspNet,
+) {
     match &nets.nets {
         NetsKind::Paper { push, grasp } => (push, grasp),
         _ => panic!("paper nets expected"),
@@ -52,29 +71,66 @@ fn every_net_and_trunk_has_the_documented_shapes() {
     for rotate in [RotateMode::Inputs, RotateMode::Features] {
         let nets = Nets::new(spec(Architecture::Paper, TrunkKind::Light, 16, rotate), 0).unwrap();
         let (push, grasp) = paper(&nets);
-        assert_eq!(push.forward_t(&c, &d, false).unwrap().size(), vec![16, 224, 224]);
+        assert_eq!(
+            push.forward_t(&c, &d, false).unwrap().size(),
+            vec![16, 224, 224]
+        );
         let fmap = grasp.feature_map(&c, false).unwrap();
         assert_eq!(fmap.size(), vec![PIXEL_FEATURES, 224, 224]);
         let (f, px) = candidates(200, 224);
         let q = grasp.scores(&fmap, &f, &px).unwrap();
         assert_eq!(q.size(), vec![200]);
-        assert!(q.min().double_value(&[]) > 0.0 && q.max().double_value(&[]) < 1.0, "sigmoid range");
+        assert!(
+            q.min().double_value(&[]) > 0.0 && q.max().double_value(&[]) < 1.0,
+            "sigmoid range"
+        );
     }
     // The paper's trunk (2 rotations keep the test fast; shapes do not depend on R).
-    let nets = Nets::new(spec(Architecture::Paper, TrunkKind::Densenet121, 2, RotateMode::Inputs), 0).unwrap();
+    let nets = Nets::new(
+        spec(
+            Architecture::Paper,
+            TrunkKind::Densenet121,
+            2,
+            RotateMode::Inputs,
+        ),
+        0,
+    )
+    .unwrap();
     let (push, grasp) = paper(&nets);
-    assert_eq!(push.forward_t(&c, &d, false).unwrap().size(), vec![2, 224, 224]);
-    assert_eq!(grasp.feature_map(&c, false).unwrap().size(), vec![PIXEL_FEATURES, 224, 224]);
-    let vpg = Nets::new(spec(Architecture::Vpg, TrunkKind::Light, 16, RotateMode::Inputs), 0).unwrap();
+    assert_eq!(
+        push.forward_t(&c, &d, false).unwrap().size(),
+        vec![2, 224, 224]
+    );
+    assert_eq!(
+        grasp.feature_map(&c, false).unwrap().size(),
+        vec![PIXEL_FEATURES, 224, 224]
+    );
+    let vpg = Nets::new(
+        spec(Architecture::Vpg, TrunkKind::Light, 16, RotateMode::Inputs),
+        0,
+    )
+    .unwrap();
     match &vpg.nets {
         NetsKind::Vpg(v) => {
-            assert_eq!(v.push.forward_t(&c, &d, false).unwrap().size(), vec![16, 224, 224]);
-            assert_eq!(v.grasp.forward_t(&c, &d, false).unwrap().size(), vec![16, 224, 224]);
+            assert_eq!(
+                v.push.forward_t(&c, &d, false).unwrap().size(),
+                vec![16, 224, 224]
+            );
+            assert_eq!(
+                v.grasp.forward_t(&c, &d, false).unwrap().size(),
+                vec![16, 224, 224]
+            );
         }
         _ => panic!("vpg nets expected"),
     }
     // Bad shapes are errors, not panics.
-    assert!(push.forward_t(&Tensor::zeros(&[1, 3, 10, 12], (Kind::Float, Device::Cpu)), &d, false).is_err());
+    assert!(push
+        .forward_t(
+            &Tensor::zeros(&[1, 3, 10, 12], (Kind::Float, Device::Cpu)),
+            &d,
+            false
+        )
+        .is_err());
     let (f, _) = candidates(3, 224);
     let bad_px = Tensor::of_slice(&[0i64, 0, 5, 500, 1, 1]).view([3, 2]);
     let fmap = grasp.feature_map(&c, false).unwrap();
@@ -90,17 +146,31 @@ fn rot90_world(x: &Tensor) -> Tensor {
 fn a_90_degree_input_rotation_permutes_the_rotation_channels() {
     let _serial = serial();
     pushgrasp::policy::torch::init(2, 0).unwrap();
-    let nets = Nets::new(spec(Architecture::Paper, TrunkKind::Light, 16, RotateMode::Inputs), 3).unwrap();
+    let nets = Nets::new(
+        spec(
+            Architecture::Paper,
+            TrunkKind::Light,
+            16,
+            RotateMode::Inputs,
+        ),
+        3,
+    )
+    .unwrap();
     let (push, _) = paper(&nets);
     let (c, d) = inputs(224, 2);
     let q = push.forward_t(&c, &d, false).unwrap();
-    let q2 = push.forward_t(&rot90_world(&c), &rot90_world(&d), false).unwrap();
+    let q2 = push
+        .forward_t(&rot90_world(&c), &rot90_world(&d), false)
+        .unwrap();
     let scale = q.abs().max().double_value(&[]);
     for k in 0..16 {
         let expect = rot90_world(&q.get(k));
         let got = q2.get((k + 4) % 16);
         let err = (&got - &expect).abs().max().double_value(&[]);
-        assert!(err < 1e-3 * scale, "rotation {k}: max error {err} (scale {scale})");
+        assert!(
+            err < 1e-3 * scale,
+            "rotation {k}: max error {err} (scale {scale})"
+        );
     }
     // And the channels really differ (the check above is not trivially true).
     let spread = (q.get(0) - q.get(4)).abs().max().double_value(&[]);
@@ -120,11 +190,23 @@ fn the_push_loss_reaches_only_the_executed_pixel_and_rotation() {
     assert!(push_loss(&q, 16, 0, 0, 0.0).is_err());
     assert!(push_loss(&q, 0, 0, 0, f64::NAN).is_err());
     // Through a real net the executed pixel's gradient flows into the weights.
-    let nets = Nets::new(spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs), 0).unwrap();
+    let nets = Nets::new(
+        spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs),
+        0,
+    )
+    .unwrap();
     let (push, _) = paper(&nets);
     let (c, d) = inputs(64, 1);
-    push_loss(&push.forward_t(&c, &d, true).unwrap(), 1, 10, 10, 1.0).unwrap().backward();
-    let total: f64 = nets.vs.trainable_variables().iter().filter(|v| v.grad().defined()).map(|v| v.grad().abs().sum(Kind::Float).double_value(&[])).sum();
+    push_loss(&push.forward_t(&c, &d, true).unwrap(), 1, 10, 10, 1.0)
+        .unwrap()
+        .backward();
+    let total: f64 = nets
+        .vs
+        .trainable_variables()
+        .iter()
+        .filter(|v| v.grad().defined())
+        .map(|v| v.grad().abs().sum(Kind::Float).double_value(&[]))
+        .sum();
     assert!(total > 0.0);
 }
 
@@ -132,7 +214,11 @@ fn the_push_loss_reaches_only_the_executed_pixel_and_rotation() {
 fn the_grasp_net_overfits_a_tiny_labelled_set() {
     let _serial = serial();
     pushgrasp::policy::torch::init(2, 0).unwrap();
-    let nets = Nets::new(spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs), 11).unwrap();
+    let nets = Nets::new(
+        spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs),
+        11,
+    )
+    .unwrap();
     let (_, grasp) = paper(&nets);
     tch::manual_seed(5);
     let (color, _) = inputs(64, 5);
@@ -170,7 +256,11 @@ fn save_load_is_bitwise_and_bad_files_are_errors() {
     let a = Nets::new(s, 7).unwrap();
     let b = Nets::new(s, 7).unwrap();
     let c = Nets::new(s, 8).unwrap();
-    let same = |x: &Nets, y: &Nets| x.vs.variables().iter().all(|(n, t)| t.equal(&y.vs.variables()[n]));
+    let same = |x: &Nets, y: &Nets| {
+        x.vs.variables()
+            .iter()
+            .all(|(n, t)| t.equal(&y.vs.variables()[n]))
+    };
     assert!(same(&a, &b), "same seed, different initial weights");
     assert!(!same(&a, &c), "different seeds, same weights");
     let dir = tempfile::tempdir().unwrap();
@@ -183,20 +273,36 @@ fn save_load_is_bitwise_and_bad_files_are_errors() {
     assert!(qa.equal(&ql), "outputs after load differ");
     assert_eq!(Nets::read_meta(&path).unwrap().parameters, a.parameters());
     // Another architecture or shape.
-    let other = NetSpec { light_width: 32, ..s };
-    let e = Nets::load(&path, other).err().expect("mismatch must fail").to_string();
-    assert!(e.contains("nets.ot") && e.contains("light_width: 16"), "{e}");
+    let other = NetSpec {
+        light_width: 32,
+        ..s
+    };
+    let e = Nets::load(&path, other)
+        .err()
+        .expect("mismatch must fail")
+        .to_string();
+    assert!(
+        e.contains("nets.ot") && e.contains("light_width: 16"),
+        "{e}"
+    );
     // A truncated weights file.
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.ot");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
     std::fs::copy(Nets::meta_path(&path), Nets::meta_path(&cut)).unwrap();
-    let e = Nets::load(&cut, s).err().expect("truncated must fail").to_string();
+    let e = Nets::load(&cut, s)
+        .err()
+        .expect("truncated must fail")
+        .to_string();
     assert!(e.contains("cut.ot"), "{e}");
     // A missing metadata file.
     let bare = dir.path().join("bare.ot");
     std::fs::write(&bare, &bytes).unwrap();
-    assert!(Nets::load(&bare, s).err().unwrap().to_string().contains("bare.ot.meta.json"));
+    assert!(Nets::load(&bare, s)
+        .err()
+        .unwrap()
+        .to_string()
+        .contains("bare.ot.meta.json"));
 }
 
 #[test]
@@ -234,13 +340,30 @@ fn torchvision_named_densenet_weights_load_into_every_trunk() {
     let _t = Trunk::new(&src.root(), TrunkKind::Densenet121, 32);
     let file = dir.path().join("densenet121.ot");
     src.save(&file).unwrap();
-    let mut nets = Nets::new(spec(Architecture::Paper, TrunkKind::Densenet121, 2, RotateMode::Inputs), 0).unwrap();
+    let mut nets = Nets::new(
+        spec(
+            Architecture::Paper,
+            TrunkKind::Densenet121,
+            2,
+            RotateMode::Inputs,
+        ),
+        0,
+    )
+    .unwrap();
     let copied = nets.load_imagenet(&file).unwrap();
     let per_trunk = src.variables().len();
-    assert_eq!(copied, 3 * per_trunk, "push colour, push depth and grasp colour trunks");
+    assert_eq!(
+        copied,
+        3 * per_trunk,
+        "push colour, push depth and grasp colour trunks"
+    );
     let w = &src.variables()["features.conv0.weight"];
     assert!(nets.vs.variables()["push.color.features.conv0.weight"].equal(w));
     assert!(nets.vs.variables()["grasp.color.features.conv0.weight"].equal(w));
-    let mut light = Nets::new(spec(Architecture::Paper, TrunkKind::Light, 2, RotateMode::Inputs), 0).unwrap();
+    let mut light = Nets::new(
+        spec(Architecture::Paper, TrunkKind::Light, 2, RotateMode::Inputs),
+        0,
+    )
+    .unwrap();
     assert!(light.load_imagenet(&file).is_err());
 }

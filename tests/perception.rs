@@ -23,7 +23,10 @@ fn lone(model: ObjectModel, pose: Isometry3<f64>) -> World {
 }
 
 fn cube_world() -> World {
-    lone(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075), Isometry3::translation(-0.5, 0.0, 0.025))
+    lone(
+        ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075),
+        Isometry3::translation(-0.5, 0.0, 0.025),
+    )
 }
 
 #[test]
@@ -44,10 +47,19 @@ fn a_lone_cube_renders_at_its_true_depth_and_footprint() {
         .flat_map(|r| (0..hm.cols).map(move |c| (r, c)))
         .filter(|&(r, c)| (hm.heights[r * hm.cols + c] - 0.05).abs() <= 0.002)
         .collect();
-    let rows = on_top.iter().map(|p| p.0).max().unwrap() - on_top.iter().map(|p| p.0).min().unwrap() + 1;
-    let cols = on_top.iter().map(|p| p.1).max().unwrap() - on_top.iter().map(|p| p.1).min().unwrap() + 1;
-    assert!((24..=26).contains(&rows) && (24..=26).contains(&cols), "footprint {rows} × {cols}");
-    assert!((on_top.len() as i64 - 625).abs() <= 51, "{} pixels at 5 cm", on_top.len());
+    let rows =
+        on_top.iter().map(|p| p.0).max().unwrap() - on_top.iter().map(|p| p.0).min().unwrap() + 1;
+    let cols =
+        on_top.iter().map(|p| p.1).max().unwrap() - on_top.iter().map(|p| p.1).min().unwrap() + 1;
+    assert!(
+        (24..=26).contains(&rows) && (24..=26).contains(&cols),
+        "footprint {rows} × {cols}"
+    );
+    assert!(
+        (on_top.len() as i64 - 625).abs() <= 51,
+        "{} pixels at 5 cm",
+        on_top.len()
+    );
     // The table reads as (almost) zero height.
     let [x, y] = hm.world_of(10, 10);
     assert!(x < -0.7 && y < -0.2);
@@ -66,7 +78,12 @@ fn back_projection_round_trips_over_the_image() {
                 let (u2, v2, z2) = cam.project(w).unwrap();
                 let back = cam.back_project(u2, v2, z2);
                 let err = (Vector3::from(back) - Vector3::from(w)).norm();
-                assert!(err < 1e-3 && (u2 - uc).abs() < 1e-6 && (v2 - vc).abs() < 1e-6 && (z2 - depth).abs() < 1e-9);
+                assert!(
+                    err < 1e-3
+                        && (u2 - uc).abs() < 1e-6
+                        && (v2 - vc).abs() < 1e-6
+                        && (z2 - depth).abs() < 1e-9
+                );
             }
         }
     }
@@ -76,7 +93,11 @@ fn back_projection_round_trips_over_the_image() {
     assert!((Vector3::from(cam.back_project(u, v, z)) - Vector3::from(p)).norm() < 1e-9);
 }
 
-fn normals_near(world: &World, select: impl Fn(&[f32; 3]) -> bool, check: impl Fn(&[f32; 3], &[f32; 3]) -> f64) {
+fn normals_near(
+    world: &World,
+    select: impl Fn(&[f32; 3]) -> bool,
+    check: impl Fn(&[f32; 3], &[f32; 3]) -> f64,
+) {
     let cfg = Config::default();
     let cam = Camera::paper_default();
     let obs = perception::observe(world, &[cam], &cfg, &Seeds::new(0)).unwrap();
@@ -85,14 +106,20 @@ fn normals_near(world: &World, select: impl Fn(&[f32; 3]) -> bool, check: impl F
     let radius = cloud.normals(0.01, view, 2).unwrap();
     let organised = &obs.camera_clouds[0];
     let integral = organised.integral_normals(view, 0.02, 10.0).unwrap();
-    for (name, points, normals) in [("radius", &cloud.points, &radius.normals), ("integral", &organised.points, &integral.normals)] {
+    for (name, points, normals) in [
+        ("radius", &cloud.points, &radius.normals),
+        ("integral", &organised.points, &integral.normals),
+    ] {
         let mut n_checked = 0;
         for (p, n) in points.iter().zip(normals.iter()) {
             if !p[0].is_finite() || !n[0].is_finite() || !select(p) {
                 continue;
             }
             let angle = check(p, n);
-            assert!(angle < 5.0, "{name} normal {n:?} at {p:?} is {angle:.1}° off");
+            assert!(
+                angle < 5.0,
+                "{name} normal {n:?} at {p:?} is {angle:.1}° off"
+            );
             n_checked += 1;
         }
         assert!(n_checked > 20, "{name}: only {n_checked} normals checked");
@@ -100,7 +127,11 @@ fn normals_near(world: &World, select: impl Fn(&[f32; 3]) -> bool, check: impl F
 }
 
 fn angle_deg(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
-    a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos().to_degrees()
+    a.normalize()
+        .dot(&b.normalize())
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees()
 }
 
 #[test]
@@ -110,10 +141,18 @@ fn normals_follow_a_cube_face_and_a_cylinder_radially() {
     normals_near(
         &world,
         |p| (p[2] - 0.05).abs() < 0.001 && (p[0] + 0.5).abs() < 0.012 && p[1].abs() < 0.012,
-        |_, n| angle_deg(Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64), Vector3::z()),
+        |_, n| {
+            angle_deg(
+                Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64),
+                Vector3::z(),
+            )
+        },
     );
     // Cylinder standing at (−0.5, 0): points on its side wall at mid-height.
-    let world = lone(ObjectModel::cylinder("can", 0.04, 0.1, 0.3), Isometry3::translation(-0.5, 0.0, 0.05));
+    let world = lone(
+        ObjectModel::cylinder("can", 0.04, 0.1, 0.3),
+        Isometry3::translation(-0.5, 0.0, 0.05),
+    );
     normals_near(
         &world,
         |p| {
@@ -134,25 +173,64 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     let cfg = Config::default();
     let cam = Camera::paper_default();
     let mut world = World::new(&cfg.sim).unwrap();
-    let block = world.add(scene::model("cuboid", &cfg).unwrap(), &Isometry3::translation(-0.55, 0.0, 0.02), GREY).unwrap();
+    let block = world
+        .add(
+            scene::model("cuboid", &cfg).unwrap(),
+            &Isometry3::translation(-0.55, 0.0, 0.02),
+            GREY,
+        )
+        .unwrap();
     world.settle().unwrap();
     let seeds = Seeds::new(0);
-    let before = perception::observe(&world, &[cam], &cfg, &seeds).unwrap().heightmap;
-    let same = perception::observe(&world, &[cam], &cfg, &seeds).unwrap().heightmap;
+    let before = perception::observe(&world, &[cam], &cfg, &seeds)
+        .unwrap()
+        .heightmap;
+    let same = perception::observe(&world, &[cam], &cfg, &seeds)
+        .unwrap()
+        .heightmap;
     let test = ChangeTest::default();
-    let unchanged = test.compare(&before.filled(0.0), &same.filled(0.0), before.rows, before.cols).unwrap();
+    let unchanged = test
+        .compare(
+            &before.filled(0.0),
+            &same.filled(0.0),
+            before.rows,
+            before.cols,
+        )
+        .unwrap();
     assert_eq!(unchanged.changed_pixels, 0);
     assert!(!unchanged.changed);
     // Move the block 10 cm along +x, as a push would.
     let pose = world.pose(block).unwrap();
     world.remove(block, "pushed").unwrap();
-    world.add(scene::model("cuboid", &cfg).unwrap(), &(Isometry3::translation(0.1, 0.0, 0.0) * pose), GREY).unwrap();
+    world
+        .add(
+            scene::model("cuboid", &cfg).unwrap(),
+            &(Isometry3::translation(0.1, 0.0, 0.0) * pose),
+            GREY,
+        )
+        .unwrap();
     world.settle().unwrap();
-    let after = perception::observe(&world, &[cam], &cfg, &seeds).unwrap().heightmap;
-    let pushed = test.compare(&before.filled(0.0), &after.filled(0.0), before.rows, before.cols).unwrap();
+    let after = perception::observe(&world, &[cam], &cfg, &seeds)
+        .unwrap()
+        .heightmap;
+    let pushed = test
+        .compare(
+            &before.filled(0.0),
+            &after.filled(0.0),
+            before.rows,
+            before.cols,
+        )
+        .unwrap();
     assert!(pushed.changed, "{pushed:?}");
     let dir = tempfile::tempdir().unwrap();
-    let mask = test.mask(&before.filled(0.0), &after.filled(0.0), before.rows, before.cols).unwrap();
+    let mask = test
+        .mask(
+            &before.filled(0.0),
+            &after.filled(0.0),
+            before.rows,
+            before.cols,
+        )
+        .unwrap();
     let path = dir.path().join("change.png");
     images::write_mask(&mask, before.cols, before.rows, &path).unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() > 0);
@@ -179,7 +257,9 @@ fn two_renders_of_the_same_scene_are_bitwise_equal_and_files_are_written() {
     assert_eq!(back.colors, a.cloud.colors);
     images::write_rgb(&a.images[0], &dir.path().join("rgb.png")).unwrap();
     images::write_depth(&a.images[0], &dir.path().join("depth.png")).unwrap();
-    let depth = image::open(dir.path().join("depth.png")).unwrap().into_luma16();
+    let depth = image::open(dir.path().join("depth.png"))
+        .unwrap()
+        .into_luma16();
     let (u, v) = (320u32, 240u32);
     let mm = depth.get_pixel(u, v)[0] as f32;
     assert!((mm - a.images[0].depth[(v * 640 + u) as usize] * 1000.0).abs() <= 0.5);
@@ -208,7 +288,10 @@ fn several_cameras_fuse_into_one_heightmap() {
     let both = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
     assert_eq!(both.images.len(), cams.len());
     assert!(both.cloud.len() > one.cloud.len());
-    assert!(both.heightmap.empty_pixels() < one.heightmap.empty_pixels(), "a second view fills occlusion shadows");
+    assert!(
+        both.heightmap.empty_pixels() < one.heightmap.empty_pixels(),
+        "a second view fills occlusion shadows"
+    );
 }
 
 #[test]
@@ -216,7 +299,13 @@ fn bad_input_gives_errors_or_empty_results_never_a_panic() {
     let cfg = Config::default();
     let world = cube_world();
     // A camera looking at the sky sees nothing.
-    let sky = Camera::look_at(Intrinsics::paper(), [-0.5, 0.0, 0.5], [-0.5, 0.0, 2.0], [1.0, 0.0, 0.0]).unwrap();
+    let sky = Camera::look_at(
+        Intrinsics::paper(),
+        [-0.5, 0.0, 0.5],
+        [-0.5, 0.0, 2.0],
+        [1.0, 0.0, 0.0],
+    )
+    .unwrap();
     let obs = perception::observe(&world, &[sky], &cfg, &Seeds::new(0)).unwrap();
     assert!(obs.images[0].depth.iter().all(|d| *d == 0.0));
     assert!(obs.cloud.is_empty());
@@ -226,7 +315,10 @@ fn bad_input_gives_errors_or_empty_results_never_a_panic() {
     assert!(empty.voxel_filter(0.003).unwrap().is_empty());
     assert!(empty.normals(0.01, [0.0; 3], 2).unwrap().normals.is_empty());
     assert!(empty.remove_outliers(10, 1.0).unwrap().is_empty());
-    assert!(empty.integral_normals([0.0; 3], 0.02, 10.0).is_err(), "not organised");
+    assert!(
+        empty.integral_normals([0.0; 3], 0.02, 10.0).is_err(),
+        "not organised"
+    );
     // Malformed PCD files name the file.
     let dir = tempfile::tempdir().unwrap();
     for (name, text) in [
@@ -245,13 +337,16 @@ fn bad_input_gives_errors_or_empty_results_never_a_panic() {
     bad.far = 0.001;
     assert!(Camera::look_at(bad, [0.0; 3], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]).is_err());
     assert!(Heightmap::from_clouds(&[], &Workspace::default(), 0.0).is_err());
-    let e = Config::from_toml("[[perception.cameras]]\nfov_deg = 0\n", "cams.toml").unwrap_err().to_string();
+    let e = Config::from_toml("[[perception.cameras]]\nfov_deg = 0\n", "cams.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("perception.cameras[0].fov_deg"), "{e}");
 }
 
 #[test]
 fn the_shared_bench_cloud_loads() {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/bench-data/tabletop-10.pcd");
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared/bench-data/tabletop-10.pcd");
     if !path.exists() {
         eprintln!("skipping: {} not present", path.display());
         return;

@@ -11,10 +11,20 @@ use std::sync::Arc;
 #[test]
 fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
     let cfg = Config::default();
-    for (k, theta) in [(0, 0.0f64), (4, std::f64::consts::FRAC_PI_2), (10, 10.0 * 22.5f64.to_radians())] {
+    for (k, theta) in [
+        (0, 0.0f64),
+        (4, std::f64::consts::FRAC_PI_2),
+        (10, 10.0 * 22.5f64.to_radians()),
+    ] {
         let mut world = World::new(&cfg.sim).unwrap();
         let cube = Arc::new(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075));
-        let id = world.add(cube, &Isometry3::translation(-0.5, 0.0, 0.025), [0.2, 0.6, 0.2]).unwrap();
+        let id = world
+            .add(
+                cube,
+                &Isometry3::translation(-0.5, 0.0, 0.025),
+                [0.2, 0.6, 0.2],
+            )
+            .unwrap();
         world.settle().unwrap();
         let before = world.pose(id).unwrap();
         let (model, kin) = robot_setup(&cfg).unwrap();
@@ -24,7 +34,16 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
         let dir = Vector3::new(theta.cos(), theta.sin(), 0.0);
         // Far enough back that the closed fingers clear the cube's corners when they come down.
         let start = before.translation.vector - dir * 0.055;
-        let program = primitives::push(start.x, start.y, theta, 0.0, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+        let program = primitives::push(
+            start.x,
+            start.y,
+            theta,
+            0.0,
+            tip,
+            ctl.home(),
+            &ctl.natural_closing(),
+            &cfg.control,
+        );
         let out = ctl.run(&program).unwrap();
         assert_eq!(out.kind, OutcomeKind::Executed, "rotation {k}: {out:?}");
         ctl.robot.world.settle().unwrap();
@@ -32,11 +51,23 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
         let moved = after.translation.vector - before.translation.vector;
         let along = moved.dot(&dir);
         let across = (moved - dir * along).xy().norm();
-        assert!((0.06..=0.10).contains(&along), "rotation {k}: moved {along:.4} m along the push");
-        assert!(across < 0.02, "rotation {k}: drifted {across:.4} m sideways");
+        assert!(
+            (0.06..=0.10).contains(&along),
+            "rotation {k}: moved {along:.4} m along the push"
+        );
+        assert!(
+            across < 0.02,
+            "rotation {k}: drifted {across:.4} m sideways"
+        );
         let up = after.rotation * Vector3::z();
         let tilt = up.x.abs().max(up.y.abs()).max(up.z.abs());
-        assert!(tilt > 15f64.to_radians().cos(), "rotation {k}: the cube tipped ({up:?})");
-        assert!((after.translation.vector.z - 0.025).abs() < 0.002, "rotation {k}: cube not resting on a face");
+        assert!(
+            tilt > 15f64.to_radians().cos(),
+            "rotation {k}: the cube tipped ({up:?})"
+        );
+        assert!(
+            (after.translation.vector.z - 0.025).abs() < 0.002,
+            "rotation {k}: cube not resting on a face"
+        );
     }
 }

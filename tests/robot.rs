@@ -12,7 +12,13 @@ use pushgrasp::robot::{IkOptions, RobotModel};
 use std::path::Path;
 
 fn runner(cases: u32) -> TestRunner {
-    TestRunner::new_with_rng(PtConfig { cases, ..PtConfig::default() }, TestRng::from_seed(RngAlgorithm::ChaCha, &[7u8; 32]))
+    TestRunner::new_with_rng(
+        PtConfig {
+            cases,
+            ..PtConfig::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[7u8; 32]),
+    )
 }
 
 #[test]
@@ -22,26 +28,38 @@ fn the_project_robot_loads_with_its_roles() {
     assert_eq!(m.fingers.len(), 2);
     assert_eq!(m.links[m.tool_link].name, "tcp");
     let limits = m.arm_limits();
-    assert!((limits[0].1 - 170f64.to_radians()).abs() < 1e-4 && (limits[6].1 - 175f64.to_radians()).abs() < 1e-4);
+    assert!(
+        (limits[0].1 - 170f64.to_radians()).abs() < 1e-4
+            && (limits[6].1 - 175f64.to_radians()).abs() < 1e-4
+    );
     let speeds = m.arm_speed_limits();
     assert!((speeds[4] - 130f64.to_radians()).abs() < 1e-4);
     // At q = 0 the arm points straight up: d1 + d3 + d5 + d7 + tool offset.
     let cfg = Config::default();
     let (_, kin) = robot_setup(&cfg).unwrap();
     let up = kin.fk(&[0.0; 7]).translation.vector - kin.base.translation.vector;
-    assert!((up.z - (0.36 + 0.42 + 0.40 + 0.126 + 0.105)).abs() < 1e-9, "{up}");
+    assert!(
+        (up.z - (0.36 + 0.42 + 0.40 + 0.126 + 0.105)).abs() < 1e-9,
+        "{up}"
+    );
 }
 
 fn write_urdf(dir: &Path, name: &str, body: &str) -> std::path::PathBuf {
     let p = dir.join(name);
-    std::fs::write(&p, format!("<?xml version=\"1.0\"?>\n<robot name=\"t\">\n{body}\n</robot>\n")).unwrap();
+    std::fs::write(
+        &p,
+        format!("<?xml version=\"1.0\"?>\n<robot name=\"t\">\n{body}\n</robot>\n"),
+    )
+    .unwrap();
     p
 }
 
 const LINK: &str = r#"<inertial><mass value="1"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>"#;
 
 fn joint(name: &str, parent: &str, child: &str, kind: &str) -> String {
-    format!(r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>"#)
+    format!(
+        r#"<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/><origin xyz="0 0 0.3"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>"#
+    )
 }
 
 #[test]
@@ -55,7 +73,10 @@ fn any_serial_urdf_loads_and_bad_ones_name_the_problem() {
     let tris: Vec<stl_io::Triangle> = cube
         .triangles
         .iter()
-        .map(|t| stl_io::Triangle { normal: stl_io::Normal::new([0.0, 0.0, 1.0]), vertices: t.map(|i| stl_io::Vertex::new(cube.vertices[i as usize].map(|c| c as f32))) })
+        .map(|t| stl_io::Triangle {
+            normal: stl_io::Normal::new([0.0, 0.0, 1.0]),
+            vertices: t.map(|i| stl_io::Vertex::new(cube.vertices[i as usize].map(|c| c as f32))),
+        })
         .collect();
     stl_io::write_stl(&mut stl, tris.iter()).unwrap();
     std::fs::write(dir.path().join("meshes/link.stl"), stl).unwrap();
@@ -80,17 +101,48 @@ fn any_serial_urdf_loads_and_bad_ones_name_the_problem() {
     cfg2.robot.home = vec![0.0; 3];
     cfg2.robot.rest = vec![0.0; 3];
     let (model, _) = robot_setup(&cfg2).unwrap();
-    let mut plant = pushgrasp::plant::SimPlant::new(world, &model, &cfg2, &[0.1, 0.2, 0.05]).unwrap();
+    let mut plant =
+        pushgrasp::plant::SimPlant::new(world, &model, &cfg2, &[0.1, 0.2, 0.05]).unwrap();
     plant.world.step(10).unwrap();
     for (name, body, needle) in [
-        ("dae.urdf", good.replace("meshes/link.stl", "meshes/link.dae"), "link.dae"),
-        ("missing.urdf", good.replace("link.obj", "nope.obj"), "nope.obj"),
-        ("loop.urdf", format!("{good}{}", joint("j4", "a", "c", "fixed")), "closed loop"),
-        ("floating.urdf", good.replace(r#"name="j3" type="revolute""#, r#"name="j3" type="floating""#), "j3"),
-        ("parent.urdf", good.replace(r#"<parent link="b"/>"#, r#"<parent link="zz"/>"#), "zz"),
-        ("broken.urdf", "<robot name=\"x\"><link name=\"a\"".to_string(), "broken.urdf"),
+        (
+            "dae.urdf",
+            good.replace("meshes/link.stl", "meshes/link.dae"),
+            "link.dae",
+        ),
+        (
+            "missing.urdf",
+            good.replace("link.obj", "nope.obj"),
+            "nope.obj",
+        ),
+        (
+            "loop.urdf",
+            format!("{good}{}", joint("j4", "a", "c", "fixed")),
+            "closed loop",
+        ),
+        (
+            "floating.urdf",
+            good.replace(
+                r#"name="j3" type="revolute""#,
+                r#"name="j3" type="floating""#,
+            ),
+            "j3",
+        ),
+        (
+            "parent.urdf",
+            good.replace(r#"<parent link="b"/>"#, r#"<parent link="zz"/>"#),
+            "zz",
+        ),
+        (
+            "broken.urdf",
+            "<robot name=\"x\"><link name=\"a\"".to_string(),
+            "broken.urdf",
+        ),
     ] {
-        let e = RobotModel::load(&write_urdf(dir.path(), name, &body)).err().unwrap_or_else(|| panic!("{name} loaded")).to_string();
+        let e = RobotModel::load(&write_urdf(dir.path(), name, &body))
+            .err()
+            .unwrap_or_else(|| panic!("{name} loaded"))
+            .to_string();
         assert!(e.contains(needle) && e.contains(name), "{name}: {e}");
     }
 }
@@ -106,7 +158,11 @@ fn fk_ik_round_trips_and_unreachable_targets_are_errors() {
     let total = std::cell::Cell::new(0usize);
     let solved = std::cell::Cell::new(0usize);
     let result = run.run(&strategy, |u| {
-        let q: Vec<f64> = u.iter().zip(&limits).map(|(f, (lo, hi))| 0.9 * (lo + (hi - lo) * (f + 1.0) / 2.0)).collect();
+        let q: Vec<f64> = u
+            .iter()
+            .zip(&limits)
+            .map(|(f, (lo, hi))| 0.9 * (lo + (hi - lo) * (f + 1.0) / 2.0))
+            .collect();
         let target = kin.fk(&q);
         total.set(total.get() + 1);
         if let Ok(sol) = kin.ik(&target, &opts) {
@@ -133,10 +189,21 @@ fn fk_ik_round_trips_and_unreachable_targets_are_errors() {
 
 #[test]
 fn the_guard_keeps_every_command_within_position_speed_and_acceleration_limits() {
-    let limits = JointLimits { lower: vec![-1.0, -2.0], upper: vec![1.0, 0.5], speed: vec![1.5, 0.8], accel: vec![10.0, 5.0] };
+    let limits = JointLimits {
+        lower: vec![-1.0, -2.0],
+        upper: vec![1.0, 0.5],
+        speed: vec![1.5, 0.8],
+        accel: vec![10.0, 5.0],
+    };
     let dt = 0.001;
     let mut run = runner(200);
-    let stream = proptest::collection::vec((prop_oneof![-3.0f64..3.0, Just(f64::NAN), Just(1.0), Just(-2.0)], -3.0f64..3.0), 1..400);
+    let stream = proptest::collection::vec(
+        (
+            prop_oneof![-3.0f64..3.0, Just(f64::NAN), Just(1.0), Just(-2.0)],
+            -3.0f64..3.0,
+        ),
+        1..400,
+    );
     run.run(&stream, |cmds| {
         let mut g = Guard::new(limits.clone(), dt, &[0.0, 0.0]);
         let (mut q, mut v) = ([0.0f64; 2], [0.0f64; 2]);
@@ -146,9 +213,17 @@ fn the_guard_keeps_every_command_within_position_speed_and_acceleration_limits()
             g.filter(i as u64, &[*a, *b], &mut out);
             for j in 0..2 {
                 let nv = (out[j] - q[j]) / dt;
-                prop_assert!(out[j] >= limits.lower[j] - 1e-12 && out[j] <= limits.upper[j] + 1e-12, "position {}", out[j]);
+                prop_assert!(
+                    out[j] >= limits.lower[j] - 1e-12 && out[j] <= limits.upper[j] + 1e-12,
+                    "position {}",
+                    out[j]
+                );
                 prop_assert!(nv.abs() <= limits.speed[j] + 1e-9, "speed {nv}");
-                prop_assert!(((nv - v[j]) / dt).abs() <= limits.accel[j] * (1.0 + 1e-6) + 1e-6, "accel {}", (nv - v[j]) / dt);
+                prop_assert!(
+                    ((nv - v[j]) / dt).abs() <= limits.accel[j] * (1.0 + 1e-6) + 1e-6,
+                    "accel {}",
+                    (nv - v[j]) / dt
+                );
                 q[j] = out[j];
                 v[j] = nv;
             }
@@ -159,7 +234,9 @@ fn the_guard_keeps_every_command_within_position_speed_and_acceleration_limits()
     // A NaN latches a fault that names the joint.
     let mut g = Guard::new(limits, dt, &[0.0, 0.0]);
     let mut out = [0.0; 2];
-    assert!(g.filter(0, &[0.0, f64::NAN], &mut out).is_some_and(|f| f.joint == 1));
+    assert!(g
+        .filter(0, &[0.0, f64::NAN], &mut out)
+        .is_some_and(|f| f.joint == 1));
     assert!(g.fault().is_some());
 }
 

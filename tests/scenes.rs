@@ -29,9 +29,20 @@ fn own_format_round_trips() {
     assert_eq!(parsed, written);
     // Loading places every object where it was written.
     let arrangement = scene::load_arrangement(&path, dir.path(), &cfg).unwrap();
-    assert_eq!(arrangement.skipped, written.objects.iter().filter(|o| !cfg.workspace.contains_placement(o.position)).count());
+    assert_eq!(
+        arrangement.skipped,
+        written
+            .objects
+            .iter()
+            .filter(|o| !cfg.workspace.contains_placement(o.position))
+            .count()
+    );
     let mut again = World::new(&cfg.sim).unwrap();
-    let kept: Vec<_> = written.objects.iter().filter(|o| cfg.workspace.contains_placement(o.position)).collect();
+    let kept: Vec<_> = written
+        .objects
+        .iter()
+        .filter(|o| cfg.workspace.contains_placement(o.position))
+        .collect();
     for (p, spec) in arrangement.placements.iter().zip(&kept) {
         assert_eq!(Some(&p.model.name), spec.kind.as_ref());
         let id = again.add(p.model.clone(), &p.pose, p.color).unwrap();
@@ -41,7 +52,10 @@ fn own_format_round_trips() {
             assert!((t[k] - spec.position[k]).abs() < 1e-12);
         }
         let q = pose.rotation.quaternion();
-        let dot = q.i * spec.orientation[0] + q.j * spec.orientation[1] + q.k * spec.orientation[2] + q.w * spec.orientation[3];
+        let dot = q.i * spec.orientation[0]
+            + q.j * spec.orientation[1]
+            + q.k * spec.orientation[2]
+            + q.w * spec.orientation[3];
         assert!(dot.abs() > 1.0 - 1e-12);
     }
     // Written again, the re-placed scene matches the first file.
@@ -69,16 +83,28 @@ cuboid.obj 0.1 0.9 0.1 -0.5 0 -1.5 0 0 0
     let path = write(dir.path(), "case.txt", text);
     let a = scene::load_arrangement(&path, dir.path(), &cfg).unwrap();
     assert_eq!(a.placements.len(), 2);
-    assert_eq!(a.skipped, 1, "the object parked outside the workspace is skipped and counted");
+    assert_eq!(
+        a.skipped, 1,
+        "the object parked outside the workspace is skipped and counted"
+    );
     let p = &a.placements[0];
     assert!(matches!(&p.model.source, Source::Mesh { .. }));
-    assert_eq!(p.model.decomposition, Decomposition::None, "a cube mesh is convex");
+    assert_eq!(
+        p.model.decomposition,
+        Decomposition::None,
+        "a cube mesh is convex"
+    );
     assert_eq!(p.color, [0.3, 0.4, 0.5]);
     assert_eq!(p.pose.translation.vector, Vector3::new(-0.5, 0.1, 0.03));
     let r = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.1)
         * Rotation3::from_axis_angle(&Vector3::y_axis(), 0.2)
         * Rotation3::from_axis_angle(&Vector3::z_axis(), 1.5);
-    assert!((p.pose.rotation.to_rotation_matrix().matrix() - r.matrix()).abs().max() < 1e-12);
+    assert!(
+        (p.pose.rotation.to_rotation_matrix().matrix() - r.matrix())
+            .abs()
+            .max()
+            < 1e-12
+    );
     assert_eq!(a.placements[1].model.name, "cylinder");
     // In the world, as written.
     let mut world = World::new(&cfg.sim).unwrap();
@@ -96,32 +122,69 @@ fn malformed_lines_are_errors_naming_file_and_line() {
     let dir = tempfile::tempdir().unwrap();
     let good = "cube.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0 0\n";
     for (name, bad, needle) in [
-        ("missing.txt", "cube.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0\n", "expected 10 fields"),
-        ("number.txt", "cube.obj 0.1 0.2 0.3 -0.5 zero 0.02 0 0 0\n", "'zero'"),
-        ("nan.txt", "cube.obj 0.1 0.2 0.3 -0.5 NaN 0.02 0 0 0\n", "not a finite number"),
-        ("mesh.txt", "teapot.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0 0\n", "unknown mesh 'teapot.obj'"),
+        (
+            "missing.txt",
+            "cube.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0\n",
+            "expected 10 fields",
+        ),
+        (
+            "number.txt",
+            "cube.obj 0.1 0.2 0.3 -0.5 zero 0.02 0 0 0\n",
+            "'zero'",
+        ),
+        (
+            "nan.txt",
+            "cube.obj 0.1 0.2 0.3 -0.5 NaN 0.02 0 0 0\n",
+            "not a finite number",
+        ),
+        (
+            "mesh.txt",
+            "teapot.obj 0.1 0.2 0.3 -0.5 0 0.02 0 0 0\n",
+            "unknown mesh 'teapot.obj'",
+        ),
     ] {
         let path = write(dir.path(), name, &format!("{good}{bad}"));
-        let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+        let e = scene::load_arrangement(&path, dir.path(), &cfg)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains(&format!("{}:2:", path.display())), "{e}");
         assert!(e.contains(needle), "{e}");
     }
     for name in ["empty.txt", "empty.json"] {
         let path = write(dir.path(), name, "  \n");
-        let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+        let e = scene::load_arrangement(&path, dir.path(), &cfg)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("empty") && e.contains(name), "{e}");
     }
     let path = write(dir.path(), "syntax.json", "{\n \"format\": \"pushgrasp-scene\",\n \"version\": 1,\n \"objects\": [ {\"kind\": \"cube\",, } ]\n}\n");
-    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    let e = scene::load_arrangement(&path, dir.path(), &cfg)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("syntax.json:4:"), "{e}");
-    let path = write(dir.path(), "unknown.json", r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"cube","colour":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#);
-    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    let path = write(
+        dir.path(),
+        "unknown.json",
+        r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"cube","colour":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#,
+    );
+    let e = scene::load_arrangement(&path, dir.path(), &cfg)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("unknown field") && e.contains("colour"), "{e}");
-    let path = write(dir.path(), "kind.json", r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"teapot","color":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#);
-    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    let path = write(
+        dir.path(),
+        "kind.json",
+        r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"teapot","color":[1,1,1],"position":[-0.5,0,0.1],"orientation":[0,0,0,1]}]}"#,
+    );
+    let e = scene::load_arrangement(&path, dir.path(), &cfg)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("objects[0]") && e.contains("teapot"), "{e}");
     let path = write(dir.path(), "case.yaml", "x");
-    assert!(scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string().contains("extension"));
+    assert!(scene::load_arrangement(&path, dir.path(), &cfg)
+        .unwrap_err()
+        .to_string()
+        .contains("extension"));
 }
 
 #[test]
@@ -142,6 +205,8 @@ fn user_meshes_load_scaled_and_concave_ones_are_decomposed() {
     write(dir.path(), "broken.obj", "v 0 0 0\nf 1 2 3\n");
     let text = r#"{"format":"pushgrasp-scene","version":1,"objects":[{"mesh":"broken.obj","color":[1,1,1],"position":[-0.5,0,0.05],"orientation":[0,0,0,1]}]}"#;
     let path = write(dir.path(), "broken.json", text);
-    let e = scene::load_arrangement(&path, dir.path(), &cfg).unwrap_err().to_string();
+    let e = scene::load_arrangement(&path, dir.path(), &cfg)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("broken.obj"), "{e}");
 }

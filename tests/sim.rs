@@ -37,10 +37,21 @@ fn a_settled_30_object_scene_is_at_rest_above_the_table() {
     assert_eq!(world.len() + r.fallen, 30);
     for (id, o) in world.objects() {
         let (v, w) = world.velocity(id).unwrap();
-        assert!(v.norm() < cfg.sim.settle.linear_m_s * 2.0 && w.norm() < cfg.sim.settle.angular_rad_s * 2.0, "{} moving: {v} {w}", o.model.name);
+        assert!(
+            v.norm() < cfg.sim.settle.linear_m_s * 2.0
+                && w.norm() < cfg.sim.settle.angular_rad_s * 2.0,
+            "{} moving: {v} {w}",
+            o.model.name
+        );
         // The lowest mesh vertex (a compound's AABB is conservative when rotated).
         let pose = world.pose(id).unwrap();
-        let low = o.model.mesh.vertices.iter().map(|v| (pose * nalgebra::Point3::from(*v)).z).fold(f64::INFINITY, f64::min);
+        let low = o
+            .model
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| (pose * nalgebra::Point3::from(*v)).z)
+            .fold(f64::INFINITY, f64::min);
         assert!(low > -0.003, "{} below the table: {low}", o.model.name);
     }
 }
@@ -48,7 +59,9 @@ fn a_settled_30_object_scene_is_at_rest_above_the_table() {
 fn scene_hash(seed: u64) -> String {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
-    scene::random_clutter(&mut world, ShapeSet::Train, 10, &Seeds::new(seed), &cfg).unwrap().state_hash
+    scene::random_clutter(&mut world, ShapeSet::Train, 10, &Seeds::new(seed), &cfg)
+        .unwrap()
+        .state_hash
 }
 
 #[test]
@@ -58,14 +71,33 @@ fn same_seed_same_state_hash_in_process_and_across_processes() {
     assert_ne!(a, scene_hash(1), "different seeds gave the same scene");
     let run = || {
         let out = std::process::Command::new(env!("CARGO_BIN_EXE_pushgrasp"))
-            .args(["scene", "--set", "train", "--objects", "10", "--seed", "0", "--json"])
+            .args([
+                "scene",
+                "--set",
+                "train",
+                "--objects",
+                "10",
+                "--seed",
+                "0",
+                "--json",
+            ])
             .output()
             .expect("run pushgrasp");
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let text = String::from_utf8(out.stdout).unwrap();
         let last = text.lines().last().expect("a JSON line").to_string();
         let v: serde_json::Value = serde_json::from_str(&last).unwrap();
-        for key in ["objects_in_workspace", "skipped", "settle_ticks", "sim_seconds", "state_hash"] {
+        for key in [
+            "objects_in_workspace",
+            "skipped",
+            "settle_ticks",
+            "sim_seconds",
+            "state_hash",
+        ] {
             assert!(v.get(key).is_some(), "missing {key} in {last}");
         }
         v["state_hash"].as_str().unwrap().to_string()
@@ -89,7 +121,10 @@ fn restoring_a_snapshot_twice_gives_bitwise_the_same_future() {
         world.restore(&snap).unwrap();
         assert_eq!(world.tick(), snap.tick());
         world.step(400).unwrap();
-        let bits: Vec<Vec<u64>> = world.objects().map(|(id, _)| world.body_state(id).unwrap().bits()).collect();
+        let bits: Vec<Vec<u64>> = world
+            .objects()
+            .map(|(id, _)| world.body_state(id).unwrap().bits())
+            .collect();
         (bits, world.state_hash().unwrap(), world.tick())
     };
     let first = run(&mut world);
@@ -107,10 +142,16 @@ fn a_non_finite_or_exploding_body_is_reported_not_ignored() {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
     let cube = catalogue("cube", &cfg.sim.hacd).unwrap().unwrap();
-    let _a = world.add(cube.clone(), &at(-0.5, 0.0, 0.02), WHITE).unwrap();
-    let b = world.add(cube.clone(), &at(-0.4, 0.0, 0.02), WHITE).unwrap();
+    let _a = world
+        .add(cube.clone(), &at(-0.5, 0.0, 0.02), WHITE)
+        .unwrap();
+    let b = world
+        .add(cube.clone(), &at(-0.4, 0.0, 0.02), WHITE)
+        .unwrap();
     world.step(10).unwrap();
-    world.set_velocity(b, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros()).unwrap();
+    world
+        .set_velocity(b, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros())
+        .unwrap();
     match world.step(5) {
         Err(Error::SimDiverged { tick, body, .. }) => {
             assert_eq!(body, b.0);
@@ -120,11 +161,22 @@ fn a_non_finite_or_exploding_body_is_reported_not_ignored() {
     }
     let mut world = World::new(&cfg.sim).unwrap();
     let c = world.add(cube, &at(-0.5, 0.0, 0.02), WHITE).unwrap();
-    world.set_velocity(c, Vector3::new(0.0, 0.0, 500.0), Vector3::zeros()).unwrap();
+    world
+        .set_velocity(c, Vector3::new(0.0, 0.0, 500.0), Vector3::zeros())
+        .unwrap();
     assert!(matches!(world.step(1), Err(Error::SimDiverged { body, .. }) if body == c.0));
     // A non-finite pose is refused up front.
-    let bad = Isometry3::from_parts(Translation3::new(f64::NAN, 0.0, 0.0), UnitQuaternion::identity());
-    assert!(world.add(catalogue("cube", &cfg.sim.hacd).unwrap().unwrap(), &bad, WHITE).is_err());
+    let bad = Isometry3::from_parts(
+        Translation3::new(f64::NAN, 0.0, 0.0),
+        UnitQuaternion::identity(),
+    );
+    assert!(world
+        .add(
+            catalogue("cube", &cfg.sim.hacd).unwrap().unwrap(),
+            &bad,
+            WHITE
+        )
+        .is_err());
 }
 
 #[test]
@@ -132,7 +184,9 @@ fn bodies_that_fall_off_the_table_are_removed_and_recorded() {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
     let cube = catalogue("cube", &cfg.sim.hacd).unwrap().unwrap();
-    let keep = world.add(cube.clone(), &at(-0.5, 0.0, 0.05), WHITE).unwrap();
+    let keep = world
+        .add(cube.clone(), &at(-0.5, 0.0, 0.05), WHITE)
+        .unwrap();
     let off = world.add(cube.clone(), &at(0.7, 0.0, 0.05), WHITE).unwrap();
     let s = world.settle().unwrap();
     assert!(s.settled);
@@ -164,7 +218,9 @@ fn ycb_objects_match_their_listed_dimensions_and_concave_ones_are_decomposed() {
         ("029_plate", [0.258, 0.258, 0.024]),
         ("065_a_cups", [0.055, 0.055, 0.060]),
     ];
-    let masses = [0.205, 0.411, 0.514, 0.349, 0.187, 0.097, 0.033, 0.049, 0.147, 0.118, 0.279, 0.013];
+    let masses = [
+        0.205, 0.411, 0.514, 0.349, 0.187, 0.097, 0.033, 0.049, 0.147, 0.118, 0.279, 0.013,
+    ];
     for (((name, dims), mass), expected) in listed.iter().zip(masses).zip(YCB_OBJECTS) {
         assert_eq!(*name, expected);
         let m = catalogue(name, &cfg.sim.hacd).unwrap().unwrap();
@@ -179,13 +235,26 @@ fn ycb_objects_match_their_listed_dimensions_and_concave_ones_are_decomposed() {
                 assert!(mesh[k] > 0.080, "{name} handle");
                 continue;
             }
-            assert!((mesh[k] - dims[k]).abs() < 0.05 * dims[k], "{name} mesh axis {k}: {} vs {}", mesh[k], dims[k]);
-            assert!((shape[k] - dims[k]).abs() < 0.05 * dims[k], "{name} shape axis {k}: {} vs {}", shape[k], dims[k]);
+            assert!(
+                (mesh[k] - dims[k]).abs() < 0.05 * dims[k],
+                "{name} mesh axis {k}: {} vs {}",
+                mesh[k],
+                dims[k]
+            );
+            assert!(
+                (shape[k] - dims[k]).abs() < 0.05 * dims[k],
+                "{name} shape axis {k}: {} vs {}",
+                shape[k],
+                dims[k]
+            );
         }
         let concave = matches!(*name, "024_bowl" | "025_mug" | "029_plate" | "065_a_cups");
         assert_eq!(m.decomposition == Decomposition::Hacd, concave, "{name}");
         if concave {
-            assert!(matches!(&m.collision, Collision::Convex(parts) if parts.len() > 1), "{name} not decomposed");
+            assert!(
+                matches!(&m.collision, Collision::Convex(parts) if parts.len() > 1),
+                "{name} not decomposed"
+            );
         }
     }
 }
@@ -194,7 +263,12 @@ fn ycb_objects_match_their_listed_dimensions_and_concave_ones_are_decomposed() {
 fn concave_vessels_hold_a_small_sphere_dropped_into_them() {
     let cfg = Config::default();
     let ball = Arc::new(ObjectModel::sphere("ball", 0.01, 0.01));
-    for (name, rim) in [("024_bowl", 0.053), ("025_mug", 0.082), ("029_plate", 0.024), ("065_a_cups", 0.060)] {
+    for (name, rim) in [
+        ("024_bowl", 0.053),
+        ("025_mug", 0.082),
+        ("029_plate", 0.024),
+        ("065_a_cups", 0.060),
+    ] {
         let m = catalogue(name, &cfg.sim.hacd).unwrap().unwrap();
         let mut world = World::new(&cfg.sim).unwrap();
         let (lo, _) = m.mesh.aabb();
@@ -204,7 +278,14 @@ fn concave_vessels_hold_a_small_sphere_dropped_into_them() {
         assert!(world.settle().unwrap().settled, "{name}");
         let p = world.pose(b).unwrap().translation.vector;
         let v = world.pose(vessel).unwrap().translation.vector;
-        assert!((p.xy() - v.xy()).norm() < 0.05, "{name}: ball rolled away to {p}");
-        assert!(p.z < rim, "{name}: ball rests at z = {} above the rim {rim}: the inside is filled", p.z);
+        assert!(
+            (p.xy() - v.xy()).norm() < 0.05,
+            "{name}: ball rolled away to {p}"
+        );
+        assert!(
+            p.z < rim,
+            "{name}: ball rests at z = {} above the rim {rim}: the inside is filled",
+            p.z
+        );
     }
 }

@@ -103,7 +103,12 @@ impl<R: Robot> Controller<R> {
         let (lower, upper): (Vec<f64>, Vec<f64>) = m.arm_limits().into_iter().unzip();
         let speed = m.arm_speed_limits();
         let accel = vec![cfg.robot.accel_limit; m.dof()];
-        let limits = JointLimits { lower, upper, speed: speed.clone(), accel: accel.clone() };
+        let limits = JointLimits {
+            lower,
+            upper,
+            speed: speed.clone(),
+            accel: accel.clone(),
+        };
         let dt = cfg.sim.dt_s;
         let n = q0.len();
         let nf = m.fingers.len();
@@ -116,8 +121,19 @@ impl<R: Robot> Controller<R> {
             home: cfg.robot.home.clone(),
             speed,
             accel,
-            state: RobotState { q: vec![0.0; n], qd: vec![0.0; n], fingers: vec![0.0; nf], gripper_gap: 0.0, table_contacts: 0 },
-            cmd: Command { q: q0.to_vec(), qd: vec![0.0; n], finger_target: 0.0, finger_force: 0.0 },
+            state: RobotState {
+                q: vec![0.0; n],
+                qd: vec![0.0; n],
+                fingers: vec![0.0; nf],
+                gripper_gap: 0.0,
+                table_contacts: 0,
+            },
+            cmd: Command {
+                q: q0.to_vec(),
+                qd: vec![0.0; n],
+                finger_target: 0.0,
+                finger_force: 0.0,
+            },
             q_cmd: q0.to_vec(),
             q_target: q0.to_vec(),
             kin,
@@ -138,7 +154,10 @@ impl<R: Robot> Controller<R> {
     /// Paces every tick to real time from now on.
     pub fn enable_realtime(&mut self) {
         let period = Duration::from_secs_f64(self.dt);
-        self.pacer = Some(Pacer { period, next: Instant::now() + period });
+        self.pacer = Some(Pacer {
+            period,
+            next: Instant::now() + period,
+        });
     }
 
     /// The last state read.
@@ -265,29 +284,77 @@ impl<R: Robot> Controller<R> {
             Step::JointToPose(p) | Step::JointToPoseScaled(p, _) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.
                 let q = self.kin.ik(p, &opts)?;
-                let f = if let Step::JointToPoseScaled(_, f) = step { f.clamp(0.05, 1.0) } else { 1.0 };
-                Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale * f, self.dt))
+                let f = if let Step::JointToPoseScaled(_, f) = step {
+                    f.clamp(0.05, 1.0)
+                } else {
+                    1.0
+                };
+                Some(Trajectory::joint_move(
+                    &self.q_target,
+                    &q,
+                    &self.speed,
+                    &self.accel,
+                    scale * f,
+                    self.dt,
+                ))
             }
-            Step::JointTo(q) => Some(Trajectory::joint_move(&self.q_target, q, &self.speed, &self.accel, scale, self.dt)),
+            Step::JointTo(q) => Some(Trajectory::joint_move(
+                &self.q_target,
+                q,
+                &self.speed,
+                &self.accel,
+                scale,
+                self.dt,
+            )),
             Step::JointToFirst(poses) => {
                 let mut last = None;
                 for p in poses {
                     match self.kin.ik(p, &opts) {
-                        Ok(q) => return Ok(Some(Trajectory::joint_move(&self.q_target, &q, &self.speed, &self.accel, scale, self.dt))),
+                        Ok(q) => {
+                            return Ok(Some(Trajectory::joint_move(
+                                &self.q_target,
+                                &q,
+                                &self.speed,
+                                &self.accel,
+                                scale,
+                                self.dt,
+                            )))
+                        }
                         Err(e) => last = Some(e),
                     }
                 }
-                return Err(last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given")));
+                return Err(
+                    last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
+                );
             }
             Step::LineToFirst(poses) => {
                 let c = &self.cfg.control;
                 let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
-                poses.iter().find_map(|p| Trajectory::line(&self.kin, &self.q_target, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt).ok())
+                poses.iter().find_map(|p| {
+                    Trajectory::line(
+                        &self.kin,
+                        &self.q_target,
+                        p,
+                        c.line_speed_m_s,
+                        c.line_accel_m_s2,
+                        &speeds,
+                        self.dt,
+                    )
+                    .ok()
+                })
             }
             Step::LineTo(p) => {
                 let c = &self.cfg.control;
                 let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
-                Some(Trajectory::line(&self.kin, &self.q_target, p, c.line_speed_m_s, c.line_accel_m_s2, &speeds, self.dt)?)
+                Some(Trajectory::line(
+                    &self.kin,
+                    &self.q_target,
+                    p,
+                    c.line_speed_m_s,
+                    c.line_accel_m_s2,
+                    &speeds,
+                    self.dt,
+                )?)
             }
             _ => None,
         })
@@ -297,7 +364,16 @@ impl<R: Robot> Controller<R> {
     pub fn run(&mut self, program: &Program) -> Result<Outcome> {
         let start = self.tick;
         self.table_ticks = 0;
-        let mut out = Outcome { primitive: program.kind, kind: OutcomeKind::Executed, ticks: 0, grasped: None, gap_m: None, table_contact_ticks: 0, fault: None, detail: None };
+        let mut out = Outcome {
+            primitive: program.kind,
+            kind: OutcomeKind::Executed,
+            ticks: 0,
+            grasped: None,
+            gap_m: None,
+            table_contact_ticks: 0,
+            fault: None,
+            detail: None,
+        };
         let mut steps: Vec<Step> = program.steps.clone();
         let mut i = 0;
         while i < steps.len() {
@@ -336,13 +412,37 @@ impl<R: Robot> Controller<R> {
                         out.detail = Some(e.to_string());
                         // Rise straight up first (when the arm can), so going home sweeps nothing.
                         let here = self.kin.fk(&self.q_target);
-                        let up = nalgebra::Translation3::new(0.0, 0.0, (self.cfg.control.transfer_height_m - here.translation.vector.z).max(0.0)) * here;
-                        let speeds: Vec<f64> = self.speed.iter().map(|s| s * self.cfg.robot.speed_scale).collect();
-                        if let Ok(rise) = Trajectory::line(&self.kin, &self.q_target, &up, self.cfg.control.line_speed_m_s, self.cfg.control.line_accel_m_s2, &speeds, self.dt) {
+                        let up = nalgebra::Translation3::new(
+                            0.0,
+                            0.0,
+                            (self.cfg.control.transfer_height_m - here.translation.vector.z)
+                                .max(0.0),
+                        ) * here;
+                        let speeds: Vec<f64> = self
+                            .speed
+                            .iter()
+                            .map(|s| s * self.cfg.robot.speed_scale)
+                            .collect();
+                        if let Ok(rise) = Trajectory::line(
+                            &self.kin,
+                            &self.q_target,
+                            &up,
+                            self.cfg.control.line_speed_m_s,
+                            self.cfg.control.line_accel_m_s2,
+                            &speeds,
+                            self.dt,
+                        ) {
                             self.follow(&rise)?;
                         }
                         self.gripper.command = super::GripperCommand::OPEN;
-                        let home = Trajectory::joint_move(&self.q_target, &self.home, &self.speed, &self.accel, self.cfg.robot.speed_scale, self.dt);
+                        let home = Trajectory::joint_move(
+                            &self.q_target,
+                            &self.home,
+                            &self.speed,
+                            &self.accel,
+                            self.cfg.robot.speed_scale,
+                            self.dt,
+                        );
                         self.follow(&home)?;
                         break;
                     }

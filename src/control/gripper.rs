@@ -13,9 +13,17 @@ pub struct GripperCommand {
 
 impl GripperCommand {
     /// Fully open at full speed, gentle force.
-    pub const OPEN: GripperCommand = GripperCommand { position: 0, speed: 255, force: 100 };
+    pub const OPEN: GripperCommand = GripperCommand {
+        position: 0,
+        speed: 255,
+        force: 100,
+    };
     /// Fully closed at full speed and force.
-    pub const CLOSE: GripperCommand = GripperCommand { position: 255, speed: 255, force: 255 };
+    pub const CLOSE: GripperCommand = GripperCommand {
+        position: 255,
+        speed: 255,
+        force: 255,
+    };
 }
 
 /// The register → physical mapping (datasheet: aperture up to ≈ 155 mm, force ≈ 15–60 N).
@@ -33,7 +41,13 @@ pub struct GripperModel {
 
 impl Default for GripperModel {
     fn default() -> Self {
-        Self { max_aperture: 0.155, min_speed: 0.022, max_speed: 0.22, min_force: 15.0, max_force: 60.0 }
+        Self {
+            max_aperture: 0.155,
+            min_speed: 0.022,
+            max_speed: 0.22,
+            min_force: 15.0,
+            max_force: 60.0,
+        }
     }
 }
 
@@ -68,7 +82,11 @@ pub struct GripperServo {
 impl GripperServo {
     /// Starts open.
     pub fn new(model: GripperModel) -> Self {
-        Self { model, command: GripperCommand::OPEN, setpoint: model.max_aperture }
+        Self {
+            model,
+            command: GripperCommand::OPEN,
+            setpoint: model.max_aperture,
+        }
     }
 
     /// Advances one tick of `dt` s; returns (per-finger position target m, force N).

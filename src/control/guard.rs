@@ -45,7 +45,15 @@ impl Guard {
     /// A guard starting at rest at `q0`.
     pub fn new(limits: JointLimits, dt: f64, q0: &[f64]) -> Self {
         let n = q0.len();
-        Self { limits, dt, q: q0.to_vec(), v: vec![0.0; n], prev_raw: q0.to_vec(), tolerance: 0.02, fault: None }
+        Self {
+            limits,
+            dt,
+            q: q0.to_vec(),
+            v: vec![0.0; n],
+            prev_raw: q0.to_vec(),
+            tolerance: 0.02,
+            fault: None,
+        }
     }
 
     /// The latched fault, if any.
@@ -74,15 +82,25 @@ impl Guard {
             for (j, &r) in raw.iter().enumerate() {
                 let what = if !r.is_finite() {
                     Some(format!("command {r} is not finite"))
-                } else if r < self.limits.lower[j] - self.tolerance || r > self.limits.upper[j] + self.tolerance {
-                    Some(format!("command {r:.4} outside [{:.4}, {:.4}]", self.limits.lower[j], self.limits.upper[j]))
+                } else if r < self.limits.lower[j] - self.tolerance
+                    || r > self.limits.upper[j] + self.tolerance
+                {
+                    Some(format!(
+                        "command {r:.4} outside [{:.4}, {:.4}]",
+                        self.limits.lower[j], self.limits.upper[j]
+                    ))
                 } else {
                     let want = (r - self.prev_raw[j]) / self.dt;
                     let vmax = self.limits.speed[j];
-                    (want.abs() > vmax * 1.5 + 1e-9).then(|| format!("command speed {want:.3} rad/s over the limit {vmax:.3}"))
+                    (want.abs() > vmax * 1.5 + 1e-9)
+                        .then(|| format!("command speed {want:.3} rad/s over the limit {vmax:.3}"))
                 };
                 if let Some(what) = what {
-                    let f = GuardFault { tick, joint: j, what };
+                    let f = GuardFault {
+                        tick,
+                        joint: j,
+                        what,
+                    };
                     tracing::warn!(tick, joint = j, what = %f.what, "guard stop");
                     self.fault = Some(f.clone());
                     new_fault = Some(f);
@@ -99,12 +117,22 @@ impl Guard {
         for j in 0..out.len() {
             let (lo, hi) = (self.limits.lower[j], self.limits.upper[j]);
             let (vmax, amax) = (self.limits.speed[j], self.limits.accel[j]);
-            let desired = if stopping { 0.0 } else { (raw[j].clamp(lo, hi) - self.q[j]) / self.dt };
+            let desired = if stopping {
+                0.0
+            } else {
+                (raw[j].clamp(lo, hi) - self.q[j]) / self.dt
+            };
             let dv = amax * self.dt;
-            let mut v = desired.clamp(self.v[j] - dv, self.v[j] + dv).clamp(-vmax, vmax);
+            let mut v = desired
+                .clamp(self.v[j] - dv, self.v[j] + dv)
+                .clamp(-vmax, vmax);
             // Never faster than what can still stop before the limit ahead, braking at amax in
             // steps of dt (room ≥ v·dt·(n+1)/2 with n = v/(amax·dt) steps).
-            let room = if v > 0.0 { hi - self.q[j] } else { self.q[j] - lo };
+            let room = if v > 0.0 {
+                hi - self.q[j]
+            } else {
+                self.q[j] - lo
+            };
             let adt = amax * self.dt;
             let v_stop = adt * (-0.5 + (0.25 + 2.0 * room.max(0.0) / (adt * self.dt)).sqrt());
             if v.abs() > v_stop {

@@ -47,7 +47,9 @@ pub enum PrimitiveKind {
 /// Waypoint heights from `top` down toward `low` (the last is `low` itself): near the base the
 /// arm cannot rise as high.
 fn heights(top: f64, low: f64) -> impl Iterator<Item = f64> {
-    [top, (top + low) / 2.0, low].into_iter().filter(move |h| *h >= low)
+    [top, (top + low) / 2.0, low]
+        .into_iter()
+        .filter(move |h| *h >= low)
 }
 
 /// The tool pose for pushing: fingers down, closing axis across the push direction, with the
@@ -76,18 +78,37 @@ pub fn prefer_closing(pose: &Isometry3<f64>, natural: &Vector3<f64>) -> Isometry
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
 /// `surface` + clearance (never below the table), 0.10 m along θ at constant height, retract.
 /// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach.
-pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: &[f64], natural: &Vector3<f64>, c: &ControlConfig) -> Program {
+pub fn push(
+    x: f64,
+    y: f64,
+    theta: f64,
+    surface: f64,
+    tip_below_tcp: f64,
+    home: &[f64],
+    natural: &Vector3<f64>,
+    c: &ControlConfig,
+) -> Program {
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
     Program {
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
-            Step::JointToFirst(heights(c.transfer_height_m, z + c.push_approach_m).map(|h| push_pose(x, y, h, theta, natural)).collect()),
+            Step::JointToFirst(
+                heights(c.transfer_height_m, z + c.push_approach_m)
+                    .map(|h| push_pose(x, y, h, theta, natural))
+                    .collect(),
+            ),
             Step::LineTo(push_pose(x, y, z + c.push_approach_m, theta, natural)),
             Step::LineTo(push_pose(x, y, z, theta, natural)),
             Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
-            Step::LineTo(push_pose(x + dx, y + dy, z + c.push_approach_m, theta, natural)),
+            Step::LineTo(push_pose(
+                x + dx,
+                y + dy,
+                z + c.push_approach_m,
+                theta,
+                natural,
+            )),
             Step::JointTo(home.to_vec()),
         ],
         on_failure: vec![],
@@ -97,16 +118,32 @@ pub fn push(x: f64, y: f64, theta: f64, surface: f64, tip_below_tcp: f64, home: 
 /// A 6-DoF grasp: open to `width` + 2 cm, to the pre-grasp (0.10 m back along the approach),
 /// in along the approach, close with the force limit, lift 0.15 m, check the gap; if held,
 /// carry to the bin and open; then home.
-pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometry3<f64>, natural: &Vector3<f64>, gripper: &super::GripperModel, c: &ControlConfig) -> Program {
+pub fn grasp(
+    pose: &Isometry3<f64>,
+    width: f64,
+    home: &[f64],
+    bin_pose: &Isometry3<f64>,
+    natural: &Vector3<f64>,
+    gripper: &super::GripperModel,
+    c: &ControlConfig,
+) -> Program {
     let pose = &prefer_closing(pose, natural);
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
     // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter.
-    let raise = |p: &Isometry3<f64>, h: f64| Translation3::new(0.0, 0.0, h - p.translation.vector.z) * p;
-    let above_pre: Vec<Isometry3<f64>> = heights(c.transfer_height_m, pre.translation.vector.z).map(|h| raise(&pre, h)).collect();
+    let raise =
+        |p: &Isometry3<f64>, h: f64| Translation3::new(0.0, 0.0, h - p.translation.vector.z) * p;
+    let above_pre: Vec<Isometry3<f64>> = heights(c.transfer_height_m, pre.translation.vector.z)
+        .map(|h| raise(&pre, h))
+        .collect();
     let lift = Translation3::new(0.0, 0.0, c.lift_m) * pose;
-    let transfer: Vec<Isometry3<f64>> = heights(c.transfer_height_m, lift.translation.vector.z).map(|h| raise(&lift, h)).collect();
-    let open = GripperCommand { position: gripper.position_for(width + 0.02), ..GripperCommand::OPEN };
+    let transfer: Vec<Isometry3<f64>> = heights(c.transfer_height_m, lift.translation.vector.z)
+        .map(|h| raise(&lift, h))
+        .collect();
+    let open = GripperCommand {
+        position: gripper.position_for(width + 0.02),
+        ..GripperCommand::OPEN
+    };
     Program {
         kind: PrimitiveKind::Grasp,
         steps: vec![
@@ -122,6 +159,10 @@ pub fn grasp(pose: &Isometry3<f64>, width: f64, home: &[f64], bin_pose: &Isometr
             Step::Gripper(GripperCommand::OPEN, 300),
             Step::JointTo(home.to_vec()),
         ],
-        on_failure: vec![Step::Gripper(GripperCommand::OPEN, 200), Step::LineToFirst(transfer), Step::JointTo(home.to_vec())],
+        on_failure: vec![
+            Step::Gripper(GripperCommand::OPEN, 200),
+            Step::LineToFirst(transfer),
+            Step::JointTo(home.to_vec()),
+        ],
     }
 }

@@ -45,9 +45,18 @@ impl Trajectory {
 
     /// A synchronised joint move from `from` to `to` within per-joint speed and acceleration
     /// limits scaled by `scale` ∈ (0, 1].
-    pub fn joint_move(from: &[f64], to: &[f64], speed: &[f64], accel: &[f64], scale: f64, dt: f64) -> Self {
+    pub fn joint_move(
+        from: &[f64],
+        to: &[f64],
+        speed: &[f64],
+        accel: &[f64],
+        scale: f64,
+        dt: f64,
+    ) -> Self {
         let dof = from.len();
-        let t = (0..dof).map(|j| quintic_time(to[j] - from[j], speed[j] * scale, accel[j] * scale)).fold(0.0, f64::max);
+        let t = (0..dof)
+            .map(|j| quintic_time(to[j] - from[j], speed[j] * scale, accel[j] * scale))
+            .fold(0.0, f64::max);
         let ticks = ((t / dt).ceil() as usize).max(1);
         let mut samples = Vec::with_capacity(ticks * dof);
         for i in 1..=ticks {
@@ -63,32 +72,57 @@ impl Trajectory {
         for _ in 0..ticks {
             samples.extend_from_slice(q);
         }
-        Self { dof: q.len(), samples }
+        Self {
+            dof: q.len(),
+            samples,
+        }
     }
 
     /// A straight line of the tool from `kin.fk(from)` to `to` (rotation slerped) at up to
     /// `speed` m/s and `accel` m/s², solving IK every 10 ticks from the previous solution.
-    pub fn line(kin: &Kinematics, from: &[f64], to: &Isometry3<f64>, speed: f64, accel: f64, joint_speed: &[f64], dt: f64) -> Result<Self> {
+    pub fn line(
+        kin: &Kinematics,
+        from: &[f64],
+        to: &Isometry3<f64>,
+        speed: f64,
+        accel: f64,
+        joint_speed: &[f64],
+        dt: f64,
+    ) -> Result<Self> {
         let start = kin.fk(from);
         let dist = (to.translation.vector - start.translation.vector).norm();
         let angle = start.rotation.angle_to(&to.rotation);
-        let t = quintic_time(dist, speed, accel).max(quintic_time(angle, 1.0, 4.0)).max(dt);
+        let t = quintic_time(dist, speed, accel)
+            .max(quintic_time(angle, 1.0, 4.0))
+            .max(dt);
         let ticks = ((t / dt).ceil() as usize).max(1);
         let every = 10usize;
         let mut knots: Vec<(usize, Vec<f64>)> = vec![(0, from.to_vec())];
         // No restarts and no posture pull: each knot stays next to the previous one.
-        let opts = IkOptions { restarts: 0, posture_gain: 0.0, ..IkOptions::default() };
+        let opts = IkOptions {
+            restarts: 0,
+            posture_gain: 0.0,
+            ..IkOptions::default()
+        };
         let mut q = from.to_vec();
         let mut i = every.min(ticks);
         loop {
             let s = quintic(i as f64 / ticks as f64);
             let pose = start.lerp_slerp(to, s);
-            q = kin.ik_from(&pose, &q, &opts).map_err(|e| Error::invalid("Cartesian line", format!("at {:.0} % of the way: {e}", s * 100.0)))?;
+            q = kin.ik_from(&pose, &q, &opts).map_err(|e| {
+                Error::invalid(
+                    "Cartesian line",
+                    format!("at {:.0} % of the way: {e}", s * 100.0),
+                )
+            })?;
             let prev = &knots.last().expect("knot").1;
             let span = (i - knots.last().expect("knot").0) as f64 * dt;
             for j in 0..q.len() {
                 if (q[j] - prev[j]).abs() / span > joint_speed[j] * 1.2 {
-                    return Err(Error::invalid("Cartesian line", format!("joint {j} would exceed its speed limit (near a singularity?)")));
+                    return Err(Error::invalid(
+                        "Cartesian line",
+                        format!("joint {j} would exceed its speed limit (near a singularity?)"),
+                    ));
                 }
             }
             knots.push((i, q.clone()));
@@ -117,8 +151,15 @@ impl Trajectory {
             for tick in (i0 + 1)..=*i1 {
                 let u = (tick - i0) as f64 / h;
                 let (u2, u3) = (u * u, u * u * u);
-                let (h00, h10, h01, h11) = (2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2);
-                samples.extend((0..dof).map(|j| h00 * a[j] + h10 * h * tangent(k, j) + h01 * b[j] + h11 * h * tangent(k + 1, j)));
+                let (h00, h10, h01, h11) = (
+                    2.0 * u3 - 3.0 * u2 + 1.0,
+                    u3 - 2.0 * u2 + u,
+                    -2.0 * u3 + 3.0 * u2,
+                    u3 - u2,
+                );
+                samples.extend((0..dof).map(|j| {
+                    h00 * a[j] + h10 * h * tangent(k, j) + h01 * b[j] + h11 * h * tangent(k + 1, j)
+                }));
             }
         }
         Ok(Self { dof, samples })

@@ -66,17 +66,39 @@ pub struct Metrics {
 pub fn metrics(trials: &[TrialResult]) -> Metrics {
     let n = trials.len();
     let done: Vec<&TrialResult> = trials.iter().filter(|t| t.completed).collect();
-    let mean = |f: &dyn Fn(&TrialResult) -> f64| (!done.is_empty()).then(|| done.iter().map(|t| f(t)).sum::<f64>() / done.len() as f64);
+    let mean = |f: &dyn Fn(&TrialResult) -> f64| {
+        (!done.is_empty()).then(|| done.iter().map(|t| f(t)).sum::<f64>() / done.len() as f64)
+    };
     let pushes: usize = trials.iter().map(|t| t.pushes).sum();
     let grasps: usize = trials.iter().map(|t| t.grasps).sum();
     Metrics {
         n_trials: n,
-        completion: if n == 0 { 0.0 } else { done.len() as f64 / n as f64 },
-        grasp_success: mean(&|t| if t.grasps == 0 { 0.0 } else { t.grasp_successes as f64 / t.grasps as f64 }),
-        action_efficiency: mean(&|t| if t.actions == 0 { 0.0 } else { t.objects as f64 / t.actions as f64 }),
+        completion: if n == 0 {
+            0.0
+        } else {
+            done.len() as f64 / n as f64
+        },
+        grasp_success: mean(&|t| {
+            if t.grasps == 0 {
+                0.0
+            } else {
+                t.grasp_successes as f64 / t.grasps as f64
+            }
+        }),
+        action_efficiency: mean(&|t| {
+            if t.actions == 0 {
+                0.0
+            } else {
+                t.objects as f64 / t.actions as f64
+            }
+        }),
         actions: trials.iter().map(|t| t.actions).sum(),
         grasp_to_push: (pushes > 0).then(|| grasps as f64 / pushes as f64),
-        sim_seconds_mean: if n == 0 { 0.0 } else { (trials.iter().map(|t| t.sim_seconds).sum::<f64>() / n as f64 * 1e3).round() / 1e3 },
+        sim_seconds_mean: if n == 0 {
+            0.0
+        } else {
+            (trials.iter().map(|t| t.sim_seconds).sum::<f64>() / n as f64 * 1e3).round() / 1e3
+        },
     }
 }
 
@@ -84,7 +106,13 @@ pub fn metrics(trials: &[TrialResult]) -> Metrics {
 mod tests {
     use super::*;
 
-    fn trial(objects: usize, pushes: usize, grasps: usize, ok: usize, completed: bool) -> TrialResult {
+    fn trial(
+        objects: usize,
+        pushes: usize,
+        grasps: usize,
+        ok: usize,
+        completed: bool,
+    ) -> TrialResult {
         TrialResult {
             index: 0,
             scene: "t".into(),
@@ -96,7 +124,12 @@ mod tests {
             picked: ok,
             lost: 0,
             completed,
-            ended: if completed { "cleared" } else { "failed_grasps" }.into(),
+            ended: if completed {
+                "cleared"
+            } else {
+                "failed_grasps"
+            }
+            .into(),
             sim_seconds: 10.0,
             steps: vec![],
         }
@@ -106,7 +139,11 @@ mod tests {
     fn metrics_follow_the_paper_definitions() {
         // 10 objects in 12 actions (2 pushes, 10 grasps all good); 10 objects in 20 actions
         // (5 pushes, 15 grasps, 10 good); an incomplete trial counts only for completion.
-        let t = [trial(10, 2, 10, 10, true), trial(10, 5, 15, 10, true), trial(10, 0, 11, 0, false)];
+        let t = [
+            trial(10, 2, 10, 10, true),
+            trial(10, 5, 15, 10, true),
+            trial(10, 0, 11, 0, false),
+        ];
         let m = metrics(&t);
         assert_eq!(m.n_trials, 3);
         assert!((m.completion - 2.0 / 3.0).abs() < 1e-12);
@@ -118,7 +155,10 @@ mod tests {
         assert!((m.grasp_to_push.unwrap() - 36.0 / 7.0).abs() < 1e-12);
         // No completed trial: GS and AE are undefined, not zero.
         let m = metrics(&[trial(5, 0, 11, 0, false)]);
-        assert_eq!((m.completion, m.grasp_success, m.action_efficiency), (0.0, None, None));
+        assert_eq!(
+            (m.completion, m.grasp_success, m.action_efficiency),
+            (0.0, None, None)
+        );
         assert_eq!(m.grasp_to_push, None);
     }
 }

@@ -92,7 +92,10 @@ fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
     match name {
         "geometric" => Ok(Box::new(Geometric)),
         "random" => Ok(Box::new(RandomPolicy::new(seeds.stream("random_policy")))),
-        other => Err(Error::invalid("policy", format!("unknown policy '{other}': use geometric or random"))),
+        other => Err(Error::invalid(
+            "policy",
+            format!("unknown policy '{other}': use geometric or random"),
+        )),
     }
 }
 
@@ -121,7 +124,12 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
     let mut fails = 0;
     r.ended = loop {
         if env.objects_left() == 0 {
-            break if r.picked > 0 || objects == 0 { "cleared" } else { "lost_all" }.to_string();
+            break if r.picked > 0 || objects == 0 {
+                "cleared"
+            } else {
+                "lost_all"
+            }
+            .to_string();
         }
         if fails > MAX_CONSECUTIVE_FAILURES {
             break "failed_grasps".into();
@@ -169,7 +177,8 @@ fn trial_path(out: &Path, index: usize) -> PathBuf {
 }
 
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
-    let text = serde_json::to_string_pretty(v).map_err(|e| Error::invalid("record", e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(v).map_err(|e| Error::invalid("record", e.to_string()))?;
     std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
 }
 
@@ -183,16 +192,29 @@ struct RunMeta {
 }
 
 /// Runs the evaluation and writes its records under `opts.out`.
-pub fn run_eval(cfg: &Config, opts: &EvalOptions, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<EvalReport> {
+pub fn run_eval(
+    cfg: &Config,
+    opts: &EvalOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<EvalReport> {
     let (i, n) = opts.shard;
     if n == 0 || i == 0 || i > n {
-        return Err(Error::invalid("--shard", format!("{i}/{n}: need 1 <= i <= n")));
+        return Err(Error::invalid(
+            "--shard",
+            format!("{i}/{n}: need 1 <= i <= n"),
+        ));
     }
     make_policy(&opts.policy, &Seeds::new(0))?;
     let specs = opts.suite.trials(opts.trials.max(1), &opts.mesh_dir, cfg)?;
     let mine: Vec<&TrialSpec> = specs.iter().filter(|s| s.index % n == i - 1).collect();
     std::fs::create_dir_all(opts.out.join("trials")).map_err(|e| Error::io(&opts.out, e))?;
-    let meta = RunMeta { policy: opts.policy.clone(), suite: opts.suite.name(), seed: cfg.seed, config_hash: cfg.hash(), suite_trials: specs.len() };
+    let meta = RunMeta {
+        policy: opts.policy.clone(),
+        suite: opts.suite.name(),
+        seed: cfg.seed,
+        config_hash: cfg.hash(),
+        suite_trials: specs.len(),
+    };
     write_json(&opts.out.join("run.json"), &meta)?;
     let results: Mutex<Vec<Option<TrialResult>>> = Mutex::new(vec![None; mine.len()]);
     let wall: Mutex<Vec<(usize, f64)>> = Mutex::new(Vec::new());
@@ -201,7 +223,11 @@ pub fn run_eval(cfg: &Config, opts: &EvalOptions, progress: &(dyn Fn(usize, usiz
         let p = trial_path(&opts.out, s.index);
         if opts.resume && p.exists() {
             let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: p.clone(), line: e.line(), reason: e.to_string() })?;
+            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
+                path: p.clone(),
+                line: e.line(),
+                reason: e.to_string(),
+            })?;
             results.lock().expect("results")[k] = Some(t);
         } else {
             todo.push(k);
@@ -226,12 +252,17 @@ pub fn run_eval(cfg: &Config, opts: &EvalOptions, progress: &(dyn Fn(usize, usiz
                             *first_error.lock().expect("error") = Some(e);
                             break;
                         }
-                        wall.lock().expect("wall").push((spec.index, t0.elapsed().as_secs_f64()));
+                        wall.lock()
+                            .expect("wall")
+                            .push((spec.index, t0.elapsed().as_secs_f64()));
                         results.lock().expect("results")[k] = Some(t);
                         progress(done.fetch_add(1, Ordering::SeqCst) + 1, mine.len());
                     }
                     Err(e) => {
-                        *first_error.lock().expect("error") = Some(Error::invalid(format!("trial {}", spec.index), e.to_string()));
+                        *first_error.lock().expect("error") = Some(Error::invalid(
+                            format!("trial {}", spec.index),
+                            e.to_string(),
+                        ));
                         break;
                     }
                 }
@@ -241,10 +272,18 @@ pub fn run_eval(cfg: &Config, opts: &EvalOptions, progress: &(dyn Fn(usize, usiz
     if let Some(e) = first_error.into_inner().expect("error") {
         return Err(e);
     }
-    let trials: Vec<TrialResult> = results.into_inner().expect("results").into_iter().flatten().collect();
+    let trials: Vec<TrialResult> = results
+        .into_inner()
+        .expect("results")
+        .into_iter()
+        .flatten()
+        .collect();
     let mut wall = wall.into_inner().expect("wall");
     wall.sort_by_key(|w| w.0);
-    write_json(&opts.out.join("timing.json"), &serde_json::json!({ "trial_wall_s": wall.iter().map(|(i, s)| serde_json::json!({"index": i, "wall_s": s})).collect::<Vec<_>>() }))?;
+    write_json(
+        &opts.out.join("timing.json"),
+        &serde_json::json!({ "trial_wall_s": wall.iter().map(|(i, s)| serde_json::json!({"index": i, "wall_s": s})).collect::<Vec<_>>() }),
+    )?;
     finish(&opts.out, meta, trials)
 }
 
@@ -264,7 +303,10 @@ fn finish(out: &Path, meta: RunMeta, mut trials: Vec<TrialResult>) -> Result<Eva
     let mut lines = String::new();
     for t in &trials {
         for (k, s) in t.steps.iter().enumerate() {
-            lines += &serde_json::to_string(&serde_json::json!({"trial": t.index, "step": k, "record": s})).map_err(|e| Error::invalid("trace", e.to_string()))?;
+            lines += &serde_json::to_string(
+                &serde_json::json!({"trial": t.index, "step": k, "record": s}),
+            )
+            .map_err(|e| Error::invalid("trace", e.to_string()))?;
             lines.push('\n');
         }
     }
@@ -277,11 +319,23 @@ fn finish(out: &Path, meta: RunMeta, mut trials: Vec<TrialResult>) -> Result<Eva
 
 /// The paper's table layout: Model | Objects | Completion | AE | GS.
 pub fn table(reports: &[&EvalReport]) -> String {
-    let pct = |v: Option<f64>| v.map(|x| format!("{:.1} %", x * 100.0)).unwrap_or_else(|| "–".into());
+    let pct = |v: Option<f64>| {
+        v.map(|x| format!("{:.1} %", x * 100.0))
+            .unwrap_or_else(|| "–".into())
+    };
     let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions |\n|---|---|---|---|---|---|---|\n");
     for r in reports {
         let m = &r.metrics;
-        s += &format!("| {} | {} | {} | {} | {} | {} | {} |\n", r.policy, r.suite, pct(Some(m.completion)), pct(m.action_efficiency), pct(m.grasp_success), m.n_trials, m.actions);
+        s += &format!(
+            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            r.policy,
+            r.suite,
+            pct(Some(m.completion)),
+            pct(m.action_efficiency),
+            pct(m.grasp_success),
+            m.n_trials,
+            m.actions
+        );
     }
     s
 }
@@ -293,22 +347,52 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<EvalReport> {
     for d in dirs {
         let mp = d.join("run.json");
         let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
-        let m: RunMeta = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: mp.clone(), line: e.line(), reason: e.to_string() })?;
+        let m: RunMeta = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
+            path: mp.clone(),
+            line: e.line(),
+            reason: e.to_string(),
+        })?;
         if let Some(first) = &meta {
-            if (first.policy.as_str(), first.suite.as_str(), first.seed, first.config_hash.as_str()) != (m.policy.as_str(), m.suite.as_str(), m.seed, m.config_hash.as_str()) {
-                return Err(Error::invalid("merge", format!("{} is from another run (policy, suite, seed or config differ)", d.display())));
+            if (
+                first.policy.as_str(),
+                first.suite.as_str(),
+                first.seed,
+                first.config_hash.as_str(),
+            ) != (
+                m.policy.as_str(),
+                m.suite.as_str(),
+                m.seed,
+                m.config_hash.as_str(),
+            ) {
+                return Err(Error::invalid(
+                    "merge",
+                    format!(
+                        "{} is from another run (policy, suite, seed or config differ)",
+                        d.display()
+                    ),
+                ));
             }
         } else {
             meta = Some(m);
         }
         let td = d.join("trials");
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&td).map_err(|e| Error::io(&td, e))?.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        let mut files: Vec<PathBuf> = std::fs::read_dir(&td)
+            .map_err(|e| Error::io(&td, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect();
         files.sort();
         for f in files {
             let text = std::fs::read_to_string(&f).map_err(|e| Error::io(&f, e))?;
-            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: f.clone(), line: e.line(), reason: e.to_string() })?;
+            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
+                path: f.clone(),
+                line: e.line(),
+                reason: e.to_string(),
+            })?;
             if trials.iter().any(|x| x.index == t.index) {
-                return Err(Error::invalid("merge", format!("trial {} appears in more than one directory", t.index)));
+                return Err(Error::invalid(
+                    "merge",
+                    format!("trial {} appears in more than one directory", t.index),
+                ));
             }
             trials.push(t);
         }

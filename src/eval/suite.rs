@@ -46,14 +46,28 @@ impl Suite {
             "adversarial" => Suite::Adversarial,
             "ycb" => Suite::Ycb { objects },
             s if s.starts_with("cases:") => Suite::Cases(PathBuf::from(&s[6..])),
-            other => return Err(Error::invalid("suite", format!("unknown suite '{other}': use random, fewer, adversarial, ycb or cases:DIR"))),
+            other => {
+                return Err(Error::invalid(
+                    "suite",
+                    format!(
+                        "unknown suite '{other}': use random, fewer, adversarial, ycb or cases:DIR"
+                    ),
+                ))
+            }
         })
     }
 
     /// Its name in records.
     pub fn name(&self) -> String {
         match self {
-            Suite::Random { shapes, objects } => format!("random:{}:{objects}", if *shapes == ShapeSet::Train { "train" } else { "test" }),
+            Suite::Random { shapes, objects } => format!(
+                "random:{}:{objects}",
+                if *shapes == ShapeSet::Train {
+                    "train"
+                } else {
+                    "test"
+                }
+            ),
             Suite::Fewer => "fewer".into(),
             Suite::Adversarial => "adversarial".into(),
             Suite::Ycb { objects } => format!("ycb:{objects}"),
@@ -66,15 +80,41 @@ impl Suite {
         let mut out = Vec::new();
         let mut push = |label: String, scene: SceneSpec| {
             let index = out.len();
-            out.push(TrialSpec { index, label, scene });
+            out.push(TrialSpec {
+                index,
+                label,
+                scene,
+            });
         };
         match self {
-            Suite::Random { shapes, objects } => (0..per).for_each(|_| push(self.name(), SceneSpec::Random { set: *shapes, n: *objects })),
-            Suite::Ycb { objects } => (0..per).for_each(|_| push(self.name(), SceneSpec::Random { set: ShapeSet::Ycb, n: *objects })),
+            Suite::Random { shapes, objects } => (0..per).for_each(|_| {
+                push(
+                    self.name(),
+                    SceneSpec::Random {
+                        set: *shapes,
+                        n: *objects,
+                    },
+                )
+            }),
+            Suite::Ycb { objects } => (0..per).for_each(|_| {
+                push(
+                    self.name(),
+                    SceneSpec::Random {
+                        set: ShapeSet::Ycb,
+                        n: *objects,
+                    },
+                )
+            }),
             Suite::Fewer => {
                 for n in 1..=9 {
                     for _ in 0..per {
-                        push(format!("fewer:{n}"), SceneSpec::Random { set: ShapeSet::Test, n });
+                        push(
+                            format!("fewer:{n}"),
+                            SceneSpec::Random {
+                                set: ShapeSet::Test,
+                                n,
+                            },
+                        );
                     }
                 }
             }
@@ -86,15 +126,26 @@ impl Suite {
                 let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
                     .map_err(|e| Error::io(&dir, e))?
                     .filter_map(|e| e.ok().map(|e| e.path()))
-                    .filter(|p| matches!(p.extension().and_then(|e| e.to_str()), Some("json") | Some("txt")))
+                    .filter(|p| {
+                        matches!(
+                            p.extension().and_then(|e| e.to_str()),
+                            Some("json") | Some("txt")
+                        )
+                    })
                     .collect();
                 files.sort();
                 if files.is_empty() {
-                    return Err(Error::invalid("case directory", format!("{} has no .json or .txt arrangement files", dir.display())));
+                    return Err(Error::invalid(
+                        "case directory",
+                        format!("{} has no .json or .txt arrangement files", dir.display()),
+                    ));
                 }
                 for f in files {
                     let a = Arc::new(load_arrangement(&f, mesh_dir, cfg)?);
-                    let label = f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                    let label = f
+                        .file_name()
+                        .map(|n| n.to_string_lossy().into_owned())
+                        .unwrap_or_default();
                     for _ in 0..per {
                         push(label.clone(), SceneSpec::Arrangement(a.clone()));
                     }

@@ -112,7 +112,12 @@ pub(crate) mod ffi {
             pose: &Pose,
             material: &Material,
         ) -> Result<u32>;
-        fn add_sphere(self: Pin<&mut World>, radius: f64, pose: &Pose, material: &Material) -> Result<u32>;
+        fn add_sphere(
+            self: Pin<&mut World>,
+            radius: f64,
+            pose: &Pose,
+            material: &Material,
+        ) -> Result<u32>;
         fn add_cylinder_z(
             self: Pin<&mut World>,
             radius: f64,
@@ -158,7 +163,11 @@ pub(crate) mod ffi {
         fn robot_table_contacts(self: &World, depth: f64) -> u32;
         fn ray_cast(self: &World, from: &[f64], to: &[f64]) -> Result<Vec<f64>>;
 
-        fn hacd_decompose(vertices: &[f64], triangles: &[u32], params: &HacdParams) -> Result<HullSet>;
+        fn hacd_decompose(
+            vertices: &[f64],
+            triangles: &[u32],
+            params: &HacdParams,
+        ) -> Result<HullSet>;
     }
 }
 

@@ -15,7 +15,12 @@ pub(crate) mod ffi {
             max_depth_change: f32,
             smoothing: f32,
         ) -> Result<Vec<f32>>;
-        fn estimate_normals(xyz: &[f32], radius: f32, viewpoint: [f32; 3], threads: i32) -> Result<Vec<f32>>;
+        fn estimate_normals(
+            xyz: &[f32],
+            radius: f32,
+            viewpoint: [f32; 3],
+            threads: i32,
+        ) -> Result<Vec<f32>>;
     }
 }
 

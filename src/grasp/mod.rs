@@ -12,8 +12,21 @@ pub use sampler::{generate, generate_views, GraspSearch, SearchReport, View};
 
 /// Each camera's workspace cloud (table removed) with its viewpoint, ready for
 /// [`generate_views`].
-pub fn observation_views(obs: &crate::perception::Observation, ws: &crate::config::Workspace, table_clearance: f32) -> Vec<(crate::perception::cloud::Cloud, [f32; 3])> {
-    obs.camera_clouds.iter().zip(&obs.cameras).map(|(c, cam)| (c.crop(ws).remove_table(table_clearance), cam.eye().map(|v| v as f32))).collect()
+pub fn observation_views(
+    obs: &crate::perception::Observation,
+    ws: &crate::config::Workspace,
+    table_clearance: f32,
+) -> Vec<(crate::perception::cloud::Cloud, [f32; 3])> {
+    obs.camera_clouds
+        .iter()
+        .zip(&obs.cameras)
+        .map(|(c, cam)| {
+            (
+                c.crop(ws).remove_table(table_clearance),
+                cam.eye().map(|v| v as f32),
+            )
+        })
+        .collect()
 }
 
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
@@ -42,12 +55,26 @@ impl HandGeometry {
     /// aperture 155 mm (outer span 179 mm); the grasp centre is the tool frame, 15 mm above
     /// the fingertips.
     pub fn robotiq_pinch() -> Self {
-        Self { finger_width: 0.012, outer_diameter: 0.179, depth: 0.06, height: 0.03, init_bite: 0.01, centre_from_tip: 0.015 }
+        Self {
+            finger_width: 0.012,
+            outer_diameter: 0.179,
+            depth: 0.06,
+            height: 0.03,
+            init_bite: 0.01,
+            centre_from_tip: 0.015,
+        }
     }
 
     /// GPG's default hand (DESIGN.md "Parameters"); the centre is mid-depth.
     pub fn gpg() -> Self {
-        Self { finger_width: 0.01, outer_diameter: 0.12, depth: 0.06, height: 0.02, init_bite: 0.01, centre_from_tip: 0.03 }
+        Self {
+            finger_width: 0.01,
+            outer_diameter: 0.12,
+            depth: 0.06,
+            height: 0.02,
+            init_bite: 0.01,
+            centre_from_tip: 0.03,
+        }
     }
 }
 

@@ -49,5 +49,8 @@ pub fn write(h: &Heightmap, candidates: &[GraspCandidate], path: &Path) -> Resul
             }
         }
     }
-    img.save(path).map_err(|e| Error::Io { path: path.into(), source: std::io::Error::other(e.to_string()) })
+    img.save(path).map_err(|e| Error::Io {
+        path: path.into(),
+        source: std::io::Error::other(e.to_string()),
+    })
 }

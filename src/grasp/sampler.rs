@@ -120,7 +120,10 @@ impl Hand {
     fn aligned(&self, tol: f64) -> bool {
         let c = self.candidate.closing();
         let (l, r) = self.sides;
-        l.norm() > 0.0 && r.norm() > 0.0 && (-l.normalize()).dot(&c) >= tol.cos() && r.normalize().dot(&c) >= tol.cos()
+        l.norm() > 0.0
+            && r.norm() > 0.0
+            && (-l.normalize()).dot(&c) >= tol.cos()
+            && r.normalize().dot(&c) >= tol.cos()
     }
 }
 
@@ -211,23 +214,36 @@ impl Searcher<'_> {
         let Some(frame) = self.frame(i) else { return };
         let h = &self.s.hand;
         let sample = v3(&self.points[i]);
-        let reach = ((h.outer_diameter / 2.0).powi(2) + (h.depth + 0.02).powi(2) + (h.height / 2.0).powi(2)).sqrt();
-        let neighbours = self.tree.within_unsorted::<SquaredEuclidean>(&self.tree_point(i), (reach * reach) as f32);
+        let reach = ((h.outer_diameter / 2.0).powi(2)
+            + (h.depth + 0.02).powi(2)
+            + (h.height / 2.0).powi(2))
+        .sqrt();
+        let neighbours = self
+            .tree
+            .within_unsorted::<SquaredEuclidean>(&self.tree_point(i), (reach * reach) as f32);
         for o in 0..self.s.orientations {
-            let theta = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * o as f64 / self.s.orientations as f64;
+            let theta = -std::f64::consts::FRAC_PI_2
+                + std::f64::consts::PI * o as f64 / self.s.orientations as f64;
             // Rotate normal and binormal about the curvature axis; approach = −normal.
             let (st, ct) = theta.sin_cos();
             let n = frame.column(0) * ct + frame.column(1) * st;
             let b = frame.column(1) * ct - frame.column(0) * st;
             let approach: Vector3<f64> = -n;
             let closing: Vector3<f64> = b.into();
-            let Some(mut best) = self.evaluate(approach, closing, sample, &neighbours, scratch) else { continue };
+            let Some(mut best) = self.evaluate(approach, closing, sample, &neighbours, scratch)
+            else {
+                continue;
+            };
             // An antipodal hand is turned so that it closes exactly along its contacts' mean
             // normal axis, the approach re-orthogonalised to it (kept only if the hand stays
             // collision-free and antipodal).
             let min = self.s.min_contacts;
             let already = best.antipodal(min) && best.aligned(self.s.axis_tolerance);
-            if !already && best.wide.0 >= min && best.wide.1 >= min && best.contact_axis.norm() > 1e-6 {
+            if !already
+                && best.wide.0 >= min
+                && best.wide.1 >= min
+                && best.contact_axis.norm() > 1e-6
+            {
                 let c = best.contact_axis.normalize();
                 // First the exact alignment (approach re-orthogonalised), then a turn about the
                 // approach only.
@@ -238,7 +254,9 @@ impl Searcher<'_> {
                     if ta.norm() < 1e-3 || tc.norm() < 1e-3 {
                         continue;
                     }
-                    if let Some(refined) = self.evaluate(ta.normalize(), tc.normalize(), sample, &neighbours, scratch) {
+                    if let Some(refined) =
+                        self.evaluate(ta.normalize(), tc.normalize(), sample, &neighbours, scratch)
+                    {
                         if refined.antipodal(min) {
                             best = refined;
                             break;
@@ -255,7 +273,14 @@ impl Searcher<'_> {
 
     /// One hand at `sample` with the given approach and closing axes: finger placement,
     /// deepening, closing region and contacts; `None` when no placement is free.
-    fn evaluate(&self, approach: Vector3<f64>, closing: Vector3<f64>, sample: Vector3<f64>, neighbours: &[kiddo::NearestNeighbour<f32, u64>], scratch: &mut Scratch) -> Option<Hand> {
+    fn evaluate(
+        &self,
+        approach: Vector3<f64>,
+        closing: Vector3<f64>,
+        sample: Vector3<f64>,
+        neighbours: &[kiddo::NearestNeighbour<f32, u64>],
+        scratch: &mut Scratch,
+    ) -> Option<Hand> {
         let h = &self.s.hand;
         let cos_cone = self.s.friction_cone.cos();
         let base_thickness = 0.01;
@@ -272,15 +297,23 @@ impl Searcher<'_> {
                 scratch.local.push([p.x, p.y, p.z]);
                 let nn = rt * v3(&self.normals[k]);
                 scratch.normals.push([nn.x, nn.y, nn.z]);
-                scratch.flat.push((self.curvature[k] as f64) <= self.s.max_contact_curvature);
+                scratch
+                    .flat
+                    .push((self.curvature[k] as f64) <= self.s.max_contact_curvature);
             }
         }
         let pts = &scratch.local;
         // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them.
         let finger_free = |tip: f64, c: f64| {
             let (x0, x1) = (tip - h.depth, tip);
-            let (l0, l1) = (c - h.outer_diameter / 2.0, c - h.outer_diameter / 2.0 + h.finger_width);
-            let (r0, r1) = (c + h.outer_diameter / 2.0 - h.finger_width, c + h.outer_diameter / 2.0);
+            let (l0, l1) = (
+                c - h.outer_diameter / 2.0,
+                c - h.outer_diameter / 2.0 + h.finger_width,
+            );
+            let (r0, r1) = (
+                c + h.outer_diameter / 2.0 - h.finger_width,
+                c + h.outer_diameter / 2.0,
+            );
             let mut closing = 0usize;
             for p in pts {
                 if p[0] >= x0 - base_thickness && p[0] < x0 && p[1] >= l0 && p[1] <= r1 {
@@ -300,7 +333,13 @@ impl Searcher<'_> {
         let tip0 = h.init_bite;
         let span = h.outer_diameter / 2.0 - h.finger_width;
         let np = self.s.placements.max(1);
-        let place = |k: usize| if np == 1 { 0.0 } else { -span + 2.0 * span * k as f64 / (np - 1) as f64 };
+        let place = |k: usize| {
+            if np == 1 {
+                0.0
+            } else {
+                -span + 2.0 * span * k as f64 / (np - 1) as f64
+            }
+        };
         let (mut first_free, mut last_free) = (None, None);
         for k in 0..np {
             if finger_free(tip0, place(k)).is_some() {
@@ -313,16 +352,23 @@ impl Searcher<'_> {
         let c = place((first_free? + last_free?) / 2);
         // Deepen toward the object while the hand stays free.
         let mut tip = tip0;
-        while tip + self.s.deepen_step <= h.depth && finger_free(tip + self.s.deepen_step, c).is_some() {
+        while tip + self.s.deepen_step <= h.depth
+            && finger_free(tip + self.s.deepen_step, c).is_some()
+        {
             tip += self.s.deepen_step;
         }
         let (x0, x1) = (tip - h.depth, tip);
-        let (inner_l, inner_r) = (c - h.outer_diameter / 2.0 + h.finger_width, c + h.outer_diameter / 2.0 - h.finger_width);
-        let (mut ymin, mut ymax, mut count, mut left, mut right) = (f64::INFINITY, f64::NEG_INFINITY, 0usize, 0usize, 0usize);
+        let (inner_l, inner_r) = (
+            c - h.outer_diameter / 2.0 + h.finger_width,
+            c + h.outer_diameter / 2.0 - h.finger_width,
+        );
+        let (mut ymin, mut ymax, mut count, mut left, mut right) =
+            (f64::INFINITY, f64::NEG_INFINITY, 0usize, 0usize, 0usize);
         let (mut nl, mut nr) = (Vector3::zeros(), Vector3::zeros());
         // A wide (45°) cone finds the contact axis a hand could turn to.
         let cos_wide = std::f64::consts::FRAC_1_SQRT_2;
-        let (mut wl, mut wr, mut nwl, mut nwr) = (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
+        let (mut wl, mut wr, mut nwl, mut nwr) =
+            (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
         for ((p, nn), flat) in pts.iter().zip(&scratch.normals).zip(&scratch.flat) {
             if p[0] >= x0 && p[0] <= x1 && p[1] > inner_l && p[1] < inner_r {
                 count += 1;
@@ -350,7 +396,11 @@ impl Searcher<'_> {
         let centre_local = Vector3::new(tip - h.centre_from_tip, (ymin + ymax) / 2.0, 0.0);
         let centre = sample + rot * centre_local;
         let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
-        let contact_axis = if wl > 0 && wr > 0 { rot * (nwr.normalize() - nwl.normalize()) } else { Vector3::zeros() };
+        let contact_axis = if wl > 0 && wr > 0 {
+            rot * (nwr.normalize() - nwl.normalize())
+        } else {
+            Vector3::zeros()
+        };
         let wide = (wl, wr);
         Some(Hand {
             candidate: GraspCandidate {
@@ -389,7 +439,17 @@ pub fn generate(
     search: &GraspSearch,
     seeds: &Seeds,
 ) -> Result<(Vec<GraspCandidate>, Vec<GraspCandidate>, SearchReport)> {
-    generate_views(&[View { cloud, normals, viewpoint }], ws, kin, search, seeds)
+    generate_views(
+        &[View {
+            cloud,
+            normals,
+            viewpoint,
+        }],
+        ws,
+        kin,
+        search,
+        seeds,
+    )
 }
 
 /// Runs the whole pipeline on one or several views: per view, crop to the workspace, voxel
@@ -405,21 +465,36 @@ pub fn generate_views(
     seeds: &Seeds,
 ) -> Result<(Vec<GraspCandidate>, Vec<GraspCandidate>, SearchReport)> {
     let t0 = Instant::now();
-    let mut rep = SearchReport { normals_given: views.iter().any(|v| v.normals.is_some()), ..Default::default() };
+    let mut rep = SearchReport {
+        normals_given: views.iter().any(|v| v.normals.is_some()),
+        ..Default::default()
+    };
     let ms = |a: Instant| a.elapsed().as_secs_f64() * 1e3;
     let inside = |p: &[f32; 3]| {
         let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-        p.iter().all(|c| c.is_finite()) && x >= ws.x[0] && x <= ws.x[1] && y >= ws.y[0] && y <= ws.y[1] && z >= ws.z[0] && z <= ws.z[1]
+        p.iter().all(|c| c.is_finite())
+            && x >= ws.x[0]
+            && x <= ws.x[1]
+            && y >= ws.y[0]
+            && y <= ws.y[1]
+            && z >= ws.z[0]
+            && z <= ws.z[1]
     };
     let (mut points, mut pnormals, mut curvature) = (Vec::new(), Vec::new(), Vec::new());
     for view in views {
         rep.points_in += view.cloud.len();
         if let Some(n) = view.normals {
             if n.len() != view.cloud.points.len() {
-                return Err(Error::invalid("cloud normals", format!("{} normals for {} points", n.len(), view.cloud.points.len())));
+                return Err(Error::invalid(
+                    "cloud normals",
+                    format!("{} normals for {} points", n.len(), view.cloud.points.len()),
+                ));
             }
             if !n.is_empty() && n.iter().all(|v| !v.iter().all(|c| c.is_finite())) {
-                return Err(Error::invalid("cloud normals", "every normal is NaN: the file's normal fields are unusable"));
+                return Err(Error::invalid(
+                    "cloud normals",
+                    "every normal is NaN: the file's normal fields are unusable",
+                ));
             }
         }
         // Crop (keeping given normals aligned with their points).
@@ -444,7 +519,11 @@ pub fn generate_views(
         } else {
             let tv = Instant::now();
             let c = Cloud::from_points(pts);
-            let c = if search.voxel > 0.0 { c.voxel_filter(search.voxel as f32)? } else { c };
+            let c = if search.voxel > 0.0 {
+                c.voxel_filter(search.voxel as f32)?
+            } else {
+                c
+            };
             rep.voxel_ms += ms(tv);
             let tn = Instant::now();
             let nr = c.normals(search.normal_radius as f32, view.viewpoint, search.threads)?;
@@ -461,13 +540,27 @@ pub fn generate_views(
     }
     let ts = Instant::now();
     let rotated: Vec<[f32; 3]> = points.iter().map(to_tree).collect();
-    let tree: KdTree<f32, 3> = std::panic::catch_unwind(|| KdTree::from(&rotated))
-        .map_err(|_| Error::invalid("grasp cloud", "the kd-tree could not be built (too many coincident coordinates)"))?;
+    let tree: KdTree<f32, 3> =
+        std::panic::catch_unwind(|| KdTree::from(&rotated)).map_err(|_| {
+            Error::invalid(
+                "grasp cloud",
+                "the kd-tree could not be built (too many coincident coordinates)",
+            )
+        })?;
     let mut rng = seeds.stream("grasp_samples");
     let n = search.samples.min(points.len());
     let picks: Vec<usize> = sample_indices(&mut rng, points.len(), n).into_vec();
-    let searcher = Searcher { points: &points, normals: &pnormals, curvature: &curvature, tree: &tree, s: search };
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(search.threads.max(1)).build().map_err(|e| Error::invalid("threads", e.to_string()))?;
+    let searcher = Searcher {
+        points: &points,
+        normals: &pnormals,
+        curvature: &curvature,
+        tree: &tree,
+        s: search,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(search.threads.max(1))
+        .build()
+        .map_err(|e| Error::invalid("threads", e.to_string()))?;
     let per_sample: Vec<Vec<GraspCandidate>> = pool.install(|| {
         picks
             .par_iter()
@@ -480,13 +573,25 @@ pub fn generate_views(
     });
     let hands: Vec<GraspCandidate> = per_sample.into_iter().flatten().collect();
     rep.candidates = hands.len();
-    let antipodal: Vec<GraspCandidate> =
-        hands.iter().filter(|g| g.contacts.0 >= search.min_contacts && g.contacts.1 >= search.min_contacts && g.aligned).cloned().collect();
+    let antipodal: Vec<GraspCandidate> = hands
+        .iter()
+        .filter(|g| {
+            g.contacts.0 >= search.min_contacts && g.contacts.1 >= search.min_contacts && g.aligned
+        })
+        .cloned()
+        .collect();
     rep.antipodal = antipodal.len();
     rep.search_ms = ms(ts);
     // Filters.
     let tf = Instant::now();
-    let in_ws = |p: &Vector3<f64>| p.x >= ws.x[0] && p.x <= ws.x[1] && p.y >= ws.y[0] && p.y <= ws.y[1] && p.z >= 0.0 && p.z <= ws.z[1] + search.pregrasp;
+    let in_ws = |p: &Vector3<f64>| {
+        p.x >= ws.x[0]
+            && p.x <= ws.x[1]
+            && p.y >= ws.y[0]
+            && p.y <= ws.y[1]
+            && p.z >= 0.0
+            && p.z <= ws.z[1] + search.pregrasp
+    };
     let mut kept = Vec::with_capacity(antipodal.len());
     for g in antipodal {
         let pre = g.pose.translation.vector - g.approach() * search.pregrasp;
@@ -499,17 +604,27 @@ pub fn generate_views(
         }
     }
     if let Some(kin) = kin {
-        let opts = IkOptions { restarts: 2, ..IkOptions::default() };
+        let opts = IkOptions {
+            restarts: 2,
+            ..IkOptions::default()
+        };
         let ok: Vec<bool> = pool.install(|| {
             kept.par_iter()
                 .map(|g| {
-                    let pre = Isometry3::from_parts(Translation3::from(-g.approach() * search.pregrasp), UnitQuaternion::identity()) * g.pose;
+                    let pre = Isometry3::from_parts(
+                        Translation3::from(-g.approach() * search.pregrasp),
+                        UnitQuaternion::identity(),
+                    ) * g.pose;
                     kin.ik(&g.pose, &opts).is_ok() && kin.ik(&pre, &opts).is_ok()
                 })
                 .collect()
         });
         let before = kept.len();
-        kept = kept.into_iter().zip(ok).filter_map(|(g, ok)| ok.then_some(g)).collect();
+        kept = kept
+            .into_iter()
+            .zip(ok)
+            .filter_map(|(g, ok)| ok.then_some(g))
+            .collect();
         rep.removed_reach = before - kept.len();
     }
     rep.after_filters = kept.len();

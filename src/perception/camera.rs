@@ -36,7 +36,16 @@ impl Intrinsics {
     /// Square pixels with `fov` (rad) across the larger image side.
     pub fn from_fov(width: usize, height: usize, fov: f64, near: f64, far: f64) -> Self {
         let f = width.max(height) as f64 / 2.0 / (fov / 2.0).tan();
-        Self { width, height, fx: f, fy: f, cx: width as f64 / 2.0, cy: height as f64 / 2.0, near, far }
+        Self {
+            width,
+            height,
+            fx: f,
+            fy: f,
+            cx: width as f64 / 2.0,
+            cy: height as f64 / 2.0,
+            near,
+            far,
+        }
     }
 
     /// Checks sizes, focal lengths and clipping planes.
@@ -96,25 +105,46 @@ pub struct Camera {
 
 impl Camera {
     /// A camera at `eye` looking at `target`, with the image's up toward `up` (world frame).
-    pub fn look_at(intrinsics: Intrinsics, eye: [f64; 3], target: [f64; 3], up: [f64; 3]) -> Result<Self> {
+    pub fn look_at(
+        intrinsics: Intrinsics,
+        eye: [f64; 3],
+        target: [f64; 3],
+        up: [f64; 3],
+    ) -> Result<Self> {
         intrinsics.validate()?;
         let eye = Vector3::from(eye);
         let z = Vector3::from(target) - eye;
         let up = Vector3::from(up);
         if !(z.norm() > 1e-9) || z.cross(&up).norm() < 1e-9 * z.norm() * up.norm().max(1e-300) {
-            return Err(Error::invalid("camera pose", "eye equals target, or up is parallel to the view direction"));
+            return Err(Error::invalid(
+                "camera pose",
+                "eye equals target, or up is parallel to the view direction",
+            ));
         }
         let z = z.normalize();
         let x = z.cross(&up).normalize();
         let y = z.cross(&x);
         let r = Rotation3::from_basis_unchecked(&[x, y, z]);
-        Ok(Self { intrinsics, pose: Isometry3::from_parts(Translation3::from(eye), UnitQuaternion::from_rotation_matrix(&r)), noise: None })
+        Ok(Self {
+            intrinsics,
+            pose: Isometry3::from_parts(
+                Translation3::from(eye),
+                UnitQuaternion::from_rotation_matrix(&r),
+            ),
+            noise: None,
+        })
     }
 
     /// The paper's robot-mounted view: eye (−0.1, 0, 0.6) looking at the workspace centre
     /// (−0.5, 0, 0), image up toward +z.
     pub fn paper_default() -> Self {
-        Self::look_at(Intrinsics::paper(), [-0.1, 0.0, 0.6], [-0.5, 0.0, 0.0], [0.0, 0.0, 1.0]).expect("valid default camera")
+        Self::look_at(
+            Intrinsics::paper(),
+            [-0.1, 0.0, 0.6],
+            [-0.5, 0.0, 0.0],
+            [0.0, 0.0, 1.0],
+        )
+        .expect("valid default camera")
     }
 
     /// Camera position in the world, m.

@@ -16,7 +16,11 @@ pub struct ChangeTest {
 
 impl Default for ChangeTest {
     fn default() -> Self {
-        Self { min_delta_m: 0.01, max_delta_m: 0.3, min_pixels: 300 }
+        Self {
+            min_delta_m: 0.01,
+            max_delta_m: 0.3,
+            min_pixels: 300,
+        }
     }
 }
 
@@ -31,13 +35,38 @@ pub struct Change {
 
 impl ChangeTest {
     /// Compares two row-major depth images of `rows × cols`, m.
-    pub fn compare(&self, before: &[f32], after: &[f32], rows: usize, cols: usize) -> Result<Change> {
-        let n = ffi::count_changed(before, after, rows as i32, cols as i32, self.min_delta_m, self.max_delta_m).map_err(Error::opencv)?;
-        Ok(Change { changed_pixels: n, changed: n > self.min_pixels })
+    pub fn compare(
+        &self,
+        before: &[f32],
+        after: &[f32],
+        rows: usize,
+        cols: usize,
+    ) -> Result<Change> {
+        let n = ffi::count_changed(
+            before,
+            after,
+            rows as i32,
+            cols as i32,
+            self.min_delta_m,
+            self.max_delta_m,
+        )
+        .map_err(Error::opencv)?;
+        Ok(Change {
+            changed_pixels: n,
+            changed: n > self.min_pixels,
+        })
     }
 
     /// The change mask: 255 where a pixel changed, 0 elsewhere.
     pub fn mask(&self, before: &[f32], after: &[f32], rows: usize, cols: usize) -> Result<Vec<u8>> {
-        ffi::change_mask(before, after, rows as i32, cols as i32, self.min_delta_m, self.max_delta_m).map_err(Error::opencv)
+        ffi::change_mask(
+            before,
+            after,
+            rows as i32,
+            cols as i32,
+            self.min_delta_m,
+            self.max_delta_m,
+        )
+        .map_err(Error::opencv)
     }
 }

@@ -38,7 +38,11 @@ fn is_valid(p: &[f32; 3]) -> bool {
 impl Cloud {
     /// An unorganised cloud of points without colour.
     pub fn from_points(points: Vec<[f32; 3]>) -> Self {
-        Self { points, colors: Vec::new(), organised: None }
+        Self {
+            points,
+            colors: Vec::new(),
+            organised: None,
+        }
     }
 
     /// Back-projects an RGB-D image to an organised world-frame cloud (NaN where depth is 0).
@@ -48,13 +52,19 @@ impl Cloud {
             for u in 0..image.width {
                 let d = image.depth[v * image.width + u];
                 points.push(if d > 0.0 {
-                    camera.back_project(u as f64 + 0.5, v as f64 + 0.5, d as f64).map(|c| c as f32)
+                    camera
+                        .back_project(u as f64 + 0.5, v as f64 + 0.5, d as f64)
+                        .map(|c| c as f32)
                 } else {
                     [f32::NAN; 3]
                 });
             }
         }
-        Cloud { points, colors: image.rgb.clone(), organised: Some((image.width, image.height)) }
+        Cloud {
+            points,
+            colors: image.rgb.clone(),
+            organised: Some((image.width, image.height)),
+        }
     }
 
     /// Number of points (for an organised cloud: valid points).
@@ -90,7 +100,12 @@ impl Cloud {
     pub fn crop(&self, ws: &Workspace) -> Cloud {
         self.filter(|p| {
             let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-            x >= ws.x[0] && x <= ws.x[1] && y >= ws.y[0] && y <= ws.y[1] && z >= ws.z[0] && z <= ws.z[1]
+            x >= ws.x[0]
+                && x <= ws.x[1]
+                && y >= ws.y[0]
+                && y <= ws.y[1]
+                && z >= ws.z[0]
+                && z <= ws.z[1]
         })
     }
 
@@ -112,7 +127,12 @@ impl Cloud {
     }
 
     fn dense_flat(&self) -> Vec<f32> {
-        self.points.iter().filter(|p| is_valid(p)).flatten().copied().collect()
+        self.points
+            .iter()
+            .filter(|p| is_valid(p))
+            .flatten()
+            .copied()
+            .collect()
     }
 
     fn from_flat(flat: &[f32]) -> Cloud {
@@ -126,7 +146,9 @@ impl Cloud {
         if flat.is_empty() && leaf > 0.0 {
             return Ok(Cloud::default());
         }
-        Ok(Self::from_flat(&ffi::voxel_filter(&flat, leaf).map_err(Error::pcl)?))
+        Ok(Self::from_flat(
+            &ffi::voxel_filter(&flat, leaf).map_err(Error::pcl)?,
+        ))
     }
 
     /// PCL statistical outlier removal over `k` neighbours and `std_mul` deviations.
@@ -135,7 +157,9 @@ impl Cloud {
         if flat.is_empty() && k > 0 {
             return Ok(Cloud::default());
         }
-        Ok(Self::from_flat(&ffi::statistical_outlier_removal(&flat, k as i32, std_mul).map_err(Error::pcl)?))
+        Ok(Self::from_flat(
+            &ffi::statistical_outlier_removal(&flat, k as i32, std_mul).map_err(Error::pcl)?,
+        ))
     }
 
     /// PCL radius normals (`NormalEstimationOMP`) of the valid points, flipped toward
@@ -145,16 +169,32 @@ impl Cloud {
         if flat.is_empty() && radius > 0.0 {
             return Ok(Normals::default());
         }
-        let out = ffi::estimate_normals(&flat, radius, viewpoint, threads as i32).map_err(Error::pcl)?;
+        let out =
+            ffi::estimate_normals(&flat, radius, viewpoint, threads as i32).map_err(Error::pcl)?;
         Ok(split_normals(&out))
     }
 
     /// PCL integral-image normals of an organised cloud (one per pixel, NaN where undefined),
     /// flipped toward `viewpoint`. `max_depth_change` and `smoothing` as PCL's parameters.
-    pub fn integral_normals(&self, viewpoint: [f32; 3], max_depth_change: f32, smoothing: f32) -> Result<Normals> {
-        let (w, h) = self.organised.ok_or_else(|| Error::invalid("cloud", "integral-image normals need an organised cloud"))?;
+    pub fn integral_normals(
+        &self,
+        viewpoint: [f32; 3],
+        max_depth_change: f32,
+        smoothing: f32,
+    ) -> Result<Normals> {
+        let (w, h) = self.organised.ok_or_else(|| {
+            Error::invalid("cloud", "integral-image normals need an organised cloud")
+        })?;
         let flat: Vec<f32> = self.points.iter().flatten().copied().collect();
-        let out = ffi::integral_image_normals(&flat, w as i32, h as i32, viewpoint, max_depth_change, smoothing).map_err(Error::pcl)?;
+        let out = ffi::integral_image_normals(
+            &flat,
+            w as i32,
+            h as i32,
+            viewpoint,
+            max_depth_change,
+            smoothing,
+        )
+        .map_err(Error::pcl)?;
         Ok(split_normals(&out))
     }
 
@@ -163,11 +203,18 @@ impl Cloud {
         use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
         let dense = self.filter(|_| true);
         let coloured = !dense.colors.is_empty();
-        let mut schema = vec![("x", ValueKind::F32, 1), ("y", ValueKind::F32, 1), ("z", ValueKind::F32, 1)];
+        let mut schema = vec![
+            ("x", ValueKind::F32, 1),
+            ("y", ValueKind::F32, 1),
+            ("z", ValueKind::F32, 1),
+        ];
         if coloured {
             schema.push(("rgb", ValueKind::U32, 1));
         }
-        let err = |e: pcd_rs::Error| Error::Mesh { path: path.into(), reason: format!("writing PCD: {e}") };
+        let err = |e: pcd_rs::Error| Error::Mesh {
+            path: path.into(),
+            reason: format!("writing PCD: {e}"),
+        };
         let mut writer: DynWriter<_> = WriterInit {
             width: dense.points.len() as u64,
             height: 1,
@@ -178,10 +225,16 @@ impl Cloud {
         .create(path)
         .map_err(err)?;
         for (i, p) in dense.points.iter().enumerate() {
-            let mut fields = vec![Field::F32(vec![p[0]]), Field::F32(vec![p[1]]), Field::F32(vec![p[2]])];
+            let mut fields = vec![
+                Field::F32(vec![p[0]]),
+                Field::F32(vec![p[1]]),
+                Field::F32(vec![p[2]]),
+            ];
             if coloured {
                 let c = dense.colors[i];
-                fields.push(Field::U32(vec![(c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32]));
+                fields.push(Field::U32(vec![
+                    (c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32,
+                ]));
             }
             writer.push(&DynRecord(fields)).map_err(err)?;
         }
@@ -195,9 +248,17 @@ impl Cloud {
 
     /// As [`Cloud::read_pcd`], also returning the normal_x/y/z fields when the file has them.
     pub fn read_pcd_with_normals(path: &Path) -> Result<(Cloud, Option<Vec<[f32; 3]>>)> {
-        let err = |reason: String| Error::Mesh { path: path.into(), reason };
+        let err = |reason: String| Error::Mesh {
+            path: path.into(),
+            reason,
+        };
         let reader = pcd_rs::DynReader::open(path).map_err(|e| err(format!("reading PCD: {e}")))?;
-        let fields: Vec<String> = reader.meta().field_defs.iter().map(|f| f.name.clone()).collect();
+        let fields: Vec<String> = reader
+            .meta()
+            .field_defs
+            .iter()
+            .map(|f| f.name.clone())
+            .collect();
         let (w, h) = (reader.meta().width as usize, reader.meta().height as usize);
         let find = |n: &str| fields.iter().position(|f| f == n);
         let (ix, iy, iz) = match (find("x"), find("y"), find("z")) {
@@ -217,7 +278,10 @@ impl Cloud {
                 match rec.0.get(i) {
                     Some(pcd_rs::Field::F32(v)) if v.len() == 1 => Ok(v[0]),
                     Some(pcd_rs::Field::F64(v)) if v.len() == 1 => Ok(v[0] as f32),
-                    other => Err(err(format!("coordinate field {} is {other:?}, expected one float", fields[i]))),
+                    other => Err(err(format!(
+                        "coordinate field {} is {other:?}, expected one float",
+                        fields[i]
+                    ))),
                 }
             };
             cloud.points.push([get(ix)?, get(iy)?, get(iz)?]);
@@ -231,7 +295,9 @@ impl Cloud {
                     Some(pcd_rs::Field::I32(v)) if v.len() == 1 => v[0] as u32,
                     _ => return Err(err("rgb field is not one 32-bit value".into())),
                 };
-                cloud.colors.push([(packed >> 16) as u8, (packed >> 8) as u8, packed as u8]);
+                cloud
+                    .colors
+                    .push([(packed >> 16) as u8, (packed >> 8) as u8, packed as u8]);
             }
         }
         if h > 1 && w * h == cloud.points.len() {

@@ -27,12 +27,18 @@ impl Heightmap {
     /// Grid size of a workspace at `resolution`.
     pub fn shape(ws: &Workspace, resolution: f64) -> Result<(usize, usize)> {
         if !(resolution.is_finite() && resolution > 0.0) {
-            return Err(Error::invalid("heightmap resolution", format!("must be > 0, got {resolution}")));
+            return Err(Error::invalid(
+                "heightmap resolution",
+                format!("must be > 0, got {resolution}"),
+            ));
         }
         let cols = ((ws.x[1] - ws.x[0]) / resolution).round() as usize;
         let rows = ((ws.y[1] - ws.y[0]) / resolution).round() as usize;
         if rows == 0 || cols == 0 || rows * cols > 16_000_000 {
-            return Err(Error::invalid("heightmap resolution", format!("gives a {rows} × {cols} grid")));
+            return Err(Error::invalid(
+                "heightmap resolution",
+                format!("gives a {rows} × {cols} grid"),
+            ));
         }
         Ok((rows, cols))
     }
@@ -45,7 +51,8 @@ impl Heightmap {
         for cloud in clouds {
             for (i, p) in cloud.points.iter().enumerate() {
                 let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-                if !(x.is_finite() && y.is_finite() && z.is_finite()) || z > ws.z[1] || z < ws.z[0] {
+                if !(x.is_finite() && y.is_finite() && z.is_finite()) || z > ws.z[1] || z < ws.z[0]
+                {
                     continue;
                 }
                 let col = ((x - ws.x[0]) / resolution).floor();
@@ -63,24 +70,38 @@ impl Heightmap {
                 }
             }
         }
-        Ok(Heightmap { rows, cols, resolution, workspace: *ws, heights, colors })
+        Ok(Heightmap {
+            rows,
+            cols,
+            resolution,
+            workspace: *ws,
+            heights,
+            colors,
+        })
     }
 
     /// World (x, y) of a pixel centre, m.
     pub fn world_of(&self, row: usize, col: usize) -> [f64; 2] {
-        [self.workspace.x[0] + (col as f64 + 0.5) * self.resolution, self.workspace.y[0] + (row as f64 + 0.5) * self.resolution]
+        [
+            self.workspace.x[0] + (col as f64 + 0.5) * self.resolution,
+            self.workspace.y[0] + (row as f64 + 0.5) * self.resolution,
+        ]
     }
 
     /// The pixel (row, col) over world (x, y), if inside.
     pub fn pixel_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
         let col = ((x - self.workspace.x[0]) / self.resolution).floor();
         let row = ((y - self.workspace.y[0]) / self.resolution).floor();
-        (col >= 0.0 && row >= 0.0 && (col as usize) < self.cols && (row as usize) < self.rows).then(|| (row as usize, col as usize))
+        (col >= 0.0 && row >= 0.0 && (col as usize) < self.cols && (row as usize) < self.rows)
+            .then(|| (row as usize, col as usize))
     }
 
     /// Heights with empty pixels set to `fill` (e.g. 0 for a net's input).
     pub fn filled(&self, fill: f32) -> Vec<f32> {
-        self.heights.iter().map(|h| if h.is_nan() { fill } else { *h }).collect()
+        self.heights
+            .iter()
+            .map(|h| if h.is_nan() { fill } else { *h })
+            .collect()
     }
 
     /// Number of empty pixels.

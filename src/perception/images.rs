@@ -7,19 +7,42 @@ use super::heightmap::Heightmap;
 use super::raster::RgbdImage;
 use crate::error::{Error, Result};
 
-fn save<P: image::Pixel + image::PixelWithColorType>(img: ImageBuffer<P, Vec<P::Subpixel>>, path: &Path) -> Result<()>
+fn save<P: image::Pixel + image::PixelWithColorType>(
+    img: ImageBuffer<P, Vec<P::Subpixel>>,
+    path: &Path,
+) -> Result<()>
 where
     [P::Subpixel]: image::EncodableLayout,
 {
-    img.save(path).map_err(|e| Error::Io { path: path.into(), source: std::io::Error::other(e.to_string()) })
+    img.save(path).map_err(|e| Error::Io {
+        path: path.into(),
+        source: std::io::Error::other(e.to_string()),
+    })
 }
 
 fn rgb_image(width: usize, height: usize, rgb: &[[u8; 3]]) -> ImageBuffer<Rgb<u8>, Vec<u8>> {
-    ImageBuffer::from_raw(width as u32, height as u32, rgb.iter().flatten().copied().collect()).expect("size matches")
+    ImageBuffer::from_raw(
+        width as u32,
+        height as u32,
+        rgb.iter().flatten().copied().collect(),
+    )
+    .expect("size matches")
 }
 
-fn mm16(width: usize, height: usize, metres: impl Iterator<Item = f32>) -> ImageBuffer<Luma<u16>, Vec<u16>> {
-    let data = metres.map(|m| if m.is_finite() && m > 0.0 { (m * 1000.0).round().min(65535.0) as u16 } else { 0 }).collect();
+fn mm16(
+    width: usize,
+    height: usize,
+    metres: impl Iterator<Item = f32>,
+) -> ImageBuffer<Luma<u16>, Vec<u16>> {
+    let data = metres
+        .map(|m| {
+            if m.is_finite() && m > 0.0 {
+                (m * 1000.0).round().min(65535.0) as u16
+            } else {
+                0
+            }
+        })
+        .collect();
     ImageBuffer::from_raw(width as u32, height as u32, data).expect("size matches")
 }
 
@@ -30,7 +53,10 @@ pub fn write_rgb(image: &RgbdImage, path: &Path) -> Result<()> {
 
 /// The depth image as 16-bit millimetres (0 = no return).
 pub fn write_depth(image: &RgbdImage, path: &Path) -> Result<()> {
-    save(mm16(image.width, image.height, image.depth.iter().copied()), path)
+    save(
+        mm16(image.width, image.height, image.depth.iter().copied()),
+        path,
+    )
 }
 
 /// The colour heightmap.
@@ -46,7 +72,14 @@ pub fn write_heightmap_depth(h: &Heightmap, path: &Path) -> Result<()> {
 /// A binary mask (0/255) as an 8-bit image.
 pub fn write_mask(mask: &[u8], width: usize, height: usize, path: &Path) -> Result<()> {
     if mask.len() != width * height {
-        return Err(Error::invalid("mask", format!("{} values for {width} × {height}", mask.len())));
+        return Err(Error::invalid(
+            "mask",
+            format!("{} values for {width} × {height}", mask.len()),
+        ));
     }
-    save(ImageBuffer::<Luma<u8>, Vec<u8>>::from_raw(width as u32, height as u32, mask.to_vec()).expect("size"), path)
+    save(
+        ImageBuffer::<Luma<u8>, Vec<u8>>::from_raw(width as u32, height as u32, mask.to_vec())
+            .expect("size"),
+        path,
+    )
 }

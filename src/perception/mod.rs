@@ -24,10 +24,14 @@ pub fn cameras(cfg: &PerceptionConfig) -> Result<Vec<Camera>> {
     cfg.cameras
         .iter()
         .map(|c| {
-            let k = Intrinsics::from_fov(c.width, c.height, c.fov_deg.to_radians(), c.near_m, c.far_m);
+            let k =
+                Intrinsics::from_fov(c.width, c.height, c.fov_deg.to_radians(), c.near_m, c.far_m);
             let mut cam = Camera::look_at(k, c.eye, c.target, c.up)?;
             if c.noise_sigma0_m > 0.0 || c.noise_sigma2_per_m > 0.0 {
-                cam.noise = Some(DepthNoise { sigma0: c.noise_sigma0_m, sigma2: c.noise_sigma2_per_m });
+                cam.noise = Some(DepthNoise {
+                    sigma0: c.noise_sigma0_m,
+                    sigma2: c.noise_sigma2_per_m,
+                });
             }
             Ok(cam)
         })
@@ -58,7 +62,12 @@ pub struct Observation {
 
 /// Renders every camera, back-projects, fuses and builds the heightmap. Depth noise (when
 /// configured) draws from the "depth_noise" stream of `seeds` — pass a per-observation child.
-pub fn observe(world: &World, cameras: &[Camera], cfg: &Config, seeds: &Seeds) -> Result<Observation> {
+pub fn observe(
+    world: &World,
+    cameras: &[Camera],
+    cfg: &Config,
+    seeds: &Seeds,
+) -> Result<Observation> {
     let t0 = Instant::now();
     let items = raster::world_items(world)?;
     let mut images = Vec::with_capacity(cameras.len());
@@ -71,16 +80,35 @@ pub fn observe(world: &World, cameras: &[Camera], cfg: &Config, seeds: &Seeds) -
         images.push(img);
     }
     let t1 = Instant::now();
-    let camera_clouds: Vec<Cloud> = cameras.iter().zip(&images).map(|(c, i)| Cloud::from_rgbd(c, i)).collect();
+    let camera_clouds: Vec<Cloud> = cameras
+        .iter()
+        .zip(&images)
+        .map(|(c, i)| Cloud::from_rgbd(c, i))
+        .collect();
     let refs: Vec<&Cloud> = camera_clouds.iter().collect();
-    let mut cloud = Cloud::fuse(&refs).crop(&cfg.workspace).remove_table(cfg.perception.table_clearance_m as f32);
+    let mut cloud = Cloud::fuse(&refs)
+        .crop(&cfg.workspace)
+        .remove_table(cfg.perception.table_clearance_m as f32);
     if cfg.perception.outlier_k > 0 {
-        cloud = cloud.remove_outliers(cfg.perception.outlier_k, cfg.perception.outlier_std as f32)?;
+        cloud =
+            cloud.remove_outliers(cfg.perception.outlier_k, cfg.perception.outlier_std as f32)?;
     }
     let t2 = Instant::now();
-    let heightmap = Heightmap::from_clouds(&refs, &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
+    let heightmap =
+        Heightmap::from_clouds(&refs, &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
     let t3 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
-    let timings = Timings { render_ms: ms(t0, t1), cloud_ms: ms(t1, t2), heightmap_ms: ms(t2, t3) };
-    Ok(Observation { cameras: cameras.to_vec(), images, camera_clouds, cloud, heightmap, timings })
+    let timings = Timings {
+        render_ms: ms(t0, t1),
+        cloud_ms: ms(t1, t2),
+        heightmap_ms: ms(t2, t3),
+    };
+    Ok(Observation {
+        cameras: cameras.to_vec(),
+        images,
+        camera_clouds,
+        cloud,
+        heightmap,
+        timings,
+    })
 }

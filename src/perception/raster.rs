@@ -43,27 +43,52 @@ pub fn world_items(world: &World) -> Result<Vec<Item>> {
     let [cx, cy, _] = TABLE_CENTRE;
     let [hx, hy, _] = TABLE_HALF_EXTENTS;
     let table = Mesh {
-        vertices: vec![[cx - hx, cy - hy, 0.0], [cx + hx, cy - hy, 0.0], [cx + hx, cy + hy, 0.0], [cx - hx, cy + hy, 0.0]],
+        vertices: vec![
+            [cx - hx, cy - hy, 0.0],
+            [cx + hx, cy - hy, 0.0],
+            [cx + hx, cy + hy, 0.0],
+            [cx - hx, cy + hy, 0.0],
+        ],
         triangles: vec![[0, 1, 2], [0, 2, 3]],
     };
-    let mut items = vec![Item { mesh: Arc::new(table), pose: Isometry3::identity(), color: TABLE_COLOR }];
+    let mut items = vec![Item {
+        mesh: Arc::new(table),
+        pose: Isometry3::identity(),
+        color: TABLE_COLOR,
+    }];
     for (id, o) in world.objects() {
-        items.push(Item { mesh: o.model.render_mesh(), pose: world.pose(id)?, color: o.color });
+        items.push(Item {
+            mesh: o.model.render_mesh(),
+            pose: world.pose(id)?,
+            color: o.color,
+        });
     }
     if let Some(body) = world.robot_body() {
         let body = body.clone();
         let poses = world.robot_com_poses()?;
         for (link, pose) in body.links.iter().zip(&poses) {
             for (at, shape) in &link.shapes {
-                items.push(Item { mesh: Arc::new(crate::sim::robot::shape_mesh(shape)), pose: pose * at, color: ROBOT_COLOR });
+                items.push(Item {
+                    mesh: Arc::new(crate::sim::robot::shape_mesh(shape)),
+                    pose: pose * at,
+                    color: ROBOT_COLOR,
+                });
             }
         }
         for (at, shape) in &body.base_shapes {
-            items.push(Item { mesh: Arc::new(crate::sim::robot::shape_mesh(shape)), pose: body.base * at, color: ROBOT_COLOR });
+            items.push(Item {
+                mesh: Arc::new(crate::sim::robot::shape_mesh(shape)),
+                pose: body.base * at,
+                color: ROBOT_COLOR,
+            });
         }
         if let Some((half, centre)) = body.pedestal {
             let mesh = crate::sim::mesh::cuboid(2.0 * half[0], 2.0 * half[1], 2.0 * half[2]);
-            items.push(Item { mesh: Arc::new(mesh), pose: Isometry3::translation(centre[0], centre[1], centre[2]), color: ROBOT_COLOR });
+            items.push(Item {
+                mesh: Arc::new(mesh),
+                pose: Isometry3::translation(centre[0], centre[1], centre[2]),
+                color: ROBOT_COLOR,
+            });
         }
     }
     Ok(items)
@@ -88,7 +113,9 @@ pub fn render(camera: &Camera, items: &[Item]) -> RgbdImage {
     for item in items {
         let t = to_cam * item.pose;
         cam.clear();
-        cam.extend(item.mesh.vertices.iter().map(|v| CamVertex { p: (t * Point3::from(*v)).coords }));
+        cam.extend(item.mesh.vertices.iter().map(|v| CamVertex {
+            p: (t * Point3::from(*v)).coords,
+        }));
         for tri in &item.mesh.triangles {
             let a = cam[tri[0] as usize].p;
             let b = cam[tri[1] as usize].p;
@@ -105,13 +132,25 @@ pub fn render(camera: &Camera, items: &[Item]) -> RgbdImage {
             // Directional light along the optical axis: one shade per plane.
             let shade = 0.25 + 0.75 * (n.z.abs() / len);
             let color = [
-                (item.color[0] as f64 * shade * 255.0).round().clamp(0.0, 255.0) as u8,
-                (item.color[1] as f64 * shade * 255.0).round().clamp(0.0, 255.0) as u8,
-                (item.color[2] as f64 * shade * 255.0).round().clamp(0.0, 255.0) as u8,
+                (item.color[0] as f64 * shade * 255.0)
+                    .round()
+                    .clamp(0.0, 255.0) as u8,
+                (item.color[1] as f64 * shade * 255.0)
+                    .round()
+                    .clamp(0.0, 255.0) as u8,
+                (item.color[2] as f64 * shade * 255.0)
+                    .round()
+                    .clamp(0.0, 255.0) as u8,
             ];
             clip_near(&[a, b, c], k.near, &mut clipped);
             for i in 1..clipped.len().saturating_sub(1) {
-                fill(camera, [clipped[0], clipped[i], clipped[i + 1]], color, &mut depth, &mut rgb);
+                fill(
+                    camera,
+                    [clipped[0], clipped[i], clipped[i + 1]],
+                    color,
+                    &mut depth,
+                    &mut rgb,
+                );
             }
         }
     }
@@ -125,7 +164,12 @@ pub fn render(camera: &Camera, items: &[Item]) -> RgbdImage {
             *c = [0, 0, 0];
         }
     }
-    RgbdImage { width: w, height: h, rgb, depth }
+    RgbdImage {
+        width: w,
+        height: h,
+        rgb,
+        depth,
+    }
 }
 
 /// Sutherland–Hodgman against z ≥ near.
@@ -147,15 +191,26 @@ fn clip_near(tri: &[Vector3<f64>; 3], near: f64, out: &mut Vec<Vector3<f64>>) {
 
 /// Fills one camera-space triangle (all vertices in front of the near plane), interpolating
 /// 1/z linearly in screen space (perspective-correct depth).
-fn fill(camera: &Camera, tri: [Vector3<f64>; 3], color: [u8; 3], depth: &mut [f32], rgb: &mut [[u8; 3]]) {
+fn fill(
+    camera: &Camera,
+    tri: [Vector3<f64>; 3],
+    color: [u8; 3],
+    depth: &mut [f32],
+    rgb: &mut [[u8; 3]],
+) {
     let k = camera.intrinsics;
-    let s: [(f64, f64, f64); 3] = tri.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
+    let s: [(f64, f64, f64); 3] =
+        tri.map(|p| (k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy, 1.0 / p.z));
     let area = edge(s[0], s[1], s[2].0, s[2].1);
     if area.abs() < 1e-12 {
         return;
     }
     // Orient so that the interior has positive edge functions.
-    let (s0, s1, s2) = if area > 0.0 { (s[0], s[1], s[2]) } else { (s[0], s[2], s[1]) };
+    let (s0, s1, s2) = if area > 0.0 {
+        (s[0], s[1], s[2])
+    } else {
+        (s[0], s[2], s[1])
+    };
     let area = area.abs();
     let min_x = s0.0.min(s1.0).min(s2.0).floor().max(0.0) as usize;
     let max_x = (s0.0.max(s1.0).max(s2.0).ceil().min(k.width as f64)) as usize;
@@ -214,5 +269,8 @@ pub fn raycast_depth(world: &World, camera: &Camera) -> Result<Vec<f32>> {
     }
     let from = vec![eye; to.len()];
     let hits = world.ray_cast(&from, &to)?;
-    Ok(hits.into_iter().map(|f| f.map_or(0.0, |f| (f * k.far) as f32)).collect())
+    Ok(hits
+        .into_iter()
+        .map(|f| f.map_or(0.0, |f| (f * k.far) as f32))
+        .collect())
 }

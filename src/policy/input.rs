@@ -26,5 +26,7 @@ pub fn color_tensor(h: &Heightmap) -> Tensor {
 /// Normalised depth tensor [1, 3, rows, cols].
 pub fn depth_tensor(h: &Heightmap) -> Tensor {
     let d: Vec<f32> = h.filled(0.0).iter().map(|x| (x - 0.01) / 0.03).collect();
-    Tensor::of_slice(&d).view([1, 1, h.rows as i64, h.cols as i64]).repeat(&[1, 3, 1, 1])
+    Tensor::of_slice(&d)
+        .view([1, 1, h.rows as i64, h.cols as i64])
+        .repeat(&[1, 3, 1, 1])
 }

@@ -20,11 +20,17 @@ pub struct Observation {
 #[serde(rename_all = "snake_case")]
 pub enum Action {
     /// Push from heightmap pixel (row, col) along rotation k (θ_k = k·360°/R from +x).
-    Push { pixel: (usize, usize), rotation: usize },
+    Push {
+        pixel: (usize, usize),
+        rotation: usize,
+    },
     /// Grasp candidate `index` of the observation.
     Grasp { candidate: usize },
     /// VPG's top-down grasp at a pixel with the closing axis at rotation k.
-    GraspTopDown { pixel: (usize, usize), rotation: usize },
+    GraspTopDown {
+        pixel: (usize, usize),
+        rotation: usize,
+    },
 }
 
 /// A decision and the score it was chosen by (Q value, quality), for traces.

@@ -60,7 +60,13 @@ pub fn padded_side(side: i64) -> i64 {
 
 impl RotatedFcn {
     /// Builds the net under `p`.
-    pub fn new(p: &nn::Path, trunk: TrunkKind, light_width: i64, rotations: i64, rotate: RotateMode) -> Self {
+    pub fn new(
+        p: &nn::Path,
+        trunk: TrunkKind,
+        light_width: i64,
+        rotations: i64,
+        rotate: RotateMode,
+    ) -> Self {
         let color = Trunk::new(&(p / "color"), trunk, light_width);
         let depth = Trunk::new(&(p / "depth"), trunk, light_width);
         let c = color.channels + depth.channels;
@@ -68,19 +74,55 @@ impl RotatedFcn {
         let head = nn::seq_t()
             .add(nn::batch_norm2d(&hp / "norm0", c, Default::default()))
             .add_fn(|x| x.relu())
-            .add(nn::conv2d(&hp / "conv0", c, 64, 1, nn::ConvConfig { bias: false, ..Default::default() }))
+            .add(nn::conv2d(
+                &hp / "conv0",
+                c,
+                64,
+                1,
+                nn::ConvConfig {
+                    bias: false,
+                    ..Default::default()
+                },
+            ))
             .add(nn::batch_norm2d(&hp / "norm1", 64, Default::default()))
             .add_fn(|x| x.relu())
-            .add(nn::conv2d(&hp / "conv1", 64, 1, 1, nn::ConvConfig { bias: false, ..Default::default() }));
-        Self { color, depth, head, rotations, rotate }
+            .add(nn::conv2d(
+                &hp / "conv1",
+                64,
+                1,
+                1,
+                nn::ConvConfig {
+                    bias: false,
+                    ..Default::default()
+                },
+            ));
+        Self {
+            color,
+            depth,
+            head,
+            rotations,
+            rotate,
+        }
     }
 
     /// Q maps [R, H, W] for normalised colour [1, 3, H, W] and depth [1, 3, H, W] inputs
     /// (see `policy::input`). H = W is required.
     pub fn forward_t(&self, color: &Tensor, depth: &Tensor, train: bool) -> Result<Tensor> {
         let size = color.size();
-        if size.len() != 4 || size[0] != 1 || size[1] != 3 || size[2] != size[3] || depth.size() != size {
-            return Err(Error::invalid("push net input", format!("expected two [1, 3, S, S] tensors, got {:?} and {:?}", size, depth.size())));
+        if size.len() != 4
+            || size[0] != 1
+            || size[1] != 3
+            || size[2] != size[3]
+            || depth.size() != size
+        {
+            return Err(Error::invalid(
+                "push net input",
+                format!(
+                    "expected two [1, 3, S, S] tensors, got {:?} and {:?}",
+                    size,
+                    depth.size()
+                ),
+            ));
         }
         let side = size[2];
         let padded = padded_side(side);
@@ -94,10 +136,22 @@ impl RotatedFcn {
             RotateMode::Inputs => {
                 let c = rotate(&c.expand(&[r, 3, padded, padded], false), &to_k);
                 let d = rotate(&d.expand(&[r, 3, padded, padded], false), &to_k);
-                Tensor::cat(&[self.color.forward_t(&c, train), self.depth.forward_t(&d, train)], 1)
+                Tensor::cat(
+                    &[
+                        self.color.forward_t(&c, train),
+                        self.depth.forward_t(&d, train),
+                    ],
+                    1,
+                )
             }
             RotateMode::Features => {
-                let f = Tensor::cat(&[self.color.forward_t(&c, train), self.depth.forward_t(&d, train)], 1);
+                let f = Tensor::cat(
+                    &[
+                        self.color.forward_t(&c, train),
+                        self.depth.forward_t(&d, train),
+                    ],
+                    1,
+                );
                 let s = f.size();
                 rotate(&f.expand(&[r, s[1], s[2], s[3]], false), &to_k)
             }
@@ -113,8 +167,15 @@ impl RotatedFcn {
 /// (`row`, `col`) against `target`; every other entry of `q` gets zero gradient.
 pub fn push_loss(q: &Tensor, k: i64, row: i64, col: i64, target: f64) -> Result<Tensor> {
     let s = q.size();
-    if s.len() != 3 || !(0..s[0]).contains(&k) || !(0..s[1]).contains(&row) || !(0..s[2]).contains(&col) {
-        return Err(Error::invalid("push loss index", format!("({k}, {row}, {col}) outside Q of shape {s:?}")));
+    if s.len() != 3
+        || !(0..s[0]).contains(&k)
+        || !(0..s[1]).contains(&row)
+        || !(0..s[2]).contains(&col)
+    {
+        return Err(Error::invalid(
+            "push loss index",
+            format!("({k}, {row}, {col}) outside Q of shape {s:?}"),
+        ));
     }
     if !target.is_finite() {
         return Err(Error::invalid("push loss target", format!("{target}")));

@@ -71,10 +71,16 @@ impl NetSpec {
     /// Checks the numbers.
     pub fn validate(&self) -> Result<()> {
         if !(1..=64).contains(&self.rotations) {
-            return Err(Error::invalid("rotations", format!("must be in 1..=64, got {}", self.rotations)));
+            return Err(Error::invalid(
+                "rotations",
+                format!("must be in 1..=64, got {}", self.rotations),
+            ));
         }
         if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
-            return Err(Error::invalid("light_width", format!("must be even and in 4..=512, got {}", self.light_width)));
+            return Err(Error::invalid(
+                "light_width",
+                format!("must be even and in 4..=512, got {}", self.light_width),
+            ));
         }
         Ok(())
     }
@@ -84,28 +90,51 @@ impl Nets {
     /// Builds the nets with weights initialised from `seed` (via `tch::manual_seed`).
     pub fn new(spec: NetSpec, seed: u64) -> Result<Self> {
         spec.validate()?;
-        let _guard = super::torch::INIT_LOCK.lock().unwrap_or_else(|p| p.into_inner());
+        let _guard = super::torch::INIT_LOCK
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
         tch::manual_seed(seed as i64);
         let vs = nn::VarStore::new(Device::Cpu);
         let root = vs.root();
         let nets = match spec.architecture {
             Architecture::Paper => NetsKind::Paper {
-                push: RotatedFcn::new(&(&root / "push"), spec.trunk, spec.light_width, spec.rotations, spec.rotate),
+                push: RotatedFcn::new(
+                    &(&root / "push"),
+                    spec.trunk,
+                    spec.light_width,
+                    spec.rotations,
+                    spec.rotate,
+                ),
                 grasp: GraspNet::new(&(&root / "grasp"), spec.trunk, spec.light_width),
             },
-            Architecture::Vpg => NetsKind::Vpg(VpgNets::new(&(&root / "vpg"), spec.trunk, spec.light_width, spec.rotations, spec.rotate)),
+            Architecture::Vpg => NetsKind::Vpg(VpgNets::new(
+                &(&root / "vpg"),
+                spec.trunk,
+                spec.light_width,
+                spec.rotations,
+                spec.rotate,
+            )),
         };
         Ok(Self { vs, spec, nets })
     }
 
     /// Number of scalar parameters (trainable variables).
     pub fn parameters(&self) -> i64 {
-        self.vs.trainable_variables().iter().map(|t| t.numel() as i64).sum()
+        self.vs
+            .trainable_variables()
+            .iter()
+            .map(|t| t.numel() as i64)
+            .sum()
     }
 
     /// Parameters of the variables whose names start with `prefix`.
     pub fn parameters_under(&self, prefix: &str) -> i64 {
-        self.vs.variables().iter().filter(|(n, t)| n.starts_with(prefix) && t.requires_grad()).map(|(_, t)| t.numel() as i64).sum()
+        self.vs
+            .variables()
+            .iter()
+            .filter(|(n, t)| n.starts_with(prefix) && t.requires_grad())
+            .map(|(_, t)| t.numel() as i64)
+            .sum()
     }
 
     fn meta(&self, config_hash: &str) -> NetsMeta {
@@ -117,7 +146,12 @@ impl Nets {
             pushgrasp_version: env!("CARGO_PKG_VERSION").into(),
             tch_version: "0.10.3".into(),
             parameters: self.parameters(),
-            variables: self.vs.variables().into_iter().map(|(n, t)| (n, t.size())).collect(),
+            variables: self
+                .vs
+                .variables()
+                .into_iter()
+                .map(|(n, t)| (n, t.size()))
+                .collect(),
         }
     }
 
@@ -130,8 +164,12 @@ impl Nets {
 
     /// Writes the weights (libtorch's format) and `<path>.meta.json`.
     pub fn save(&self, path: &Path, config_hash: &str) -> Result<()> {
-        self.vs.save(path).map_err(|e| Error::Native { lib: "libtorch", message: format!("saving {}: {e}", path.display()) })?;
-        let meta = serde_json::to_string_pretty(&self.meta(config_hash)).map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
+        self.vs.save(path).map_err(|e| Error::Native {
+            lib: "libtorch",
+            message: format!("saving {}: {e}", path.display()),
+        })?;
+        let meta = serde_json::to_string_pretty(&self.meta(config_hash))
+            .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
         let mp = Self::meta_path(path);
         std::fs::write(&mp, meta + "\n").map_err(|e| Error::io(mp, e))
     }
@@ -140,7 +178,11 @@ impl Nets {
     pub fn read_meta(path: &Path) -> Result<NetsMeta> {
         let mp = Self::meta_path(path);
         let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::SceneFile { path: mp, line: e.line(), reason: e.to_string() })
+        serde_json::from_str(&text).map_err(|e| Error::SceneFile {
+            path: mp,
+            line: e.line(),
+            reason: e.to_string(),
+        })
     }
 
     /// Loads nets saved by [`Nets::save`]. A file made for another architecture, trunk or
@@ -148,7 +190,10 @@ impl Nets {
     pub fn load(path: &Path, spec: NetSpec) -> Result<Self> {
         let meta = Self::read_meta(path)?;
         if meta.format != "pushgrasp-nets" || meta.version != 1 {
-            return Err(Error::invalid(format!("nets file {}", path.display()), format!("format {:?} version {}", meta.format, meta.version)));
+            return Err(Error::invalid(
+                format!("nets file {}", path.display()),
+                format!("format {:?} version {}", meta.format, meta.version),
+            ));
         }
         if meta.spec != spec {
             return Err(Error::invalid(
@@ -157,11 +202,22 @@ impl Nets {
             ));
         }
         let mut nets = Self::new(spec, 0)?;
-        let expected: BTreeMap<String, Vec<i64>> = nets.vs.variables().into_iter().map(|(n, t)| (n, t.size())).collect();
+        let expected: BTreeMap<String, Vec<i64>> = nets
+            .vs
+            .variables()
+            .into_iter()
+            .map(|(n, t)| (n, t.size()))
+            .collect();
         if expected != meta.variables {
-            return Err(Error::invalid(format!("nets file {}", path.display()), "its variables do not match this build's nets"));
+            return Err(Error::invalid(
+                format!("nets file {}", path.display()),
+                "its variables do not match this build's nets",
+            ));
         }
-        nets.vs.load(path).map_err(|e| Error::Native { lib: "libtorch", message: format!("loading {}: {e}", path.display()) })?;
+        nets.vs.load(path).map_err(|e| Error::Native {
+            lib: "libtorch",
+            message: format!("loading {}: {e}", path.display()),
+        })?;
         Ok(nets)
     }
 
@@ -169,19 +225,36 @@ impl Nets {
     /// by tch or a `.npz` of the state dict) into every DenseNet trunk. Returns tensors copied.
     pub fn load_imagenet(&mut self, path: &Path) -> Result<usize> {
         if self.spec.trunk != TrunkKind::Densenet121 {
-            return Err(Error::invalid("ImageNet weights", "apply only to densenet121 trunks"));
+            return Err(Error::invalid(
+                "ImageNet weights",
+                "apply only to densenet121 trunks",
+            ));
         }
-        let err = |e: tch::TchError| Error::Native { lib: "libtorch", message: format!("reading {}: {e}", path.display()) };
-        let named = if path.extension().is_some_and(|e| e == "npz") { Tensor::read_npz(path).map_err(err)? } else { Tensor::load_multi(path).map_err(err)? };
+        let err = |e: tch::TchError| Error::Native {
+            lib: "libtorch",
+            message: format!("reading {}: {e}", path.display()),
+        };
+        let named = if path.extension().is_some_and(|e| e == "npz") {
+            Tensor::read_npz(path).map_err(err)?
+        } else {
+            Tensor::load_multi(path).map_err(err)?
+        };
         let vars = self.vs.variables();
         let mut copied = 0;
         for (name, src) in &named {
             if !name.starts_with("features.") {
                 continue;
             }
-            for (_, var) in vars.iter().filter(|(v, _)| v.ends_with(name.as_str()) && v.len() > name.len() && v.as_bytes()[v.len() - name.len() - 1] == b'.') {
+            for (_, var) in vars.iter().filter(|(v, _)| {
+                v.ends_with(name.as_str())
+                    && v.len() > name.len()
+                    && v.as_bytes()[v.len() - name.len() - 1] == b'.'
+            }) {
                 if var.size() != src.size() {
-                    return Err(Error::invalid(format!("ImageNet weights {}", path.display()), format!("{name}: shape {:?}, trunk has {:?}", src.size(), var.size())));
+                    return Err(Error::invalid(
+                        format!("ImageNet weights {}", path.display()),
+                        format!("{name}: shape {:?}, trunk has {:?}", src.size(), var.size()),
+                    ));
                 }
                 tch::no_grad(|| {
                     let mut v = var.shallow_clone();
@@ -191,7 +264,10 @@ impl Nets {
             }
         }
         if copied == 0 {
-            return Err(Error::invalid(format!("ImageNet weights {}", path.display()), "no `features.*` tensor matched a trunk"));
+            return Err(Error::invalid(
+                format!("ImageNet weights {}", path.display()),
+                "no `features.*` tensor matched a trunk",
+            ));
         }
         Ok(copied)
     }
@@ -208,11 +284,20 @@ impl TargetNet {
     /// A target copy of `nets`' push net (paper architecture only).
     pub fn new(nets: &Nets) -> Result<Self> {
         if nets.spec.architecture != Architecture::Paper {
-            return Err(Error::invalid("target net", "only the paper's push net has a target copy"));
+            return Err(Error::invalid(
+                "target net",
+                "only the paper's push net has a target copy",
+            ));
         }
         let mut vs = nn::VarStore::new(Device::Cpu);
         let s = nets.spec;
-        let push = RotatedFcn::new(&(&vs.root() / "push"), s.trunk, s.light_width, s.rotations, s.rotate);
+        let push = RotatedFcn::new(
+            &(&vs.root() / "push"),
+            s.trunk,
+            s.light_width,
+            s.rotations,
+            s.rotate,
+        );
         vs.copy(&nets.vs)?;
         vs.freeze();
         Ok(Self { vs, push })
@@ -227,12 +312,17 @@ impl TargetNet {
     /// Soft update: θ⁻ ← τ·θ + (1 − τ)·θ⁻.
     pub fn soft_update(&mut self, nets: &Nets, tau: f64) -> Result<()> {
         if !(0.0..=1.0).contains(&tau) {
-            return Err(Error::invalid("soft update tau", format!("must be in [0, 1], got {tau}")));
+            return Err(Error::invalid(
+                "soft update tau",
+                format!("must be in [0, 1], got {tau}"),
+            ));
         }
         let src = nets.vs.variables();
         tch::no_grad(|| {
             for (name, mut t) in self.vs.variables() {
-                let s = src.get(&name).ok_or_else(|| Error::invalid("target net", format!("{name} missing in the source")))?;
+                let s = src.get(&name).ok_or_else(|| {
+                    Error::invalid("target net", format!("{name} missing in the source"))
+                })?;
                 let mixed = &t * (1.0 - tau) + s * tau;
                 t.copy_(&mixed);
             }

@@ -36,7 +36,11 @@ pub struct Trunk {
 
 impl std::fmt::Debug for Trunk {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "Trunk {{ channels: {}, stride: {} }}", self.channels, self.stride)
+        write!(
+            f,
+            "Trunk {{ channels: {}, stride: {} }}",
+            self.channels, self.stride
+        )
     }
 }
 
@@ -56,21 +60,46 @@ impl Trunk {
 }
 
 fn conv(p: nn::Path, c_in: i64, c_out: i64, k: i64, padding: i64, stride: i64) -> nn::Conv2D {
-    nn::conv2d(p, c_in, c_out, k, nn::ConvConfig { stride, padding, bias: false, ..Default::default() })
+    nn::conv2d(
+        p,
+        c_in,
+        c_out,
+        k,
+        nn::ConvConfig {
+            stride,
+            padding,
+            bias: false,
+            ..Default::default()
+        },
+    )
 }
 
 /// The light trunk: conv3×3/2 (3→w/2) → conv3×3/2 (→w) → conv3×3/1 (w→w) → conv3×3/2 (→2w) →
 /// conv3×3/2 (2w→2w), each followed by batch-norm and ReLU. Stride 16, 2w channels.
 fn light(p: &nn::Path, w: i64) -> Trunk {
-    let stages = [(3, w / 2, 2), (w / 2, w, 2), (w, w, 1), (w, 2 * w, 2), (2 * w, 2 * w, 2)];
+    let stages = [
+        (3, w / 2, 2),
+        (w / 2, w, 2),
+        (w, w, 1),
+        (w, 2 * w, 2),
+        (2 * w, 2 * w, 2),
+    ];
     let mut seq = nn::seq_t();
     for (i, (c_in, c_out, stride)) in stages.into_iter().enumerate() {
         seq = seq
             .add(conv(p / format!("conv{i}"), c_in, c_out, 3, 1, stride))
-            .add(nn::batch_norm2d(p / format!("norm{i}"), c_out, Default::default()))
+            .add(nn::batch_norm2d(
+                p / format!("norm{i}"),
+                c_out,
+                Default::default(),
+            ))
             .add_fn(|x| x.relu());
     }
-    Trunk { net: seq, channels: 2 * w, stride: 16 }
+    Trunk {
+        net: seq,
+        channels: 2 * w,
+        stride: 16,
+    }
 }
 
 fn dense_layer(p: nn::Path, c_in: i64, bn_size: i64, growth: i64) -> impl ModuleT {
@@ -80,7 +109,13 @@ fn dense_layer(p: nn::Path, c_in: i64, bn_size: i64, growth: i64) -> impl Module
     let bn2 = nn::batch_norm2d(&p / "norm2", c_inter, Default::default());
     let conv2 = conv(&p / "conv2", c_inter, growth, 3, 1, 1);
     nn::func_t(move |xs, train| {
-        let ys = xs.apply_t(&bn1, train).relu().apply(&conv1).apply_t(&bn2, train).relu().apply(&conv2);
+        let ys = xs
+            .apply_t(&bn1, train)
+            .relu()
+            .apply(&conv1)
+            .apply_t(&bn2, train)
+            .relu()
+            .apply(&conv2);
         Tensor::cat(&[xs, &ys], 1)
     })
 }
@@ -94,12 +129,20 @@ fn densenet121_features(p: &nn::Path) -> Trunk {
     let mut seq = nn::seq_t()
         .add(conv(&fp / "conv0", 3, c0, 7, 3, 2))
         .add(nn::batch_norm2d(&fp / "norm0", c0, Default::default()))
-        .add_fn(|xs| xs.relu().max_pool2d(&[3, 3], &[2, 2], &[1, 1], &[1, 1], false));
+        .add_fn(|xs| {
+            xs.relu()
+                .max_pool2d(&[3, 3], &[2, 2], &[1, 1], &[1, 1], false)
+        });
     let mut nfeat = c0;
     for (i, &nlayers) in blocks.iter().enumerate() {
         let bp = &fp / format!("denseblock{}", i + 1);
         for l in 0..nlayers {
-            seq = seq.add(dense_layer(&bp / format!("denselayer{}", l + 1), nfeat + l * growth, bn_size, growth));
+            seq = seq.add(dense_layer(
+                &bp / format!("denselayer{}", l + 1),
+                nfeat + l * growth,
+                bn_size,
+                growth,
+            ));
         }
         nfeat += nlayers * growth;
         if i + 1 != blocks.len() {
@@ -113,5 +156,9 @@ fn densenet121_features(p: &nn::Path) -> Trunk {
         }
     }
     seq = seq.add(nn::batch_norm2d(&fp / "norm5", nfeat, Default::default()));
-    Trunk { net: seq, channels: nfeat, stride: 32 }
+    Trunk {
+        net: seq,
+        channels: nfeat,
+        stride: 32,
+    }
 }

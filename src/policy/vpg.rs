@@ -15,7 +15,13 @@ pub struct VpgNets {
 
 impl VpgNets {
     /// Builds both under `p` ("push", "grasp").
-    pub fn new(p: &nn::Path, trunk: TrunkKind, light_width: i64, rotations: i64, rotate: RotateMode) -> Self {
+    pub fn new(
+        p: &nn::Path,
+        trunk: TrunkKind,
+        light_width: i64,
+        rotations: i64,
+        rotate: RotateMode,
+    ) -> Self {
         Self {
             push: RotatedFcn::new(&(p / "push"), trunk, light_width, rotations, rotate),
             grasp: RotatedFcn::new(&(p / "grasp"), trunk, light_width, rotations, rotate),

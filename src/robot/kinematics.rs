@@ -1,7 +1,9 @@
 //! Forward kinematics, the geometric Jacobian and damped-least-squares IK (joint limits,
 //! null-space posture term, seeded restarts) over a [`RobotModel`]'s arm chain.
 
-use nalgebra::{DMatrix, DVector, Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    DMatrix, DVector, Isometry3, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 use rand::Rng;
 use std::sync::Arc;
 
@@ -28,7 +30,14 @@ pub struct IkOptions {
 
 impl Default for IkOptions {
     fn default() -> Self {
-        Self { position_tol: 5e-4, orientation_tol: 5e-3, iterations: 200, restarts: 6, damping: 0.05, posture_gain: 0.1 }
+        Self {
+            position_tol: 5e-4,
+            orientation_tol: 5e-3,
+            iterations: 200,
+            restarts: 6,
+            damping: 0.05,
+            posture_gain: 0.1,
+        }
     }
 }
 
@@ -44,8 +53,14 @@ pub struct Kinematics {
 
 fn motion(kind: JointKind, axis: &nalgebra::Unit<Vector3<f64>>, q: f64) -> Isometry3<f64> {
     match kind {
-        JointKind::Revolute => Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_axis_angle(axis, q)),
-        JointKind::Prismatic => Isometry3::from_parts(Translation3::from(axis.into_inner() * q), UnitQuaternion::identity()),
+        JointKind::Revolute => Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(axis, q),
+        ),
+        JointKind::Prismatic => Isometry3::from_parts(
+            Translation3::from(axis.into_inner() * q),
+            UnitQuaternion::identity(),
+        ),
         JointKind::Fixed => Isometry3::identity(),
     }
 }
@@ -59,7 +74,10 @@ impl Kinematics {
     /// Kinematics with the given rest posture (one value per arm joint).
     pub fn new(model: Arc<RobotModel>, base: Isometry3<f64>, rest: Vec<f64>) -> Result<Self> {
         if rest.len() != model.dof() {
-            return Err(Error::invalid("rest posture", format!("{} values for {} joints", rest.len(), model.dof())));
+            return Err(Error::invalid(
+                "rest posture",
+                format!("{} values for {} joints", rest.len(), model.dof()),
+            ));
         }
         Ok(Self { model, base, rest })
     }
@@ -104,7 +122,11 @@ impl Kinematics {
             let j = &m.joints[ji];
             t *= j.origin;
             if j.kind != JointKind::Fixed {
-                axes.push((t.rotation * j.axis.into_inner(), t.translation.vector, j.kind));
+                axes.push((
+                    t.rotation * j.axis.into_inner(),
+                    t.translation.vector,
+                    j.kind,
+                ));
                 t *= motion(j.kind, &j.axis, q[k]);
                 k += 1;
             }
@@ -132,7 +154,11 @@ impl Kinematics {
 
     /// Whether joint values are within limits.
     pub fn within_limits(&self, q: &[f64]) -> bool {
-        self.model.arm_limits().iter().zip(q).all(|((lo, hi), v)| *v >= *lo - 1e-9 && *v <= *hi + 1e-9)
+        self.model
+            .arm_limits()
+            .iter()
+            .zip(q)
+            .all(|((lo, hi), v)| *v >= *lo - 1e-9 && *v <= *hi + 1e-9)
     }
 
     /// Solves for arm joints reaching `target` (tool frame, world). Starts from the rest
@@ -142,8 +168,19 @@ impl Kinematics {
     }
 
     /// As [`Kinematics::ik`], starting from `start` first (e.g. the current posture).
-    pub fn ik_from(&self, target: &Isometry3<f64>, start: &[f64], opts: &IkOptions) -> Result<Vec<f64>> {
-        if target.translation.vector.iter().chain(target.rotation.coords.iter()).any(|v| !v.is_finite()) {
+    pub fn ik_from(
+        &self,
+        target: &Isometry3<f64>,
+        start: &[f64],
+        opts: &IkOptions,
+    ) -> Result<Vec<f64>> {
+        if target
+            .translation
+            .vector
+            .iter()
+            .chain(target.rotation.coords.iter())
+            .any(|v| !v.is_finite())
+        {
             return Err(Error::invalid("IK target", "is not finite"));
         }
         let limits = self.model.arm_limits();
@@ -153,7 +190,10 @@ impl Kinematics {
             let q0: Vec<f64> = if attempt == 0 {
                 start.to_vec()
             } else {
-                limits.iter().map(|(lo, hi)| rng.gen_range(lo * 0.8..hi * 0.8)).collect()
+                limits
+                    .iter()
+                    .map(|(lo, hi)| rng.gen_range(lo * 0.8..hi * 0.8))
+                    .collect()
             };
             match self.solve(target, q0, opts) {
                 Ok(q) => return Ok(q),
@@ -167,7 +207,12 @@ impl Kinematics {
         ))
     }
 
-    fn solve(&self, target: &Isometry3<f64>, mut q: Vec<f64>, opts: &IkOptions) -> std::result::Result<Vec<f64>, f64> {
+    fn solve(
+        &self,
+        target: &Isometry3<f64>,
+        mut q: Vec<f64>,
+        opts: &IkOptions,
+    ) -> std::result::Result<Vec<f64>, f64> {
         let limits = self.model.arm_limits();
         let n = q.len();
         let mut err_p = f64::INFINITY;
@@ -184,9 +229,16 @@ impl Kinematics {
             // Damping shrinks near the target so the last millimetres converge quickly.
             let lambda = opts.damping * (5.0 * e.norm()).min(1.0);
             let jjt = &j * j.transpose() + DMatrix::identity(6, 6) * (lambda * lambda + 1e-9);
-            let Some(inv) = jjt.try_inverse() else { return Err(err_p) };
+            let Some(inv) = jjt.try_inverse() else {
+                return Err(err_p);
+            };
             let pinv = j.transpose() * inv;
-            let posture = DVector::from_iterator(n, q.iter().zip(&self.rest).map(|(a, r)| opts.posture_gain * (r - a)));
+            let posture = DVector::from_iterator(
+                n,
+                q.iter()
+                    .zip(&self.rest)
+                    .map(|(a, r)| opts.posture_gain * (r - a)),
+            );
             let null = DMatrix::identity(n, n) - &pinv * &j;
             let mut dq = &pinv * e + null * posture;
             let max = dq.amax();
@@ -217,11 +269,24 @@ impl Kinematics {
                 let z = t.translation.vector.z;
                 let az = m[(2, 2)].abs();
                 let l = match shape {
-                    LinkShape::Box { half } => z - (m[(2, 0)].abs() * half[0] + m[(2, 1)].abs() * half[1] + m[(2, 2)].abs() * half[2]),
+                    LinkShape::Box { half } => {
+                        z - (m[(2, 0)].abs() * half[0]
+                            + m[(2, 1)].abs() * half[1]
+                            + m[(2, 2)].abs() * half[2])
+                    }
                     LinkShape::Sphere { radius } => z - radius,
-                    LinkShape::Cylinder { radius, half_length } => z - (az * half_length + radius * (1.0 - az * az).max(0.0).sqrt()),
-                    LinkShape::Capsule { radius, half_length } => z - az * half_length - radius,
-                    LinkShape::Hull { points } => points.iter().map(|p| (t * nalgebra::Point3::from(*p)).z).fold(f64::INFINITY, f64::min),
+                    LinkShape::Cylinder {
+                        radius,
+                        half_length,
+                    } => z - (az * half_length + radius * (1.0 - az * az).max(0.0).sqrt()),
+                    LinkShape::Capsule {
+                        radius,
+                        half_length,
+                    } => z - az * half_length - radius,
+                    LinkShape::Hull { points } => points
+                        .iter()
+                        .map(|p| (t * nalgebra::Point3::from(*p)).z)
+                        .fold(f64::INFINITY, f64::min),
                 };
                 low = low.min(l);
             }
@@ -232,7 +297,14 @@ impl Kinematics {
 
     /// Whether the arm at `q` (fingers open) is clear of the table (z = 0) by `margin`.
     pub fn clear_of_table(&self, q: &[f64], margin: f64) -> bool {
-        let open: Vec<f64> = self.model.fingers.iter().map(|&f| self.model.joints[f].upper).collect();
-        self.lowest_points(q, &open).iter().all(|(_, z)| *z >= margin)
+        let open: Vec<f64> = self
+            .model
+            .fingers
+            .iter()
+            .map(|&f| self.model.joints[f].upper)
+            .collect();
+        self.lowest_points(q, &open)
+            .iter()
+            .all(|(_, z)| *z >= margin)
     }
 }

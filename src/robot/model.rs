@@ -21,14 +21,26 @@ pub enum JointKind {
 #[derive(Clone, Debug, PartialEq)]
 pub enum LinkShape {
     /// Half extents, m.
-    Box { half: [f64; 3] },
-    Sphere { radius: f64 },
+    Box {
+        half: [f64; 3],
+    },
+    Sphere {
+        radius: f64,
+    },
     /// Along the local z axis.
-    Cylinder { radius: f64, half_length: f64 },
+    Cylinder {
+        radius: f64,
+        half_length: f64,
+    },
     /// Along z; `half_length` of the segment between the caps' centres.
-    Capsule { radius: f64, half_length: f64 },
+    Capsule {
+        radius: f64,
+        half_length: f64,
+    },
     /// Convex hull of mesh vertices (scaled).
-    Hull { points: Vec<[f64; 3]> },
+    Hull {
+        points: Vec<[f64; 3]>,
+    },
 }
 
 /// One link.
@@ -85,7 +97,10 @@ pub struct RobotModel {
 fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = p.xyz.0;
     let [r, pi, ya] = p.rpy.0;
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, pi, ya))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, pi, ya),
+    )
 }
 
 /// Resolves a mesh reference (`package://pkg/rest`, absolute or relative) against `dir`.
@@ -108,20 +123,45 @@ fn resolve(filename: &str, dir: &Path) -> Option<PathBuf> {
 }
 
 fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<Vec<[f64; 3]>> {
-    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
     let mesh = match ext.as_deref() {
         Some("obj") => Mesh::load_obj(path, 1.0)?,
         Some("stl") => {
             let mut f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-            let m = stl_io::read_stl(&mut f).map_err(|e| Error::Mesh { path: path.into(), reason: e.to_string() })?;
-            Mesh { vertices: m.vertices.iter().map(|v| [v[0] as f64, v[1] as f64, v[2] as f64]).collect(), triangles: vec![] }
+            let m = stl_io::read_stl(&mut f).map_err(|e| Error::Mesh {
+                path: path.into(),
+                reason: e.to_string(),
+            })?;
+            Mesh {
+                vertices: m
+                    .vertices
+                    .iter()
+                    .map(|v| [v[0] as f64, v[1] as f64, v[2] as f64])
+                    .collect(),
+                triangles: vec![],
+            }
         }
-        _ => return Err(Error::Mesh { path: path.into(), reason: "unsupported mesh format (use OBJ or STL)".into() }),
+        _ => {
+            return Err(Error::Mesh {
+                path: path.into(),
+                reason: "unsupported mesh format (use OBJ or STL)".into(),
+            })
+        }
     };
     if mesh.vertices.len() < 4 {
-        return Err(Error::Mesh { path: path.into(), reason: "fewer than 4 vertices".into() });
+        return Err(Error::Mesh {
+            path: path.into(),
+            reason: "fewer than 4 vertices".into(),
+        });
     }
-    Ok(mesh.vertices.iter().map(|v| [v[0] * scale[0], v[1] * scale[1], v[2] * scale[2]]).collect())
+    Ok(mesh
+        .vertices
+        .iter()
+        .map(|v| [v[0] * scale[0], v[1] * scale[1], v[2] * scale[2]])
+        .collect())
 }
 
 impl RobotModel {
@@ -138,8 +178,12 @@ impl RobotModel {
     /// Loads a serial-arm URDF (optionally ending in a gripper with finger joints).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let bad = |reason: String| Error::Mesh { path: path.into(), reason };
-        let urdf = urdf_rs::read_from_string(&text).map_err(|e| bad(format!("not a valid URDF: {e}")))?;
+        let bad = |reason: String| Error::Mesh {
+            path: path.into(),
+            reason,
+        };
+        let urdf =
+            urdf_rs::read_from_string(&text).map_err(|e| bad(format!("not a valid URDF: {e}")))?;
         let dir = path.parent().unwrap_or(Path::new("."));
         let mut index = HashMap::new();
         let mut links = Vec::new();
@@ -148,25 +192,45 @@ impl RobotModel {
                 return Err(bad(format!("link '{}' is defined twice", l.name)));
             }
             let i = &l.inertial.inertia;
-            let inertia = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+            let inertia = Matrix3::new(
+                i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+            );
             let origin = pose(&l.inertial.origin);
-            let inertia = origin.rotation.to_rotation_matrix().matrix() * inertia * origin.rotation.to_rotation_matrix().matrix().transpose();
+            let inertia = origin.rotation.to_rotation_matrix().matrix()
+                * inertia
+                * origin.rotation.to_rotation_matrix().matrix().transpose();
             let mut shapes = Vec::new();
             for c in &l.collision {
                 let at = pose(&c.origin);
                 let shape = match &c.geometry {
-                    urdf_rs::Geometry::Box { size } => LinkShape::Box { half: size.0.map(|v| v / 2.0) },
+                    urdf_rs::Geometry::Box { size } => LinkShape::Box {
+                        half: size.0.map(|v| v / 2.0),
+                    },
                     urdf_rs::Geometry::Sphere { radius } => LinkShape::Sphere { radius: *radius },
-                    urdf_rs::Geometry::Cylinder { radius, length } => LinkShape::Cylinder { radius: *radius, half_length: length / 2.0 },
-                    urdf_rs::Geometry::Capsule { radius, length } => LinkShape::Capsule { radius: *radius, half_length: length / 2.0 },
+                    urdf_rs::Geometry::Cylinder { radius, length } => LinkShape::Cylinder {
+                        radius: *radius,
+                        half_length: length / 2.0,
+                    },
+                    urdf_rs::Geometry::Capsule { radius, length } => LinkShape::Capsule {
+                        radius: *radius,
+                        half_length: length / 2.0,
+                    },
                     urdf_rs::Geometry::Mesh { filename, scale } => {
                         let lower = filename.to_ascii_lowercase();
                         if !(lower.ends_with(".obj") || lower.ends_with(".stl")) {
                             return Err(bad(format!("link '{}': mesh '{filename}' is not OBJ or STL (DAE and others are unsupported)", l.name)));
                         }
-                        let file = resolve(filename, dir).ok_or_else(|| bad(format!("link '{}': mesh '{filename}' not found near {}", l.name, dir.display())))?;
+                        let file = resolve(filename, dir).ok_or_else(|| {
+                            bad(format!(
+                                "link '{}': mesh '{filename}' not found near {}",
+                                l.name,
+                                dir.display()
+                            ))
+                        })?;
                         let s = scale.as_ref().map(|s| s.0).unwrap_or([1.0; 3]);
-                        LinkShape::Hull { points: load_mesh(&file, s)? }
+                        LinkShape::Hull {
+                            points: load_mesh(&file, s)?,
+                        }
                     }
                 };
                 shapes.push((at, shape));
@@ -175,7 +239,13 @@ impl RobotModel {
             if !(mass.is_finite() && mass >= 0.0) {
                 return Err(bad(format!("link '{}': mass {mass} is invalid", l.name)));
             }
-            links.push(Link { name: l.name.clone(), mass, com: origin.translation.vector, inertia, shapes });
+            links.push(Link {
+                name: l.name.clone(),
+                mass,
+                com: origin.translation.vector,
+                inertia,
+                shapes,
+            });
         }
         let mut parent_of: Vec<Option<usize>> = vec![None; links.len()];
         let mut raw = Vec::new();
@@ -187,27 +257,63 @@ impl RobotModel {
                 ref other => return Err(bad(format!("joint '{}': type {other:?} is unsupported (fixed, revolute, continuous, prismatic)", j.name))),
             };
             if j.mimic.is_some() {
-                return Err(bad(format!("joint '{}': mimic joints are unsupported", j.name)));
+                return Err(bad(format!(
+                    "joint '{}': mimic joints are unsupported",
+                    j.name
+                )));
             }
-            let parent = *index.get(&j.parent.link).ok_or_else(|| bad(format!("joint '{}': unknown parent link '{}'", j.name, j.parent.link)))?;
-            let child = *index.get(&j.child.link).ok_or_else(|| bad(format!("joint '{}': unknown child link '{}'", j.name, j.child.link)))?;
+            let parent = *index.get(&j.parent.link).ok_or_else(|| {
+                bad(format!(
+                    "joint '{}': unknown parent link '{}'",
+                    j.name, j.parent.link
+                ))
+            })?;
+            let child = *index.get(&j.child.link).ok_or_else(|| {
+                bad(format!(
+                    "joint '{}': unknown child link '{}'",
+                    j.name, j.child.link
+                ))
+            })?;
             if parent_of[child].is_some() {
-                return Err(bad(format!("link '{}' has two parents: a closed loop is unsupported", j.child.link)));
+                return Err(bad(format!(
+                    "link '{}' has two parents: a closed loop is unsupported",
+                    j.child.link
+                )));
             }
             parent_of[child] = Some(parent);
             let axis = Vector3::from(j.axis.xyz.0);
             let axis = Unit::try_new(axis, 1e-9).unwrap_or(Vector3::x_axis());
             let (lower, upper) = match (kind, &j.joint_type) {
-                (JointKind::Revolute, urdf_rs::JointType::Continuous) => (-std::f64::consts::TAU, std::f64::consts::TAU),
+                (JointKind::Revolute, urdf_rs::JointType::Continuous) => {
+                    (-std::f64::consts::TAU, std::f64::consts::TAU)
+                }
                 (JointKind::Fixed, _) => (0.0, 0.0),
                 _ => (j.limit.lower, j.limit.upper),
             };
-            if kind != JointKind::Fixed && !(lower < upper && j.limit.velocity > 0.0 && j.limit.effort > 0.0) {
-                return Err(bad(format!("joint '{}': needs <limit> with lower < upper and velocity, effort > 0", j.name)));
+            if kind != JointKind::Fixed
+                && !(lower < upper && j.limit.velocity > 0.0 && j.limit.effort > 0.0)
+            {
+                return Err(bad(format!(
+                    "joint '{}': needs <limit> with lower < upper and velocity, effort > 0",
+                    j.name
+                )));
             }
-            raw.push(Joint { name: j.name.clone(), kind, parent, child, origin: pose(&j.origin), axis, lower, upper, velocity: j.limit.velocity, effort: j.limit.effort });
+            raw.push(Joint {
+                name: j.name.clone(),
+                kind,
+                parent,
+                child,
+                origin: pose(&j.origin),
+                axis,
+                lower,
+                upper,
+                velocity: j.limit.velocity,
+                effort: j.limit.effort,
+            });
         }
-        let roots: Vec<usize> = (0..links.len()).filter(|&i| parent_of[i].is_none()).collect();
+        let roots: Vec<usize> = (0..links.len())
+            .filter(|&i| parent_of[i].is_none())
+            .collect();
         if roots.len() != 1 {
             let names: Vec<&str> = roots.iter().map(|&i| links[i].name.as_str()).collect();
             return Err(bad(format!("expected one root link, found {names:?}")));
@@ -224,14 +330,22 @@ impl RobotModel {
             }
         }
         if joints.len() != raw.len() {
-            return Err(bad("some joints are not connected to the root (a loop?)".into()));
+            return Err(bad(
+                "some joints are not connected to the root (a loop?)".into()
+            ));
         }
         let joint_to = |link: usize| joints.iter().position(|j| j.child == link);
         let tool_link = match index.get("tcp") {
             Some(&t) => t,
             None => {
                 // The link the finger joints hang from, else the deepest link of the chain.
-                let finger_parent = joints.iter().find(|j| j.kind == JointKind::Prismatic && !joints.iter().any(|k| k.parent == j.child)).map(|j| j.parent);
+                let finger_parent = joints
+                    .iter()
+                    .find(|j| {
+                        j.kind == JointKind::Prismatic
+                            && !joints.iter().any(|k| k.parent == j.child)
+                    })
+                    .map(|j| j.parent);
                 finger_parent.unwrap_or_else(|| joints.last().map(|j| j.child).unwrap_or(root))
             }
         };
@@ -242,12 +356,29 @@ impl RobotModel {
             at = joints[j].parent;
         }
         chain.reverse();
-        let arm: Vec<usize> = chain.iter().copied().filter(|&j| joints[j].kind != JointKind::Fixed).collect();
-        let fingers: Vec<usize> = (0..joints.len()).filter(|j| joints[*j].kind != JointKind::Fixed && !chain.contains(j)).collect();
+        let arm: Vec<usize> = chain
+            .iter()
+            .copied()
+            .filter(|&j| joints[j].kind != JointKind::Fixed)
+            .collect();
+        let fingers: Vec<usize> = (0..joints.len())
+            .filter(|j| joints[*j].kind != JointKind::Fixed && !chain.contains(j))
+            .collect();
         if arm.is_empty() {
-            return Err(bad("no movable joint between the root and the tool link".into()));
+            return Err(bad(
+                "no movable joint between the root and the tool link".into()
+            ));
         }
-        Ok(Self { name: urdf.name.clone(), source: path.into(), links, joints, arm, fingers, tool_link, root })
+        Ok(Self {
+            name: urdf.name.clone(),
+            source: path.into(),
+            links,
+            joints,
+            arm,
+            fingers,
+            tool_link,
+            root,
+        })
     }
 
     /// Degrees of freedom of the arm chain.
@@ -257,7 +388,10 @@ impl RobotModel {
 
     /// Position limits of the arm joints.
     pub fn arm_limits(&self) -> Vec<(f64, f64)> {
-        self.arm.iter().map(|&j| (self.joints[j].lower, self.joints[j].upper)).collect()
+        self.arm
+            .iter()
+            .map(|&j| (self.joints[j].lower, self.joints[j].upper))
+            .collect()
     }
 
     /// Speed limits of the arm joints.
@@ -304,9 +438,23 @@ impl RobotModel {
         let shape = |s: &LinkShape| match s {
             LinkShape::Box { half } => BodyShape::Box { half: *half },
             LinkShape::Sphere { radius } => BodyShape::Sphere { radius: *radius },
-            LinkShape::Cylinder { radius, half_length } => BodyShape::Cylinder { radius: *radius, half_length: *half_length },
-            LinkShape::Capsule { radius, half_length } => BodyShape::Capsule { radius: *radius, half_length: *half_length },
-            LinkShape::Hull { points } => BodyShape::Hull { points: points.clone() },
+            LinkShape::Cylinder {
+                radius,
+                half_length,
+            } => BodyShape::Cylinder {
+                radius: *radius,
+                half_length: *half_length,
+            },
+            LinkShape::Capsule {
+                radius,
+                half_length,
+            } => BodyShape::Capsule {
+                radius: *radius,
+                half_length: *half_length,
+            },
+            LinkShape::Hull { points } => BodyShape::Hull {
+                points: points.clone(),
+            },
         };
         let map = self.body_links();
         let mut links = Vec::new();
@@ -316,14 +464,31 @@ impl RobotModel {
             }
             let child = &self.links[j.child];
             let parent_link = &self.links[j.parent];
-            let parent = self.joints.iter().position(|k| k.child == j.parent).and_then(|k| map[k]);
-            let parent_com = if j.parent == self.root { Vector3::zeros() } else { parent_link.com };
+            let parent = self
+                .joints
+                .iter()
+                .position(|k| k.child == j.parent)
+                .and_then(|k| map[k]);
+            let parent_com = if j.parent == self.root {
+                Vector3::zeros()
+            } else {
+                parent_link.com
+            };
             let (mass, inertia) = if child.mass > 0.0 {
-                (child.mass, [child.inertia[(0, 0)], child.inertia[(1, 1)], child.inertia[(2, 2)]].map(|v| v.max(1e-6)))
+                (
+                    child.mass,
+                    [
+                        child.inertia[(0, 0)],
+                        child.inertia[(1, 1)],
+                        child.inertia[(2, 2)],
+                    ]
+                    .map(|v| v.max(1e-6)),
+                )
             } else {
                 (1e-3, [1e-6; 3])
             };
-            let to_com = Isometry3::from_parts(Translation3::from(-child.com), UnitQuaternion::identity());
+            let to_com =
+                Isometry3::from_parts(Translation3::from(-child.com), UnitQuaternion::identity());
             links.push(BodyLink {
                 name: child.name.clone(),
                 parent,
@@ -338,9 +503,17 @@ impl RobotModel {
                 pivot_to_com: child.com,
                 mass,
                 inertia,
-                shapes: child.shapes.iter().map(|(at, s)| (to_com * at, shape(s))).collect(),
+                shapes: child
+                    .shapes
+                    .iter()
+                    .map(|(at, s)| (to_com * at, shape(s)))
+                    .collect(),
                 max_force: j.effort,
-                friction: if self.fingers.contains(&ji) { mount.finger_friction } else { mount.link_friction },
+                friction: if self.fingers.contains(&ji) {
+                    mount.finger_friction
+                } else {
+                    mount.link_friction
+                },
                 com_to_link: to_com,
             });
         }
@@ -350,6 +523,11 @@ impl RobotModel {
             let t = mount.base.translation.vector;
             ([0.12, 0.12, z / 2.0], [t.x, t.y, z / 2.0])
         });
-        RobotBody { base: mount.base, base_shapes: root.shapes.iter().map(|(at, s)| (*at, shape(s))).collect(), links, pedestal }
+        RobotBody {
+            base: mount.base,
+            base_shapes: root.shapes.iter().map(|(at, s)| (*at, shape(s))).collect(),
+            links,
+            pedestal,
+        }
     }
 }

@@ -30,7 +30,12 @@ impl Mesh {
     pub fn append(&mut self, other: &Mesh) {
         let base = self.vertices.len() as u32;
         self.vertices.extend_from_slice(&other.vertices);
-        self.triangles.extend(other.triangles.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
+        self.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
     }
 
     /// The mesh moved by `offset`.
@@ -68,7 +73,10 @@ impl Mesh {
 
     /// Largest distance of a vertex from the origin, m.
     pub fn radius(&self) -> f64 {
-        self.vertices.iter().map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()).fold(0.0, f64::max)
+        self.vertices
+            .iter()
+            .map(|v| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt())
+            .fold(0.0, f64::max)
     }
 
     /// Flat xyz slice of the vertices.
@@ -96,12 +104,22 @@ impl Mesh {
             let s = a + b + c;
             first += s * (v / 4.0);
             // ∫ x xᵀ dV over the tetrahedron (0, a, b, c).
-            second += (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose()) * (v / 20.0);
+            second +=
+                (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose())
+                    * (v / 20.0);
         }
-        let com = if volume.abs() > 0.0 { first / volume } else { Vector3::zeros() };
+        let com = if volume.abs() > 0.0 {
+            first / volume
+        } else {
+            Vector3::zeros()
+        };
         let second_com = second - com * com.transpose() * volume;
         let inertia = Matrix3::identity() * second_com.trace() - second_com;
-        MassProps { volume, com, inertia }
+        MassProps {
+            volume,
+            com,
+            inertia,
+        }
     }
 
     /// Whether every vertex lies on the inner side of every face plane (within `tol`, m).
@@ -116,7 +134,11 @@ impl Mesh {
                 continue;
             }
             let n = n / len;
-            if self.vertices.iter().any(|v| (Vector3::from(*v) - a).dot(&n) > tol) {
+            if self
+                .vertices
+                .iter()
+                .any(|v| (Vector3::from(*v) - a).dot(&n) > tol)
+            {
                 return false;
             }
         }
@@ -125,22 +147,44 @@ impl Mesh {
 
     /// Loads a triangulated OBJ file, scaled uniformly by `scale`.
     pub fn load_obj(path: &Path, scale: f64) -> Result<Mesh> {
-        let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-        let (models, _) = tobj::load_obj(path, &opts)
-            .map_err(|e| Error::Mesh { path: path.into(), reason: e.to_string() })?;
+        let opts = tobj::LoadOptions {
+            triangulate: true,
+            single_index: true,
+            ..Default::default()
+        };
+        let (models, _) = tobj::load_obj(path, &opts).map_err(|e| Error::Mesh {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
         let mut mesh = Mesh::default();
         for m in &models {
             let part = Mesh {
-                vertices: m.mesh.positions.chunks_exact(3).map(|p| [p[0] as f64, p[1] as f64, p[2] as f64]).collect(),
-                triangles: m.mesh.indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+                vertices: m
+                    .mesh
+                    .positions
+                    .chunks_exact(3)
+                    .map(|p| [p[0] as f64, p[1] as f64, p[2] as f64])
+                    .collect(),
+                triangles: m
+                    .mesh
+                    .indices
+                    .chunks_exact(3)
+                    .map(|t| [t[0], t[1], t[2]])
+                    .collect(),
             };
             mesh.append(&part);
         }
         if mesh.triangles.is_empty() {
-            return Err(Error::Mesh { path: path.into(), reason: "no triangles".into() });
+            return Err(Error::Mesh {
+                path: path.into(),
+                reason: "no triangles".into(),
+            });
         }
         if mesh.vertices.iter().flatten().any(|c| !c.is_finite()) {
-            return Err(Error::Mesh { path: path.into(), reason: "non-finite vertex".into() });
+            return Err(Error::Mesh {
+                path: path.into(),
+                reason: "non-finite vertex".into(),
+            });
         }
         Ok(mesh.scaled(scale))
     }
@@ -242,7 +286,8 @@ pub fn revolve(profile: &[[f64; 2]], segments: usize) -> Mesh {
             }
         }
     }
-    m.triangles.retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
+    m.triangles
+        .retain(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2]);
     m
 }
 
@@ -269,7 +314,11 @@ mod tests {
         let m = revolve(&[[0.0, 0.0], [r, 0.0], [r, h], [0.0, h]], 64);
         let p = m.mass_props();
         let exact = std::f64::consts::PI * r * r * h;
-        assert!(p.volume > 0.0 && (p.volume - exact).abs() / exact < 0.01, "{}", p.volume);
+        assert!(
+            p.volume > 0.0 && (p.volume - exact).abs() / exact < 0.01,
+            "{}",
+            p.volume
+        );
         assert!((p.com.z - h / 2.0).abs() < 1e-9);
     }
 }

@@ -67,11 +67,21 @@ pub enum Source {
     /// A catalogue object, by name.
     Catalogue,
     /// An OBJ file with a uniform scale and an explicit mass (kg) if one was given.
-    Mesh { path: std::path::PathBuf, scale: f64, mass: Option<f64> },
+    Mesh {
+        path: std::path::PathBuf,
+        scale: f64,
+        mass: Option<f64>,
+    },
 }
 
 impl ObjectModel {
-    fn primitive(name: &str, mesh: Mesh, collision: Collision, mass: f64, inertia: [f64; 3]) -> Self {
+    fn primitive(
+        name: &str,
+        mesh: Mesh,
+        collision: Collision,
+        mass: f64,
+        inertia: [f64; 3],
+    ) -> Self {
         Self {
             name: name.into(),
             mesh: Arc::new(mesh),
@@ -87,15 +97,36 @@ impl ObjectModel {
 
     /// A solid box of full size w × d × h (m) and mass (kg).
     pub fn cuboid(name: &str, w: f64, d: f64, h: f64, mass: f64) -> Self {
-        let i = [mass * (d * d + h * h) / 12.0, mass * (w * w + h * h) / 12.0, mass * (w * w + d * d) / 12.0];
-        Self::primitive(name, cuboid(w, d, h), Collision::Box { half: [w / 2.0, d / 2.0, h / 2.0] }, mass, i)
+        let i = [
+            mass * (d * d + h * h) / 12.0,
+            mass * (w * w + h * h) / 12.0,
+            mass * (w * w + d * d) / 12.0,
+        ];
+        Self::primitive(
+            name,
+            cuboid(w, d, h),
+            Collision::Box {
+                half: [w / 2.0, d / 2.0, h / 2.0],
+            },
+            mass,
+            i,
+        )
     }
 
     /// A solid z-axis cylinder of radius r and height h (m), centred on the origin.
     pub fn cylinder(name: &str, r: f64, h: f64, mass: f64) -> Self {
         let mesh = extrude(&regular_polygon(64, r, 0.0), -h / 2.0, h / 2.0);
         let ixx = mass * (3.0 * r * r + h * h) / 12.0;
-        Self::primitive(name, mesh, Collision::Cylinder { radius: r, half_height: h / 2.0 }, mass, [ixx, ixx, mass * r * r / 2.0])
+        Self::primitive(
+            name,
+            mesh,
+            Collision::Cylinder {
+                radius: r,
+                half_height: h / 2.0,
+            },
+            mass,
+            [ixx, ixx, mass * r * r / 2.0],
+        )
     }
 
     /// A solid sphere of radius r (m).
@@ -107,7 +138,13 @@ impl ObjectModel {
             })
             .collect();
         let i = 0.4 * mass * r * r;
-        Self::primitive(name, revolve(&profile, 24), Collision::Sphere { radius: r }, mass, [i, i, i])
+        Self::primitive(
+            name,
+            revolve(&profile, 24),
+            Collision::Sphere { radius: r },
+            mass,
+            [i, i, i],
+        )
     }
 
     /// A convex solid: collision is the hull of the mesh's vertices.
@@ -132,8 +169,18 @@ impl ObjectModel {
     /// plus optional extra convex parts (e.g. a mug's handle) that are already convex.
     /// `concavity_scale` multiplies the configured concavity (HACD's concavity is relative to
     /// the object's size, so a shallow dish needs a finer threshold to keep its hollow).
-    pub fn concave(name: &str, body: Mesh, extra: Vec<Mesh>, mass: f64, hacd: &HacdConfig, concavity_scale: f64) -> Result<Self> {
-        let params = HacdConfig { concavity: hacd.concavity * concavity_scale, ..*hacd };
+    pub fn concave(
+        name: &str,
+        body: Mesh,
+        extra: Vec<Mesh>,
+        mass: f64,
+        hacd: &HacdConfig,
+        concavity_scale: f64,
+    ) -> Result<Self> {
+        let params = HacdConfig {
+            concavity: hacd.concavity * concavity_scale,
+            ..*hacd
+        };
         let mut hulls = decompose_cached(name, &body, &params)?;
         let mut mesh = body;
         for p in &extra {
@@ -146,24 +193,53 @@ impl ObjectModel {
 
     /// A user mesh from an OBJ file: a single hull when convex, HACD otherwise; mass from
     /// `mass` (kg) or from `density` (kg/m³) times the closed mesh's volume.
-    pub fn from_obj(path: &Path, scale: f64, mass: Option<f64>, density: f64, hacd: &HacdConfig) -> Result<Self> {
+    pub fn from_obj(
+        path: &Path,
+        scale: f64,
+        mass: Option<f64>,
+        density: f64,
+        hacd: &HacdConfig,
+    ) -> Result<Self> {
         let given_mass = mass;
         let mesh = Mesh::load_obj(path, scale)?;
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "mesh".into());
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "mesh".into());
         let props = mesh.mass_props();
         let volume = props.volume.abs();
         let mass = match mass {
             Some(m) => m,
             None if volume > 1e-12 => volume * density,
-            None => return Err(Error::Mesh { path: path.into(), reason: "mesh is not closed (zero volume); give a mass".into() }),
+            None => {
+                return Err(Error::Mesh {
+                    path: path.into(),
+                    reason: "mesh is not closed (zero volume); give a mass".into(),
+                })
+            }
         };
         let key = format!("{}@{}", path.display(), scale);
         let convex = mesh.is_convex(1e-6 * mesh.radius().max(1e-3));
-        let hulls = if convex { vec![mesh.vertices.clone()] } else { decompose_cached(&key, &mesh, hacd)? };
-        let dec = if convex { Decomposition::None } else { Decomposition::Hacd };
+        let hulls = if convex {
+            vec![mesh.vertices.clone()]
+        } else {
+            decompose_cached(&key, &mesh, hacd)?
+        };
+        let dec = if convex {
+            Decomposition::None
+        } else {
+            Decomposition::Hacd
+        };
         let mut model =
-            Self::from_parts(&name, mesh, hulls, dec, props, mass).map_err(|e| Error::Mesh { path: path.into(), reason: e.to_string() })?;
-        model.source = Source::Mesh { path: path.into(), scale, mass: given_mass };
+            Self::from_parts(&name, mesh, hulls, dec, props, mass).map_err(|e| Error::Mesh {
+                path: path.into(),
+                reason: e.to_string(),
+            })?;
+        model.source = Source::Mesh {
+            path: path.into(),
+            scale,
+            mass: given_mass,
+        };
         Ok(model)
     }
 
@@ -176,10 +252,16 @@ impl ObjectModel {
         mass: f64,
     ) -> Result<Self> {
         if !(mass.is_finite() && mass > 0.0) {
-            return Err(Error::invalid(format!("mass of {name}"), format!("must be > 0 kg, got {mass}")));
+            return Err(Error::invalid(
+                format!("mass of {name}"),
+                format!("must be > 0 kg, got {mass}"),
+            ));
         }
         if props.volume <= 0.0 {
-            return Err(Error::invalid(format!("mesh of {name}"), "has no positive volume (open or inside-out)"));
+            return Err(Error::invalid(
+                format!("mesh of {name}"),
+                "has no positive volume (open or inside-out)",
+            ));
         }
         let density = mass / props.volume;
         let (principal, inertia) = principal_axes(props.inertia * density);
@@ -204,7 +286,11 @@ impl ObjectModel {
                 Collision::Convex(
                     parts
                         .iter()
-                        .map(|p| p.iter().map(|v| (inv * (Vector3::from(*v) - self.com)).into()).collect())
+                        .map(|p| {
+                            p.iter()
+                                .map(|v| (inv * (Vector3::from(*v) - self.com)).into())
+                                .collect()
+                        })
                         .collect(),
                 )
             }
@@ -247,7 +333,10 @@ fn principal_axes(i: Matrix3<f64>) -> (Rotation3<f64>, [f64; 3]) {
     let diag_max = i[(0, 0)].abs().max(i[(1, 1)].abs()).max(i[(2, 2)].abs());
     let off_max = i[(0, 1)].abs().max(i[(0, 2)].abs()).max(i[(1, 2)].abs());
     if off_max <= 1e-9 * diag_max {
-        return (Rotation3::identity(), [i[(0, 0)], i[(1, 1)], i[(2, 2)]].map(|x| x.max(1e-12)));
+        return (
+            Rotation3::identity(),
+            [i[(0, 0)], i[(1, 1)], i[(2, 2)]].map(|x| x.max(1e-12)),
+        );
     }
     let eig = i.symmetric_eigen();
     let mut order = [0usize, 1, 2];
@@ -260,8 +349,15 @@ fn principal_axes(i: Matrix3<f64>) -> (Rotation3<f64>, [f64; 3]) {
         let c = -m.column(2);
         m.set_column(2, &c);
     }
-    let moments = [eig.eigenvalues[order[0]], eig.eigenvalues[order[1]], eig.eigenvalues[order[2]]];
-    (Rotation3::from_matrix_unchecked(m), moments.map(|x| x.max(1e-12)))
+    let moments = [
+        eig.eigenvalues[order[0]],
+        eig.eigenvalues[order[1]],
+        eig.eigenvalues[order[2]],
+    ];
+    (
+        Rotation3::from_matrix_unchecked(m),
+        moments.map(|x| x.max(1e-12)),
+    )
 }
 
 fn decompose_cached(key: &str, mesh: &Mesh, hacd: &HacdConfig) -> Result<Vec<Vec<[f64; 3]>>> {
@@ -280,16 +376,25 @@ fn decompose_cached(key: &str, mesh: &Mesh, hacd: &HacdConfig) -> Result<Vec<Vec
         add_extra_dist_points: true,
         add_faces_points: true,
     };
-    let set = ffi::hacd_decompose(&mesh.flat_vertices(), &mesh.flat_triangles(), &params).map_err(Error::bullet)?;
+    let set = ffi::hacd_decompose(&mesh.flat_vertices(), &mesh.flat_triangles(), &params)
+        .map_err(Error::bullet)?;
     let mut hulls = Vec::with_capacity(set.sizes.len());
     let mut start = 0usize;
     for &n in &set.sizes {
         let n = n as usize;
-        hulls.push(set.points[start * 3..(start + n) * 3].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect());
+        hulls.push(
+            set.points[start * 3..(start + n) * 3]
+                .chunks_exact(3)
+                .map(|p| [p[0], p[1], p[2]])
+                .collect(),
+        );
         start += n;
     }
     tracing::debug!(name = key, hulls = hulls.len(), "HACD decomposition");
-    cache.lock().expect("hacd cache").insert(cache_key, hulls.clone());
+    cache
+        .lock()
+        .expect("hacd cache")
+        .insert(cache_key, hulls.clone());
     Ok(hulls)
 }
 
@@ -309,7 +414,13 @@ pub enum ShapeSet {
 }
 
 /// The 5 training shapes.
-pub const TRAIN_SHAPES: [&str; 5] = ["cube", "cuboid", "cylinder", "triangular_prism", "half_cylinder"];
+pub const TRAIN_SHAPES: [&str; 5] = [
+    "cube",
+    "cuboid",
+    "cylinder",
+    "triangular_prism",
+    "half_cylinder",
+];
 /// The 5 novel test shapes.
 pub const NOVEL_SHAPES: [&str; 5] = ["arch", "l_block", "hexagonal_prism", "cone", "cross"];
 /// The 12 YCB objects of the paper's suite.
@@ -333,7 +444,11 @@ impl ShapeSet {
     pub fn names(&self) -> Vec<&'static str> {
         match self {
             ShapeSet::Train => TRAIN_SHAPES.to_vec(),
-            ShapeSet::Test => TRAIN_SHAPES.iter().chain(NOVEL_SHAPES.iter()).copied().collect(),
+            ShapeSet::Test => TRAIN_SHAPES
+                .iter()
+                .chain(NOVEL_SHAPES.iter())
+                .copied()
+                .collect(),
             ShapeSet::Ycb => YCB_OBJECTS.to_vec(),
         }
     }
@@ -344,7 +459,12 @@ pub const BLOCK_DENSITY: f64 = 600.0;
 
 /// Every catalogue name.
 pub fn catalogue_names() -> Vec<&'static str> {
-    TRAIN_SHAPES.iter().chain(NOVEL_SHAPES.iter()).chain(YCB_OBJECTS.iter()).copied().collect()
+    TRAIN_SHAPES
+        .iter()
+        .chain(NOVEL_SHAPES.iter())
+        .chain(YCB_OBJECTS.iter())
+        .copied()
+        .collect()
 }
 
 /// Builds the catalogue object `name`, or `None` when there is no such object.
@@ -361,9 +481,26 @@ fn build(name: &str, hacd: &HacdConfig) -> Option<Result<ObjectModel>> {
     use std::f64::consts::PI;
     let r = match name {
         // --- training blocks (a few cm, like VPG's) ---
-        "cube" => Ok(ObjectModel::cuboid(name, 0.04, 0.04, 0.04, 0.04f64.powi(3) * BLOCK_DENSITY)),
-        "cuboid" => Ok(ObjectModel::cuboid(name, 0.08, 0.04, 0.04, 0.08 * 0.04 * 0.04 * BLOCK_DENSITY)),
-        "cylinder" => Ok(ObjectModel::cylinder(name, 0.02, 0.05, PI * 0.02 * 0.02 * 0.05 * BLOCK_DENSITY)),
+        "cube" => Ok(ObjectModel::cuboid(
+            name,
+            0.04,
+            0.04,
+            0.04,
+            0.04f64.powi(3) * BLOCK_DENSITY,
+        )),
+        "cuboid" => Ok(ObjectModel::cuboid(
+            name,
+            0.08,
+            0.04,
+            0.04,
+            0.08 * 0.04 * 0.04 * BLOCK_DENSITY,
+        )),
+        "cylinder" => Ok(ObjectModel::cylinder(
+            name,
+            0.02,
+            0.05,
+            PI * 0.02 * 0.02 * 0.05 * BLOCK_DENSITY,
+        )),
         "triangular_prism" => {
             // Equilateral triangle of side 5 cm, 4 cm long; the origin is the bounding-box centre.
             let s = 0.05;
@@ -376,10 +513,12 @@ fn build(name: &str, hacd: &HacdConfig) -> Option<Result<ObjectModel>> {
         "half_cylinder" => {
             // Radius 2.5 cm, 5 cm long, flat face down; origin at the bounding-box centre.
             let r = 0.025;
-            let arc: Vec<[f64; 2]> = (0..=16).map(|i| {
-                let a = PI * i as f64 / 16.0;
-                [r * a.cos(), r * a.sin() - r / 2.0]
-            }).collect();
+            let arc: Vec<[f64; 2]> = (0..=16)
+                .map(|i| {
+                    let a = PI * i as f64 / 16.0;
+                    [r * a.cos(), r * a.sin() - r / 2.0]
+                })
+                .collect();
             // arc runs counter-clockwise from +x over the top; in the xz plane as (x, z).
             let mesh = extrude_xz(&arc, 0.05);
             let mass = block_mass(&mesh);
@@ -441,14 +580,20 @@ fn build(name: &str, hacd: &HacdConfig) -> Option<Result<ObjectModel>> {
         }
         "024_bowl" => {
             // Ø159 × 53 mm, 4 mm wall, foot Ø70 mm.
-            let outer = [[0.035, 0.0], [0.055, 0.012], [0.070, 0.030], [0.0795, 0.053]];
+            let outer = [
+                [0.035, 0.0],
+                [0.055, 0.012],
+                [0.070, 0.030],
+                [0.0795, 0.053],
+            ];
             let body = revolve(&shell_profile(&outer, 0.004, 0.004), 32);
             ObjectModel::concave(name, body, vec![], 0.147, hacd, 1.0)
         }
         "025_mug" => {
             // Body Ø80 × 82 mm, 4 mm wall, 6 mm floor; handle on +x from three boxes.
             let outer = [[0.040, 0.0], [0.040, 0.082]];
-            let body = revolve(&shell_profile(&outer, 0.004, 0.006), 32).translated([0.0, 0.0, -0.041]);
+            let body =
+                revolve(&shell_profile(&outer, 0.004, 0.006), 32).translated([0.0, 0.0, -0.041]);
             let handle = vec![
                 cuboid(0.026, 0.012, 0.010).translated([0.040 + 0.013 - 0.001, 0.0, 0.020]),
                 cuboid(0.026, 0.012, 0.010).translated([0.040 + 0.013 - 0.001, 0.0, -0.020]),
@@ -466,7 +611,8 @@ fn build(name: &str, hacd: &HacdConfig) -> Option<Result<ObjectModel>> {
         "065_a_cups" => {
             // Ø55 × 60 mm, tapering to Ø45 at the base, 2 mm wall.
             let outer = [[0.0225, 0.0], [0.0275, 0.060]];
-            let body = revolve(&shell_profile(&outer, 0.002, 0.002), 32).translated([0.0, 0.0, -0.030]);
+            let body =
+                revolve(&shell_profile(&outer, 0.002, 0.002), 32).translated([0.0, 0.0, -0.030]);
             ObjectModel::concave(name, body, vec![], 0.013, hacd, 1.0)
         }
         _ => return None,
@@ -478,7 +624,10 @@ fn build(name: &str, hacd: &HacdConfig) -> Option<Result<ObjectModel>> {
 fn extrude_xz(outline: &[[f64; 2]], length: f64) -> Mesh {
     // Build along z, then rotate z→y: (x, y, z) ↦ (x, −z, y) keeps handedness.
     let m = extrude(outline, -length / 2.0, length / 2.0);
-    Mesh { vertices: m.vertices.iter().map(|v| [v[0], -v[2], v[1]]).collect(), triangles: m.triangles }
+    Mesh {
+        vertices: m.vertices.iter().map(|v| [v[0], -v[2], v[1]]).collect(),
+        triangles: m.triangles,
+    }
 }
 
 /// A closed profile (radius, z) of a thin-walled open vessel: from the axis along the floor,
@@ -487,7 +636,11 @@ fn extrude_xz(outline: &[[f64; 2]], length: f64) -> Mesh {
 fn shell_profile(outer: &[[f64; 2]], wall: f64, floor: f64) -> Vec<[f64; 2]> {
     let mut p = vec![[0.0, 0.0]];
     p.extend_from_slice(outer);
-    let inner: Vec<[f64; 2]> = outer.iter().rev().map(|q| [q[0] - wall, q[1].max(floor)]).collect();
+    let inner: Vec<[f64; 2]> = outer
+        .iter()
+        .rev()
+        .map(|q| [q[0] - wall, q[1].max(floor)])
+        .collect();
     p.extend(inner);
     // The inner wall's foot meets the floor.
     let last = *p.last().expect("profile");
@@ -500,8 +653,15 @@ fn shell_profile(outer: &[[f64; 2]], wall: f64, floor: f64) -> Vec<[f64; 2]> {
 fn pear_profile() -> Vec<[f64; 2]> {
     // (radius, z) from the bottom pole to the top pole, 100 mm tall, bulb Ø66 at 35 mm.
     let pts = [
-        [0.0, 0.0], [0.020, 0.004], [0.030, 0.015], [0.033, 0.035], [0.030, 0.055],
-        [0.022, 0.072], [0.016, 0.085], [0.010, 0.096], [0.0, 0.100],
+        [0.0, 0.0],
+        [0.020, 0.004],
+        [0.030, 0.015],
+        [0.033, 0.035],
+        [0.030, 0.055],
+        [0.022, 0.072],
+        [0.016, 0.085],
+        [0.010, 0.096],
+        [0.0, 0.100],
     ];
     pts.iter().map(|p| [p[0], p[1] - 0.050]).collect()
 }
@@ -514,9 +674,14 @@ mod tests {
     fn every_catalogue_object_builds_with_positive_mass() {
         let hacd = HacdConfig::default();
         for name in catalogue_names() {
-            let m = catalogue(name, &hacd).expect("known").unwrap_or_else(|e| panic!("{name}: {e}"));
+            let m = catalogue(name, &hacd)
+                .expect("known")
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
             assert!(m.mass > 0.0 && m.inertia.iter().all(|&i| i > 0.0), "{name}");
-            assert!(m.mesh.mass_props().volume > 0.0, "{name} mesh is inside out");
+            assert!(
+                m.mesh.mass_props().volume > 0.0,
+                "{name} mesh is inside out"
+            );
         }
         assert!(catalogue("no_such_thing", &hacd).is_none());
     }

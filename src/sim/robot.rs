@@ -78,11 +78,23 @@ pub fn shape_mesh(shape: &BodyShape) -> Mesh {
     use super::mesh::{cuboid, extrude, regular_polygon};
     match shape {
         BodyShape::Box { half } => cuboid(2.0 * half[0], 2.0 * half[1], 2.0 * half[2]),
-        BodyShape::Cylinder { radius, half_length } | BodyShape::Capsule { radius, half_length } => {
-            extrude(&regular_polygon(24, *radius, 0.0), -half_length, *half_length)
+        BodyShape::Cylinder {
+            radius,
+            half_length,
         }
+        | BodyShape::Capsule {
+            radius,
+            half_length,
+        } => extrude(
+            &regular_polygon(24, *radius, 0.0),
+            -half_length,
+            *half_length,
+        ),
         BodyShape::Sphere { radius } => cuboid(2.0 * radius, 2.0 * radius, 2.0 * radius),
-        BodyShape::Hull { points } => Mesh { vertices: points.clone(), triangles: vec![] },
+        BodyShape::Hull { points } => Mesh {
+            vertices: points.clone(),
+            triangles: vec![],
+        },
     }
 }
 

@@ -124,12 +124,22 @@ fn random_rotation(rng: &mut impl Rng) -> UnitQuaternion<f64> {
     let (u1, u2, u3): (f64, f64, f64) = (rng.gen(), rng.gen(), rng.gen());
     let tau = std::f64::consts::TAU;
     let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-    UnitQuaternion::from_quaternion(Quaternion::new(b * (tau * u3).cos(), a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin()))
+    UnitQuaternion::from_quaternion(Quaternion::new(
+        b * (tau * u3).cos(),
+        a * (tau * u2).sin(),
+        a * (tau * u2).cos(),
+        b * (tau * u3).sin(),
+    ))
 }
 
 /// Builds catalogue object `name`, as an error when unknown.
 pub fn model(name: &str, cfg: &Config) -> Result<Arc<ObjectModel>> {
-    catalogue(name, &cfg.sim.hacd).unwrap_or_else(|| Err(Error::invalid("object kind", format!("unknown catalogue object '{name}'"))))
+    catalogue(name, &cfg.sim.hacd).unwrap_or_else(|| {
+        Err(Error::invalid(
+            "object kind",
+            format!("unknown catalogue object '{name}'"),
+        ))
+    })
 }
 
 /// One planned drop of the random-clutter generator (its height is chosen at drop time).
@@ -151,7 +161,10 @@ pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Resul
     let chosen: Vec<&str> = match set {
         ShapeSet::Ycb => {
             if n > names.len() {
-                return Err(Error::invalid("--objects", format!("the YCB set has {} objects, asked for {n}", names.len())));
+                return Err(Error::invalid(
+                    "--objects",
+                    format!("the YCB set has {} objects, asked for {n}", names.len()),
+                ));
             }
             let mut pick: Vec<&str> = names.choose_multiple(&mut rng, n).copied().collect();
             if let Some(i) = pick.iter().position(|&p| p == "029_plate") {
@@ -160,7 +173,9 @@ pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Resul
             }
             pick
         }
-        _ => (0..n).map(|_| *names.choose(&mut rng).expect("non-empty set")).collect(),
+        _ => (0..n)
+            .map(|_| *names.choose(&mut rng).expect("non-empty set"))
+            .collect(),
     };
     let ws = cfg.workspace;
     let inset = cfg.scene.drop_inset_m;
@@ -169,12 +184,20 @@ pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Resul
         let x = rng.gen_range(ws.x[0] + inset..ws.x[1] - inset);
         let y = rng.gen_range(ws.y[0] + inset..ws.y[1] - inset);
         let rotation = if name == "003_cracker_box" {
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.gen_range(0.0..std::f64::consts::TAU))
+            UnitQuaternion::from_axis_angle(
+                &Vector3::z_axis(),
+                rng.gen_range(0.0..std::f64::consts::TAU),
+            )
         } else {
             random_rotation(&mut rng)
         };
         let color = PALETTE[rng.gen_range(0..PALETTE.len())];
-        drops.push(Drop { model: model(name, cfg)?, xy: [x, y], rotation, color });
+        drops.push(Drop {
+            model: model(name, cfg)?,
+            xy: [x, y],
+            rotation,
+            color,
+        });
     }
     Ok(drops)
 }
@@ -202,7 +225,13 @@ pub fn drop_interval_ticks(cfg: &Config, dt: f64) -> u64 {
 }
 
 /// Drops `n` objects from `set` one after another (see [`plan_drops`]), then settles.
-pub fn random_clutter(world: &mut World, set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Result<SceneReport> {
+pub fn random_clutter(
+    world: &mut World,
+    set: ShapeSet,
+    n: usize,
+    seeds: &Seeds,
+    cfg: &Config,
+) -> Result<SceneReport> {
     let start_tick = world.tick();
     let interval = drop_interval_ticks(cfg, world.config().dt_s);
     for drop in plan_drops(set, n, seeds, cfg)? {
@@ -214,16 +243,34 @@ pub fn random_clutter(world: &mut World, set: ShapeSet, n: usize, seeds: &Seeds,
 }
 
 /// Adds an arrangement's objects as written, then settles.
-pub fn place_and_settle(world: &mut World, arrangement: &Arrangement, cfg: &Config) -> Result<SceneReport> {
+pub fn place_and_settle(
+    world: &mut World,
+    arrangement: &Arrangement,
+    cfg: &Config,
+) -> Result<SceneReport> {
     let start_tick = world.tick();
     for p in &arrangement.placements {
         world.add(p.model.clone(), &p.pose, p.color)?;
     }
     let settle = world.settle()?;
-    report(world, cfg, arrangement.placements.len(), arrangement.skipped, settle, start_tick)
+    report(
+        world,
+        cfg,
+        arrangement.placements.len(),
+        arrangement.skipped,
+        settle,
+        start_tick,
+    )
 }
 
-fn report(world: &World, cfg: &Config, objects: usize, skipped: usize, settle: Settle, start_tick: u64) -> Result<SceneReport> {
+fn report(
+    world: &World,
+    cfg: &Config,
+    objects: usize,
+    skipped: usize,
+    settle: Settle,
+    start_tick: u64,
+) -> Result<SceneReport> {
     let mut in_ws = 0;
     for (id, _) in world.objects() {
         let c = world.centre_of_mass(id)?;
@@ -231,7 +278,11 @@ fn report(world: &World, cfg: &Config, objects: usize, skipped: usize, settle: S
             in_ws += 1;
         }
     }
-    let fallen = world.removals().iter().filter(|r| r.reason == "fell off the table").count();
+    let fallen = world
+        .removals()
+        .iter()
+        .filter(|r| r.reason == "fell off the table")
+        .count();
     Ok(SceneReport {
         objects,
         objects_in_workspace: in_ws,
@@ -249,40 +300,67 @@ fn report(world: &World, cfg: &Config, objects: usize, skipped: usize, settle: S
 /// `.txt` (VPG's test cases). Meshes resolve against `mesh_dir`.
 pub fn load_arrangement(path: &Path, mesh_dir: &Path, cfg: &Config) -> Result<Arrangement> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let err = |line: usize, reason: String| Error::SceneFile { path: path.into(), line, reason };
+    let err = |line: usize, reason: String| Error::SceneFile {
+        path: path.into(),
+        line,
+        reason,
+    };
     if text.trim().is_empty() {
         return Err(err(1, "the file is empty".into()));
     }
     match path.extension().and_then(|e| e.to_str()) {
         Some("json") => load_json(path, &text, mesh_dir, cfg),
         Some("txt") => load_vpg(path, &text, mesh_dir, cfg),
-        other => Err(err(0, format!("unknown arrangement extension {other:?}: use .json or .txt"))),
+        other => Err(err(
+            0,
+            format!("unknown arrangement extension {other:?}: use .json or .txt"),
+        )),
     }
 }
 
 /// The mesh file's path, made absolute when it exists so a written scene reloads anywhere.
 fn resolve_mesh(mesh: &Path, mesh_dir: &Path) -> PathBuf {
-    let p = if mesh.is_absolute() { mesh.to_path_buf() } else { mesh_dir.join(mesh) };
+    let p = if mesh.is_absolute() {
+        mesh.to_path_buf()
+    } else {
+        mesh_dir.join(mesh)
+    };
     p.canonicalize().unwrap_or(p)
 }
 
 fn load_json(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Arrangement> {
-    let file: SceneFile = serde_json::from_str(text)
-        .map_err(|e| Error::SceneFile { path: path.into(), line: e.line(), reason: e.to_string() })?;
-    let err = |i: usize, reason: String| Error::SceneFile { path: path.into(), line: 0, reason: format!("objects[{i}]: {reason}") };
+    let file: SceneFile = serde_json::from_str(text).map_err(|e| Error::SceneFile {
+        path: path.into(),
+        line: e.line(),
+        reason: e.to_string(),
+    })?;
+    let err = |i: usize, reason: String| Error::SceneFile {
+        path: path.into(),
+        line: 0,
+        reason: format!("objects[{i}]: {reason}"),
+    };
     if file.format != "pushgrasp-scene" || file.version != 1 {
         return Err(Error::SceneFile {
             path: path.into(),
             line: 0,
-            reason: format!("expected format \"pushgrasp-scene\" version 1, got {:?} version {}", file.format, file.version),
+            reason: format!(
+                "expected format \"pushgrasp-scene\" version 1, got {:?} version {}",
+                file.format, file.version
+            ),
         });
     }
-    let mut arrangement = Arrangement { placements: Vec::new(), skipped: 0 };
+    let mut arrangement = Arrangement {
+        placements: Vec::new(),
+        skipped: 0,
+    };
     for (i, o) in file.objects.iter().enumerate() {
         let q = o.orientation;
         let qn = (q.iter().map(|v| v * v).sum::<f64>()).sqrt();
         if o.position.iter().chain(q.iter()).any(|v| !v.is_finite()) || (qn - 1.0).abs() > 1e-6 {
-            return Err(err(i, "position must be finite and orientation a unit quaternion [x, y, z, w]".into()));
+            return Err(err(
+                i,
+                "position must be finite and orientation a unit quaternion [x, y, z, w]".into(),
+            ));
         }
         if o.color.iter().any(|c| !(0.0..=1.0).contains(c)) {
             return Err(err(i, "color components must be in [0, 1]".into()));
@@ -294,39 +372,76 @@ fn load_json(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<A
         let model = match (&o.kind, &o.mesh) {
             (Some(k), None) => {
                 if o.scale != 1.0 || o.mass_kg.is_some() {
-                    return Err(err(i, "scale and mass_kg apply to mesh objects only".into()));
+                    return Err(err(
+                        i,
+                        "scale and mass_kg apply to mesh objects only".into(),
+                    ));
                 }
-                catalogue(k, &cfg.sim.hacd).unwrap_or_else(|| Err(Error::invalid("kind", format!("unknown catalogue object '{k}'")))).map_err(|e| err(i, e.to_string()))?
+                catalogue(k, &cfg.sim.hacd)
+                    .unwrap_or_else(|| {
+                        Err(Error::invalid(
+                            "kind",
+                            format!("unknown catalogue object '{k}'"),
+                        ))
+                    })
+                    .map_err(|e| err(i, e.to_string()))?
             }
             (None, Some(m)) => {
                 if !(o.scale.is_finite() && o.scale > 0.0) {
                     return Err(err(i, "scale must be > 0".into()));
                 }
                 let p = resolve_mesh(m, mesh_dir);
-                Arc::new(ObjectModel::from_obj(&p, o.scale, o.mass_kg, DEFAULT_MESH_DENSITY, &cfg.sim.hacd).map_err(|e| err(i, e.to_string()))?)
+                Arc::new(
+                    ObjectModel::from_obj(
+                        &p,
+                        o.scale,
+                        o.mass_kg,
+                        DEFAULT_MESH_DENSITY,
+                        &cfg.sim.hacd,
+                    )
+                    .map_err(|e| err(i, e.to_string()))?,
+                )
             }
             _ => return Err(err(i, "give exactly one of \"kind\" and \"mesh\"".into())),
         };
-        arrangement.placements.push(Placement { model, pose: pose_of(o.position, q), color: o.color });
+        arrangement.placements.push(Placement {
+            model,
+            pose: pose_of(o.position, q),
+            color: o.color,
+        });
     }
     Ok(arrangement)
 }
 
 fn load_vpg(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Arrangement> {
-    let mut arrangement = Arrangement { placements: Vec::new(), skipped: 0 };
+    let mut arrangement = Arrangement {
+        placements: Vec::new(),
+        skipped: 0,
+    };
     for (n, raw) in text.lines().enumerate() {
         let line = n + 1;
-        let err = |reason: String| Error::SceneFile { path: path.into(), line, reason };
+        let err = |reason: String| Error::SceneFile {
+            path: path.into(),
+            line,
+            reason,
+        };
         let fields: Vec<&str> = raw.split_whitespace().collect();
         if fields.is_empty() {
             continue;
         }
         if fields.len() != 10 {
-            return Err(err(format!("expected 10 fields `mesh.obj R G B x y z α β γ`, found {}", fields.len())));
+            return Err(err(format!(
+                "expected 10 fields `mesh.obj R G B x y z α β γ`, found {}",
+                fields.len()
+            )));
         }
         let mut v = [0.0f64; 9];
         for (k, f) in fields[1..].iter().enumerate() {
-            v[k] = f.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| err(format!("field {} ('{f}') is not a finite number", k + 2)))?;
+            v[k] = f
+                .parse::<f64>()
+                .ok()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| err(format!("field {} ('{f}') is not a finite number", k + 2)))?;
         }
         let color = [v[0] as f32, v[1] as f32, v[2] as f32];
         if color.iter().any(|c| !(0.0..=1.0).contains(c)) {
@@ -340,9 +455,15 @@ fn load_vpg(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Ar
         let mesh = Path::new(fields[0]);
         let file = resolve_mesh(mesh, mesh_dir);
         let model = if file.is_file() {
-            Arc::new(ObjectModel::from_obj(&file, 1.0, None, DEFAULT_MESH_DENSITY, &cfg.sim.hacd).map_err(|e| err(e.to_string()))?)
+            Arc::new(
+                ObjectModel::from_obj(&file, 1.0, None, DEFAULT_MESH_DENSITY, &cfg.sim.hacd)
+                    .map_err(|e| err(e.to_string()))?,
+            )
         } else {
-            let stem = mesh.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+            let stem = mesh
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or_default();
             match catalogue(stem, &cfg.sim.hacd) {
                 Some(m) => m.map_err(|e| err(e.to_string()))?,
                 None => {
@@ -358,11 +479,20 @@ fn load_vpg(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Ar
             arrangement.skipped += 1;
             continue;
         }
-        let pose = Isometry3::from_parts(Translation3::new(position[0], position[1], position[2]), UnitQuaternion::from_rotation_matrix(&r));
-        arrangement.placements.push(Placement { model, pose, color });
+        let pose = Isometry3::from_parts(
+            Translation3::new(position[0], position[1], position[2]),
+            UnitQuaternion::from_rotation_matrix(&r),
+        );
+        arrangement
+            .placements
+            .push(Placement { model, pose, color });
     }
     if arrangement.placements.is_empty() && arrangement.skipped == 0 {
-        return Err(Error::SceneFile { path: path.into(), line: 1, reason: "no objects".into() });
+        return Err(Error::SceneFile {
+            path: path.into(),
+            line: 1,
+            reason: "no objects".into(),
+        });
     }
     Ok(arrangement)
 }
@@ -378,14 +508,27 @@ pub fn scene_file(world: &World) -> Result<SceneFile> {
             Source::Catalogue => (Some(o.model.name.clone()), None, 1.0, None),
             Source::Mesh { path, scale, mass } => (None, Some(path.clone()), *scale, *mass),
         };
-        objects.push(ObjectSpec { kind, mesh, scale, mass_kg, color: o.color, position: [t.x, t.y, t.z], orientation: [q.i, q.j, q.k, q.w] });
+        objects.push(ObjectSpec {
+            kind,
+            mesh,
+            scale,
+            mass_kg,
+            color: o.color,
+            position: [t.x, t.y, t.z],
+            orientation: [q.i, q.j, q.k, q.w],
+        });
     }
-    Ok(SceneFile { format: "pushgrasp-scene".into(), version: 1, objects })
+    Ok(SceneFile {
+        format: "pushgrasp-scene".into(),
+        version: 1,
+        objects,
+    })
 }
 
 /// Writes the world's objects to `path` in the project's format.
 pub fn write_scene(world: &World, path: &Path) -> Result<()> {
     let file = scene_file(world)?;
-    let text = serde_json::to_string_pretty(&file).map_err(|e| Error::invalid("scene", e.to_string()))?;
+    let text =
+        serde_json::to_string_pretty(&file).map_err(|e| Error::invalid("scene", e.to_string()))?;
     std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
 }

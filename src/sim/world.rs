@@ -88,29 +88,55 @@ unsafe impl Send for World {}
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
     let q = iso.rotation.quaternion();
-    Pose { position: [t.x, t.y, t.z], rotation: [q.i, q.j, q.k, q.w] }
+    Pose {
+        position: [t.x, t.y, t.z],
+        rotation: [q.i, q.j, q.k, q.w],
+    }
 }
 
 fn from_pose(p: &Pose) -> Isometry3<f64> {
-    let q = UnitQuaternion::from_quaternion(Quaternion::new(p.rotation[3], p.rotation[0], p.rotation[1], p.rotation[2]));
-    Isometry3::from_parts(Translation3::new(p.position[0], p.position[1], p.position[2]), q)
+    let q = UnitQuaternion::from_quaternion(Quaternion::new(
+        p.rotation[3],
+        p.rotation[0],
+        p.rotation[1],
+        p.rotation[2],
+    ));
+    Isometry3::from_parts(
+        Translation3::new(p.position[0], p.position[1], p.position[2]),
+        q,
+    )
 }
 
 /// Object-frame → body-frame (centre of mass, principal axes) offset of a model.
 fn body_offset(model: &ObjectModel) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(model.com), UnitQuaternion::from_rotation_matrix(&model.principal))
+    Isometry3::from_parts(
+        Translation3::from(model.com),
+        UnitQuaternion::from_rotation_matrix(&model.principal),
+    )
 }
 
 impl World {
     /// An empty world: gravity, the table, the fixed step of `cfg`.
     pub fn new(cfg: &SimConfig) -> Result<Self> {
-        let mut w = Self { cfg: *cfg, native: cxx::UniquePtr::null(), objects: Vec::new(), removed: Vec::new(), tick: 0, robot: None };
+        let mut w = Self {
+            cfg: *cfg,
+            native: cxx::UniquePtr::null(),
+            objects: Vec::new(),
+            removed: Vec::new(),
+            tick: 0,
+            robot: None,
+        };
         w.native = w.fresh_native()?;
         Ok(w)
     }
 
     fn fresh_native(&self) -> Result<cxx::UniquePtr<ffi::World>> {
-        let mut native = ffi::new_world(self.cfg.gravity_z, self.cfg.solver_iterations, self.cfg.dt_s).map_err(Error::bullet)?;
+        let mut native = ffi::new_world(
+            self.cfg.gravity_z,
+            self.cfg.solver_iterations,
+            self.cfg.dt_s,
+        )
+        .map_err(Error::bullet)?;
         let table = ffi::Material {
             mass: 0.0,
             inertia: [0.0; 3],
@@ -121,8 +147,14 @@ impl World {
             margin: self.cfg.collision_margin_m,
             ccd_radius: 0.0,
         };
-        let pose = Pose { position: TABLE_CENTRE, rotation: [0.0, 0.0, 0.0, 1.0] };
-        native.pin_mut().add_static_box(TABLE_HALF_EXTENTS, &pose, &table).map_err(Error::bullet)?;
+        let pose = Pose {
+            position: TABLE_CENTRE,
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        };
+        native
+            .pin_mut()
+            .add_static_box(TABLE_HALF_EXTENTS, &pose, &table)
+            .map_err(Error::bullet)?;
         Ok(native)
     }
 
@@ -142,22 +174,39 @@ impl World {
     }
 
     /// Adds an object with its origin at `pose` (world frame), at rest.
-    pub fn add(&mut self, model: Arc<ObjectModel>, pose: &Isometry3<f64>, color: [f32; 3]) -> Result<ObjectId> {
+    pub fn add(
+        &mut self,
+        model: Arc<ObjectModel>,
+        pose: &Isometry3<f64>,
+        color: [f32; 3],
+    ) -> Result<ObjectId> {
         let native = self.add_native(&model, pose)?;
-        self.objects.push(Some(Object { model, color, native }));
+        self.objects.push(Some(Object {
+            model,
+            color,
+            native,
+        }));
         Ok(ObjectId(self.objects.len() - 1))
     }
 
     fn add_native(&mut self, model: &ObjectModel, pose: &Isometry3<f64>) -> Result<u32> {
-        if pose.translation.vector.iter().any(|v| !v.is_finite()) || pose.rotation.coords.iter().any(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("pose of {}", model.name), "is not finite"));
+        if pose.translation.vector.iter().any(|v| !v.is_finite())
+            || pose.rotation.coords.iter().any(|v| !v.is_finite())
+        {
+            return Err(Error::invalid(
+                format!("pose of {}", model.name),
+                "is not finite",
+            ));
         }
         let body = to_pose(&(pose * body_offset(model)));
         let m = model.material(&self.cfg);
         let w = self.native.pin_mut();
         let id = match model.body_collision() {
             Collision::Box { half } => w.add_box(half, &body, &m),
-            Collision::Cylinder { radius, half_height } => w.add_cylinder_z(radius, half_height, &body, &m),
+            Collision::Cylinder {
+                radius,
+                half_height,
+            } => w.add_cylinder_z(radius, half_height, &body, &m),
             Collision::Sphere { radius } => w.add_sphere(radius, &body, &m),
             Collision::Convex(parts) => {
                 let sizes: Vec<u32> = parts.iter().map(|p| p.len() as u32).collect();
@@ -165,7 +214,10 @@ impl World {
                 w.add_convex_parts(&points, &sizes, &body, &m)
             }
         };
-        id.map_err(|e| Error::Native { lib: "bullet", message: format!("adding {}: {}", model.name, e.what()) })
+        id.map_err(|e| Error::Native {
+            lib: "bullet",
+            message: format!("adding {}: {}", model.name, e.what()),
+        })
     }
 
     fn object(&self, id: ObjectId) -> Result<&Object> {
@@ -177,7 +229,10 @@ impl World {
 
     /// Live objects in id order.
     pub fn objects(&self) -> impl Iterator<Item = (ObjectId, &Object)> {
-        self.objects.iter().enumerate().filter_map(|(i, o)| o.as_ref().map(|o| (ObjectId(i), o)))
+        self.objects
+            .iter()
+            .enumerate()
+            .filter_map(|(i, o)| o.as_ref().map(|o| (ObjectId(i), o)))
     }
 
     /// Number of live objects.
@@ -213,18 +268,29 @@ impl World {
     pub fn velocity(&self, id: ObjectId) -> Result<(Vector3<f64>, Vector3<f64>)> {
         let o = self.object(id)?;
         let s = self.native.body_state(o.native).map_err(Error::bullet)?;
-        Ok((Vector3::from(s.linear_velocity), Vector3::from(s.angular_velocity)))
+        Ok((
+            Vector3::from(s.linear_velocity),
+            Vector3::from(s.angular_velocity),
+        ))
     }
 
     /// Sets an object's body velocity (m/s, rad/s), waking it.
-    pub fn set_velocity(&mut self, id: ObjectId, linear: Vector3<f64>, angular: Vector3<f64>) -> Result<()> {
+    pub fn set_velocity(
+        &mut self,
+        id: ObjectId,
+        linear: Vector3<f64>,
+        angular: Vector3<f64>,
+    ) -> Result<()> {
         let native = self.object(id)?.native;
         let mut s = self.native.body_state(native).map_err(Error::bullet)?;
         s.linear_velocity = linear.into();
         s.angular_velocity = angular.into();
         s.activation = 1;
         s.deactivation_time = 0.0;
-        self.native.pin_mut().set_body_state(native, &s).map_err(Error::bullet)
+        self.native
+            .pin_mut()
+            .set_body_state(native, &s)
+            .map_err(Error::bullet)
     }
 
     /// World-frame bounds of the object's collision shape: (min, max), m.
@@ -237,7 +303,9 @@ impl World {
     /// Largest `dir · p` over the object's collision surface (margin included), world frame.
     pub fn support(&self, id: ObjectId, dir: Vector3<f64>) -> Result<f64> {
         let o = self.object(id)?;
-        self.native.body_support(o.native, dir.into()).map_err(Error::bullet)
+        self.native
+            .body_support(o.native, dir.into())
+            .map_err(Error::bullet)
     }
 
     /// Full size of the collision surface along the world axes, m (exact, unlike the AABB).
@@ -252,16 +320,27 @@ impl World {
 
     /// Closest-hit fraction of each ray `from[i] → to[i]` against every body, `None` on a miss.
     pub fn ray_cast(&self, from: &[[f64; 3]], to: &[[f64; 3]]) -> Result<Vec<Option<f64>>> {
-        let r = self.native.ray_cast(from.as_flattened(), to.as_flattened()).map_err(Error::bullet)?;
+        let r = self
+            .native
+            .ray_cast(from.as_flattened(), to.as_flattened())
+            .map_err(Error::bullet)?;
         Ok(r.into_iter().map(|f| (f >= 0.0).then_some(f)).collect())
     }
 
     /// Removes an object, recording `reason`.
     pub fn remove(&mut self, id: ObjectId, reason: &'static str) -> Result<()> {
         let o = self.object(id)?.clone();
-        self.native.pin_mut().remove_body(o.native).map_err(Error::bullet)?;
+        self.native
+            .pin_mut()
+            .remove_body(o.native)
+            .map_err(Error::bullet)?;
         self.objects[id.0] = None;
-        self.removed.push(Removal { id, name: o.model.name.clone(), tick: self.tick, reason });
+        self.removed.push(Removal {
+            id,
+            name: o.model.name.clone(),
+            tick: self.tick,
+            reason,
+        });
         tracing::debug!(id = id.0, name = %o.model.name, reason, tick = self.tick, "object removed");
         Ok(())
     }
@@ -271,23 +350,39 @@ impl World {
         let mut left = n;
         while left > 0 {
             let chunk = left.min(u32::MAX as u64) as u32;
-            let r = self.native.pin_mut().step(chunk, self.cfg.max_speed_m_s).map_err(Error::bullet)?;
+            let r = self
+                .native
+                .pin_mut()
+                .step(chunk, self.cfg.max_speed_m_s)
+                .map_err(Error::bullet)?;
             if r >= 0 {
                 let at = (r >> 32) as u64;
                 let native = (r & 0xffff_ffff) as u32;
                 self.tick += at + 1;
                 if native == u32::MAX {
                     tracing::warn!(tick = self.tick, "robot joint state diverged");
-                    return Err(Error::SimDiverged { tick: self.tick, body: usize::MAX, what: "robot joint state is not finite".into() });
+                    return Err(Error::SimDiverged {
+                        tick: self.tick,
+                        body: usize::MAX,
+                        what: "robot joint state is not finite".into(),
+                    });
                 }
-                let body = self.objects.iter().position(|o| o.as_ref().is_some_and(|o| o.native == native)).unwrap_or(usize::MAX);
+                let body = self
+                    .objects
+                    .iter()
+                    .position(|o| o.as_ref().is_some_and(|o| o.native == native))
+                    .unwrap_or(usize::MAX);
                 let s = self.native.body_state(native).map_err(Error::bullet)?;
                 let what = format!(
                     "position {:?}, velocity {:?}, angular velocity {:?}",
                     s.pose.position, s.linear_velocity, s.angular_velocity
                 );
                 tracing::warn!(tick = self.tick, body, %what, "simulation diverged");
-                return Err(Error::SimDiverged { tick: self.tick, body, what });
+                return Err(Error::SimDiverged {
+                    tick: self.tick,
+                    body,
+                    what,
+                });
             }
             self.tick += chunk as u64;
             left -= chunk as u64;
@@ -298,7 +393,11 @@ impl World {
     /// Removes every object whose centre of mass is below `fall_z_m`; returns their ids.
     pub fn remove_fallen(&mut self) -> Result<Vec<ObjectId>> {
         let mut fallen = Vec::new();
-        for (id, _) in self.objects().map(|(i, o)| (i, o.native)).collect::<Vec<_>>() {
+        for (id, _) in self
+            .objects()
+            .map(|(i, o)| (i, o.native))
+            .collect::<Vec<_>>()
+        {
             if self.centre_of_mass(id)?.z < self.cfg.fall_z_m {
                 fallen.push(id);
             }
@@ -325,18 +424,28 @@ impl World {
             self.step(1)?;
             ticks += 1;
             let (v, w) = self.max_speeds();
-            still = if v < st.linear_m_s && w < st.angular_rad_s { still + 1 } else { 0 };
+            still = if v < st.linear_m_s && w < st.angular_rad_s {
+                still + 1
+            } else {
+                0
+            };
             if ticks % 100 == 0 {
                 self.remove_fallen()?;
             }
             if still >= st.still_ticks {
                 self.remove_fallen()?;
-                return Ok(Settle { ticks, settled: true });
+                return Ok(Settle {
+                    ticks,
+                    settled: true,
+                });
             }
         }
         self.remove_fallen()?;
         tracing::warn!(ticks, "scene did not settle within the tick cap");
-        Ok(Settle { ticks, settled: false })
+        Ok(Settle {
+            ticks,
+            settled: false,
+        })
     }
 
     /// Captures the full state.
@@ -344,18 +453,31 @@ impl World {
         let mut objects = Vec::with_capacity(self.objects.len());
         for o in &self.objects {
             objects.push(match o {
-                Some(o) => Some((o.clone(), self.native.body_state(o.native).map_err(Error::bullet)?)),
+                Some(o) => Some((
+                    o.clone(),
+                    self.native.body_state(o.native).map_err(Error::bullet)?,
+                )),
                 None => None,
             });
         }
         let robot = match &self.robot {
             Some(r) => {
                 let (q, qd) = self.robot_joints()?;
-                Some(RobotState { body: r.body.clone(), q, qd, command: r.command.clone() })
+                Some(RobotState {
+                    body: r.body.clone(),
+                    q,
+                    qd,
+                    command: r.command.clone(),
+                })
             }
             None => None,
         };
-        Ok(Snapshot { tick: self.tick, objects, removed: self.removed.clone(), robot })
+        Ok(Snapshot {
+            tick: self.tick,
+            objects,
+            removed: self.removed.clone(),
+            robot,
+        })
     }
 
     /// Restores a snapshot by rebuilding the native world with the same bodies in the same
@@ -367,7 +489,10 @@ impl World {
         self.robot = None;
         if let Some(r) = &snap.robot {
             self.add_robot(r.body.clone(), &r.q)?;
-            self.native.pin_mut().set_robot_joint_state(&r.q, &r.qd).map_err(Error::bullet)?;
+            self.native
+                .pin_mut()
+                .set_robot_joint_state(&r.q, &r.qd)
+                .map_err(Error::bullet)?;
             self.set_robot_motors(&r.command)?;
         }
         for entry in &snap.objects {
@@ -375,8 +500,14 @@ impl World {
                 None => self.objects.push(None),
                 Some((o, state)) => {
                     let native = self.add_native(&o.model, &Isometry3::identity())?;
-                    self.native.pin_mut().set_body_state(native, state).map_err(Error::bullet)?;
-                    self.objects.push(Some(Object { native, ..o.clone() }));
+                    self.native
+                        .pin_mut()
+                        .set_body_state(native, state)
+                        .map_err(Error::bullet)?;
+                    self.objects.push(Some(Object {
+                        native,
+                        ..o.clone()
+                    }));
                 }
             }
         }
@@ -391,29 +522,61 @@ impl World {
             return Err(Error::invalid("robot", "the world already has one"));
         }
         if q.len() != body.links.len() {
-            return Err(Error::invalid("robot joint values", format!("{} for {} links", q.len(), body.links.len())));
+            return Err(Error::invalid(
+                "robot joint values",
+                format!("{} for {} links", q.len(), body.links.len()),
+            ));
         }
         if let Some((half, centre)) = body.pedestal {
-            let m = ffi::Material { mass: 0.0, inertia: [0.0; 3], friction: self.cfg.friction, rolling_friction: 0.0, spinning_friction: 0.0, restitution: 0.0, margin: self.cfg.collision_margin_m, ccd_radius: 0.0 };
-            let pose = Pose { position: centre, rotation: [0.0, 0.0, 0.0, 1.0] };
-            self.native.pin_mut().add_static_box(half, &pose, &m).map_err(Error::bullet)?;
+            let m = ffi::Material {
+                mass: 0.0,
+                inertia: [0.0; 3],
+                friction: self.cfg.friction,
+                rolling_friction: 0.0,
+                spinning_friction: 0.0,
+                restitution: 0.0,
+                margin: self.cfg.collision_margin_m,
+                ccd_radius: 0.0,
+            };
+            let pose = Pose {
+                position: centre,
+                rotation: [0.0, 0.0, 0.0, 1.0],
+            };
+            self.native
+                .pin_mut()
+                .add_static_box(half, &pose, &m)
+                .map_err(Error::bullet)?;
         }
         let mut shapes = Vec::new();
         let mut hull = Vec::new();
-        let push_shapes = |list: &[(Isometry3<f64>, BodyShape)], shapes: &mut Vec<ffi::ShapeSpec>, hull: &mut Vec<f64>| {
+        let push_shapes = |list: &[(Isometry3<f64>, BodyShape)],
+                           shapes: &mut Vec<ffi::ShapeSpec>,
+                           hull: &mut Vec<f64>| {
             for (at, s) in list {
                 let (kind, dims, start, count) = match s {
                     BodyShape::Box { half } => (0u8, *half, 0, 0),
                     BodyShape::Sphere { radius } => (1, [*radius, 0.0, 0.0], 0, 0),
-                    BodyShape::Cylinder { radius, half_length } => (2, [*radius, *half_length, 0.0], 0, 0),
-                    BodyShape::Capsule { radius, half_length } => (3, [*radius, *half_length, 0.0], 0, 0),
+                    BodyShape::Cylinder {
+                        radius,
+                        half_length,
+                    } => (2, [*radius, *half_length, 0.0], 0, 0),
+                    BodyShape::Capsule {
+                        radius,
+                        half_length,
+                    } => (3, [*radius, *half_length, 0.0], 0, 0),
                     BodyShape::Hull { points } => {
                         let start = (hull.len() / 3) as u32;
                         hull.extend(points.iter().flatten());
                         (4, [0.0; 3], start, points.len() as u32)
                     }
                 };
-                shapes.push(ffi::ShapeSpec { kind, dims, pose: to_pose(at), hull_start: start, hull_count: count });
+                shapes.push(ffi::ShapeSpec {
+                    kind,
+                    dims,
+                    pose: to_pose(at),
+                    hull_start: start,
+                    hull_count: count,
+                });
             }
         };
         push_shapes(&body.base_shapes, &mut shapes, &mut hull);
@@ -444,12 +607,34 @@ impl World {
         }
         self.native
             .pin_mut()
-            .add_robot(&to_pose(&body.base), base_shapes, &links, &shapes, &hull, self.cfg.friction, self.cfg.collision_margin_m)
+            .add_robot(
+                &to_pose(&body.base),
+                base_shapes,
+                &links,
+                &shapes,
+                &hull,
+                self.cfg.friction,
+                self.cfg.collision_margin_m,
+            )
             .map_err(Error::bullet)?;
-        self.native.pin_mut().set_robot_joint_state(q, &vec![0.0; q.len()]).map_err(Error::bullet)?;
+        self.native
+            .pin_mut()
+            .set_robot_joint_state(q, &vec![0.0; q.len()])
+            .map_err(Error::bullet)?;
         let n = q.len();
-        let command = MotorCommand { position: q.to_vec(), velocity: vec![0.0; n], kp: vec![0.0; n], kd: vec![0.0; n], max_force: vec![0.0; n] };
-        self.robot = Some(RobotState { body, q: q.to_vec(), qd: vec![0.0; n], command });
+        let command = MotorCommand {
+            position: q.to_vec(),
+            velocity: vec![0.0; n],
+            kp: vec![0.0; n],
+            kd: vec![0.0; n],
+            max_force: vec![0.0; n],
+        };
+        self.robot = Some(RobotState {
+            body,
+            q: q.to_vec(),
+            qd: vec![0.0; n],
+            command,
+        });
         Ok(())
     }
 
@@ -484,7 +669,10 @@ impl World {
 
     /// Sets the motor targets of every link (applied from the next step).
     pub fn set_robot_motors(&mut self, c: &MotorCommand) -> Result<()> {
-        self.native.pin_mut().set_robot_motors(&c.position, &c.velocity, &c.kp, &c.kd, &c.max_force).map_err(Error::bullet)?;
+        self.native
+            .pin_mut()
+            .set_robot_motors(&c.position, &c.velocity, &c.kp, &c.kd, &c.max_force)
+            .map_err(Error::bullet)?;
         if let Some(r) = &mut self.robot {
             r.command.clone_from(c);
         }
@@ -493,22 +681,42 @@ impl World {
 
     /// Teleports the robot's joints (for resets), zero velocity.
     pub fn set_robot_joints(&mut self, q: &[f64]) -> Result<()> {
-        self.native.pin_mut().set_robot_joint_state(q, &vec![0.0; q.len()]).map_err(Error::bullet)
+        self.native
+            .pin_mut()
+            .set_robot_joint_state(q, &vec![0.0; q.len()])
+            .map_err(Error::bullet)
     }
 
     /// World poses of every link's centre-of-mass frame (the frame its shapes are given in).
     pub fn robot_com_poses(&self) -> Result<Vec<Isometry3<f64>>> {
         let v = self.native.robot_link_poses().map_err(Error::bullet)?;
-        Ok(v.chunks_exact(7).map(|p| from_pose(&Pose { position: [p[0], p[1], p[2]], rotation: [p[3], p[4], p[5], p[6]] })).collect())
+        Ok(v.chunks_exact(7)
+            .map(|p| {
+                from_pose(&Pose {
+                    position: [p[0], p[1], p[2]],
+                    rotation: [p[3], p[4], p[5], p[6]],
+                })
+            })
+            .collect())
     }
 
     /// World poses of every link's URDF frame.
     pub fn robot_link_poses(&self) -> Result<Vec<Isometry3<f64>>> {
-        let body = self.robot.as_ref().ok_or_else(|| Error::invalid("robot", "none in the world"))?.body.clone();
+        let body = self
+            .robot
+            .as_ref()
+            .ok_or_else(|| Error::invalid("robot", "none in the world"))?
+            .body
+            .clone();
         let v = self.native.robot_link_poses().map_err(Error::bullet)?;
         Ok(v.chunks_exact(7)
             .zip(&body.links)
-            .map(|(p, l)| from_pose(&Pose { position: [p[0], p[1], p[2]], rotation: [p[3], p[4], p[5], p[6]] }) * l.com_to_link)
+            .map(|(p, l)| {
+                from_pose(&Pose {
+                    position: [p[0], p[1], p[2]],
+                    rotation: [p[3], p[4], p[5], p[6]],
+                }) * l.com_to_link
+            })
             .collect())
     }
 
@@ -540,7 +748,9 @@ impl World {
     /// Raw dynamic state of an object's body (for bitwise comparisons).
     pub fn body_state(&self, id: ObjectId) -> Result<BodyState> {
         let o = self.object(id)?;
-        Ok(BodyState { raw: self.native.body_state(o.native).map_err(Error::bullet)? })
+        Ok(BodyState {
+            raw: self.native.body_state(o.native).map_err(Error::bullet)?,
+        })
     }
 }
 
@@ -548,6 +758,13 @@ impl BodyState {
     /// Raw bits of position, quaternion, linear and angular velocity.
     pub fn bits(&self) -> Vec<u64> {
         let r = &self.raw;
-        r.pose.position.iter().chain(&r.pose.rotation).chain(&r.linear_velocity).chain(&r.angular_velocity).map(|v| v.to_bits()).collect()
+        r.pose
+            .position
+            .iter()
+            .chain(&r.pose.rotation)
+            .chain(&r.linear_velocity)
+            .chain(&r.angular_velocity)
+            .map(|v| v.to_bits())
+            .collect()
     }
 }
