@@ -12,7 +12,7 @@ use crate::error::{Error, Result};
 pub fn per_trial(trials: &[TrialResult], path: &Path) -> Result<()> {
     let err = |e: String| Error::Io {
         path: path.into(),
-        source: std::io::Error::other(e),
+        error: std::io::Error::other(e),
     };
     let n = trials.len().max(1);
     let width = (40 * n as u32 + 40).clamp(320, 2400);

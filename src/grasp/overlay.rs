@@ -51,6 +51,6 @@ pub fn write(h: &Heightmap, candidates: &[GraspCandidate], path: &Path) -> Resul
     }
     img.save(path).map_err(|e| Error::Io {
         path: path.into(),
-        source: std::io::Error::other(e.to_string()),
+        error: std::io::Error::other(e.to_string()),
     })
 }

@@ -16,7 +16,7 @@ where
 {
     img.save(path).map_err(|e| Error::Io {
         path: path.into(),
-        source: std::io::Error::other(e.to_string()),
+        error: std::io::Error::other(e.to_string()),
     })
 }
 
