@@ -4,6 +4,7 @@
 #include <BulletDynamics/Featherstone/btMultiBody.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
 #include <BulletDynamics/Featherstone/btMultiBodyJointMotor.h>
+#include <BulletDynamics/Featherstone/btMultiBodyGearConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
 #include <HACD/hacdHACD.h>
@@ -59,6 +60,7 @@ World::~World() {
     for (auto& m : robot_->motors) {
       if (m) world_->removeMultiBodyConstraint(m.get());
     }
+    for (auto& c : robot_->couplings) world_->removeMultiBodyConstraint(c.get());
     for (auto& c : robot_->colliders) world_->removeCollisionObject(c.get());
     world_->removeMultiBody(robot_->body.get());
   }
@@ -411,6 +413,30 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
   mb->forwardKinematics(q, m);
   mb->updateCollisionObjectWorldTransforms(q, m);
   robot_ = std::move(robot);
+}
+
+void World::couple_robot_joints(uint32_t a, uint32_t b, double max_force) {
+  if (!robot_) throw std::logic_error("no robot");
+  btMultiBody* mb = robot_->body.get();
+  const int n = mb->getNumLinks();
+  if (a >= static_cast<uint32_t>(n) || b >= static_cast<uint32_t>(n) || a == b) {
+    throw std::invalid_argument("coupled links out of range");
+  }
+  if (mb->getLink(a).m_jointType == btMultibodyLink::eFixed ||
+      mb->getLink(b).m_jointType == btMultibodyLink::eFixed) {
+    throw std::invalid_argument("coupled links must have moving joints");
+  }
+  if (!(max_force > 0.0) || !std::isfinite(max_force)) throw std::invalid_argument("coupling force must be positive");
+  const btMatrix3x3 identity = btMatrix3x3::getIdentity();
+  auto gear = std::make_unique<btMultiBodyGearConstraint>(mb, a, mb, b, btVector3(0, 0, 0), btVector3(0, 0, 0),
+                                                          identity, identity);
+  // qd_a + ratio * qd_b = 0 with ratio -1: the joints move together; the position error
+  // is corrected at this rate so they do not drift apart.
+  gear->setGearRatio(-1.0);
+  gear->setErp(0.2);
+  gear->setMaxAppliedImpulse(max_force * dt_);
+  world_->addMultiBodyConstraint(gear.get());
+  robot_->couplings.push_back(std::move(gear));
 }
 
 rust::Vec<double> World::robot_joint_state() const {

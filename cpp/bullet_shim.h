@@ -19,6 +19,7 @@ class btCollisionShape;
 class btMultiBody;
 class btMultiBodyLinkCollider;
 class btMultiBodyJointMotor;
+class btMultiBodyGearConstraint;
 
 namespace pushgrasp {
 
@@ -41,6 +42,7 @@ struct Robot {
   std::vector<std::unique_ptr<btMultiBodyLinkCollider>> colliders;
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
   std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;  // null for fixed links
+  std::vector<std::unique_ptr<btMultiBodyGearConstraint>> couplings;
 };
 
 /// A Bullet multibody dynamics world with a fixed step.
@@ -83,6 +85,8 @@ class World {
   void set_robot_motors(rust::Slice<const double> q, rust::Slice<const double> qd,
                         rust::Slice<const double> kp, rust::Slice<const double> kd,
                         rust::Slice<const double> max_force);
+  /// Holds link b's joint position equal to link a's (a gear constraint, force-limited).
+  void couple_robot_joints(uint32_t a, uint32_t b, double max_force);
   /// World pose (7 values: xyz, quaternion xyzw) of every link's centre-of-mass frame.
   rust::Vec<double> robot_link_poses() const;
   /// Contact points (penetration below `depth`) between the robot and the table.

@@ -40,6 +40,8 @@ pub struct StepOutcome {
     pub changed_pixels: u64,
     /// How the controller ended the primitive.
     pub kind: OutcomeKind,
+    /// Why the controller cut it short, if it did.
+    pub detail: Option<String>,
     /// Ticks the primitive took.
     pub ticks: u64,
     /// Objects carried to the bin during this step.
@@ -92,6 +94,8 @@ impl Env {
         let ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
         let search = GraspSearch {
             threads: cfg.threads,
+            pregrasp: cfg.control.pregrasp_m,
+            lift: cfg.control.lift_m,
             ..GraspSearch::default()
         };
         Ok(Self {
@@ -212,8 +216,19 @@ impl Env {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let surface = local_max(h, x, y, 0.01);
+                let th = theta(*rotation);
+                // A closed gripper pushes the same either way round: take the other closing
+                // sign when only that one is reachable.
+                let kin = &self.ctl.kin;
+                let sign = if !primitives::push_reachable(kin, x, y, th, surface, tip, &natural, c)
+                    && primitives::push_reachable(kin, x, y, th, surface, tip, &-natural, c)
+                {
+                    -natural
+                } else {
+                    natural
+                };
                 (
-                    primitives::push(x, y, theta(*rotation), surface, tip, &home, &natural, c),
+                    primitives::push(x, y, th, surface, tip, &home, &sign, c),
                     "push",
                 )
             }
@@ -225,12 +240,12 @@ impl Env {
                     )
                 })?;
                 (
+                    // The sampler's reachability filter already chose the executable form.
                     primitives::grasp(
                         &g.pose,
                         g.width,
                         &home,
                         &self.ctl.bin_pose(),
-                        &natural,
                         &self.ctl.gripper_model(),
                         c,
                     ),
@@ -243,11 +258,10 @@ impl Env {
                 let pose = top_down([x, y, (top - 0.02).max(0.02)], theta(*rotation));
                 (
                     primitives::grasp(
-                        &pose,
+                        &primitives::prefer_closing(&pose, &natural),
                         0.06,
                         &home,
                         &self.ctl.bin_pose(),
-                        &natural,
                         &self.ctl.gripper_model(),
                         c,
                     ),
@@ -281,6 +295,7 @@ impl Env {
             changed: change.changed,
             changed_pixels: change.changed_pixels,
             kind: out.kind,
+            detail: out.detail.or_else(|| out.fault.map(|f| format!("{f:?}"))),
             ticks: out.ticks,
             binned,
             gone,

@@ -1244,11 +1244,10 @@ fn cmd_control(mut cfg: Config, a: ControlArgs) -> Result<()> {
                 &cfg.control,
             ),
             Action::Grasp { pose, width } => primitives::grasp(
-                &pose,
+                &primitives::prefer_closing(&pose, &ctl.natural_closing()),
                 width,
                 ctl.home(),
                 &ctl.bin_pose(),
-                &ctl.natural_closing(),
                 &ctl.gripper_model(),
                 &cfg.control,
             ),

@@ -28,11 +28,10 @@ fn a_lone_cube_is_grasped_top_down_and_held() {
     ctl.hold(100).unwrap();
     let pose = top_down([-0.5, 0.05, 0.025], 0.3);
     let program = primitives::grasp(
-        &pose,
+        &primitives::prefer_closing(&pose, &ctl.natural_closing()),
         0.05,
         ctl.home(),
         &ctl.bin_pose(),
-        &ctl.natural_closing(),
         &ctl.gripper_model(),
         &cfg.control,
     );

@@ -48,11 +48,10 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
     let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
     let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
     let program = primitives::grasp(
-        &pose,
+        &primitives::prefer_closing(&pose, &ctl.natural_closing()),
         0.012,
         ctl.home(),
         &ctl.bin_pose(),
-        &ctl.natural_closing(),
         &ctl.gripper_model(),
         &cfg.control,
     );

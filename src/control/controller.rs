@@ -340,7 +340,24 @@ impl<R: Robot> Controller<R> {
                         &speeds,
                         self.dt,
                     )
+                    .map_err(|e| tracing::trace!(error = %e, "waypoint skipped"))
                     .ok()
+                })
+            }
+            Step::RiseTo(poses) => {
+                let line = self.plan(&Step::LineToFirst(poses.clone()))?;
+                line.or_else(|| {
+                    poses.iter().find_map(|p| {
+                        let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
+                        Some(Trajectory::joint_move(
+                            &self.q_target,
+                            &q,
+                            &self.speed,
+                            &self.accel,
+                            scale * self.cfg.control.carry_speed_scale,
+                            self.dt,
+                        ))
+                    })
                 })
             }
             Step::LineTo(p) => {
@@ -379,9 +396,10 @@ impl<R: Robot> Controller<R> {
         while i < steps.len() {
             let step = steps[i].clone();
             i += 1;
+            tracing::trace!(tick = self.tick, step = ?step, "step");
             match &step {
                 Step::Gripper(cmd, ticks) => {
-                    self.gripper.command = *cmd;
+                    self.gripper.set(*cmd, self.state.gripper_gap);
                     if let Some(f) = self.hold(*ticks)? {
                         out.kind = OutcomeKind::GuardStop;
                         out.fault = Some(f);
@@ -410,31 +428,7 @@ impl<R: Robot> Controller<R> {
                     Err(e) => {
                         out.kind = OutcomeKind::Unreachable;
                         out.detail = Some(e.to_string());
-                        // Rise straight up first (when the arm can), so going home sweeps nothing.
-                        let here = self.kin.fk(&self.q_target);
-                        let up = nalgebra::Translation3::new(
-                            0.0,
-                            0.0,
-                            (self.cfg.control.transfer_height_m - here.translation.vector.z)
-                                .max(0.0),
-                        ) * here;
-                        let speeds: Vec<f64> = self
-                            .speed
-                            .iter()
-                            .map(|s| s * self.cfg.robot.speed_scale)
-                            .collect();
-                        if let Ok(rise) = Trajectory::line(
-                            &self.kin,
-                            &self.q_target,
-                            &up,
-                            self.cfg.control.line_speed_m_s,
-                            self.cfg.control.line_accel_m_s2,
-                            &speeds,
-                            self.dt,
-                        ) {
-                            self.follow(&rise)?;
-                        }
-                        self.gripper.command = super::GripperCommand::OPEN;
+                        self.retreat()?;
                         let home = Trajectory::joint_move(
                             &self.q_target,
                             &self.home,
@@ -459,6 +453,43 @@ impl<R: Robot> Controller<R> {
         }
         tracing::debug!(primitive = ?out.primitive, kind = ?out.kind, ticks = out.ticks, grasped = ?out.grasped, "primitive done");
         Ok(out)
+    }
+
+    /// After an unreachable step: open the gripper where the arm is (whatever it holds stays in
+    /// the workspace), then rise straight up as far as the arm can (to the transfer height, or
+    /// less near the base), so the joint move home that follows sweeps over the clutter.
+    fn retreat(&mut self) -> Result<()> {
+        self.gripper
+            .set(super::GripperCommand::OPEN, self.state.gripper_gap);
+        self.hold(200)?;
+        let here = self.kin.fk(&self.q_target);
+        let z = here.translation.vector.z;
+        let c = &self.cfg.control;
+        let speeds: Vec<f64> = self
+            .speed
+            .iter()
+            .map(|s| s * self.cfg.robot.speed_scale)
+            .collect();
+        let rise = [c.transfer_height_m - z, 0.15, 0.08, 0.04]
+            .into_iter()
+            .filter(|dz| *dz > 0.0)
+            .find_map(|dz| {
+                let up = nalgebra::Translation3::new(0.0, 0.0, dz) * here;
+                Trajectory::line(
+                    &self.kin,
+                    &self.q_target,
+                    &up,
+                    c.line_speed_m_s,
+                    c.line_accel_m_s2,
+                    &speeds,
+                    self.dt,
+                )
+                .ok()
+            });
+        if let Some(rise) = rise {
+            self.follow(&rise)?;
+        }
+        Ok(())
     }
 
     /// The bin pose: tool above the bin pointing down.

@@ -89,6 +89,14 @@ impl GripperServo {
         }
     }
 
+    /// A new register command, the fingers now `gap` apart: the gripper's position controller
+    /// moves on from where the fingers are (after squeezing an object the setpoint is far
+    /// inside it, and a ramp from there would keep squeezing before it lets go).
+    pub fn set(&mut self, command: GripperCommand, gap: f64) {
+        self.command = command;
+        self.setpoint = gap.clamp(0.0, self.model.max_aperture);
+    }
+
     /// Advances one tick of `dt` s; returns (per-finger position target m, force N).
     pub fn tick(&mut self, dt: f64) -> (f64, f64) {
         let target = self.model.gap(self.command.position);

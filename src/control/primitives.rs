@@ -22,6 +22,9 @@ pub enum Step {
     JointToFirst(Vec<Isometry3<f64>>),
     /// Straight line to the first reachable of these poses; none reachable = stay.
     LineToFirst(Vec<Isometry3<f64>>),
+    /// As `LineToFirst`; when no line reaches any of them, a joint move to the first with an
+    /// IK solution (rising from a posture near its joint limits, where lines fail).
+    RiseTo(Vec<Isometry3<f64>>),
     /// Set the gripper registers and hold for this many ticks.
     Gripper(GripperCommand, u64),
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
@@ -90,44 +93,97 @@ pub fn push(
 ) -> Program {
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
+    // Onto the start from above: the transfer height first, lower near the base.
+    let above: Vec<Isometry3<f64>> = heights(c.transfer_height_m, z + c.push_approach_m)
+        .chain(push_approach_low(z, c))
+        .map(|h| push_pose(x, y, h, theta, natural))
+        .collect();
     Program {
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
-            Step::JointToFirst(
-                heights(c.transfer_height_m, z + c.push_approach_m)
-                    .map(|h| push_pose(x, y, h, theta, natural))
-                    .collect(),
-            ),
-            Step::LineTo(push_pose(x, y, z + c.push_approach_m, theta, natural)),
+            Step::JointToFirst(above),
             Step::LineTo(push_pose(x, y, z, theta, natural)),
             Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
-            Step::LineTo(push_pose(
-                x + dx,
-                y + dy,
-                z + c.push_approach_m,
-                theta,
-                natural,
-            )),
+            Step::LineToFirst(
+                std::iter::once(z + c.push_approach_m)
+                    .chain(push_approach_low(z, c))
+                    .map(|h| push_pose(x + dx, y + dy, h, theta, natural))
+                    .collect(),
+            ),
             Step::JointTo(home.to_vec()),
         ],
         on_failure: vec![],
     }
 }
 
-/// A 6-DoF grasp: open to `width` + 2 cm, to the pre-grasp (0.10 m back along the approach),
-/// in along the approach, close with the force limit, lift 0.15 m, check the gap; if held,
-/// carry to the bin and open; then home.
+/// Approach heights below the usual one, for pushes near the base (where the wrist cannot be
+/// as high above the tool).
+fn push_approach_low(z: f64, c: &ControlConfig) -> [f64; 2] {
+    [z + c.push_approach_m / 2.0, z + c.push_approach_m / 4.0]
+}
+
+/// The lift heights a grasp tries, highest first (near the base the arm cannot lift as far).
+pub fn lift_heights(lift: f64) -> [f64; 3] {
+    [lift, lift * 2.0 / 3.0, lift * 0.4]
+}
+
+/// Whether the arm can execute [`push`] with these arguments: the pose above the start has an
+/// IK solution, and lines reach down to the start and along the push without an IK branch
+/// jump (a coarse version of the controller's lines, for choosing between the two closing
+/// signs and for policies that avoid pushes the arm cannot make).
+#[allow(clippy::too_many_arguments)]
+pub fn push_reachable(
+    kin: &crate::robot::Kinematics,
+    x: f64,
+    y: f64,
+    theta: f64,
+    surface: f64,
+    tip_below_tcp: f64,
+    natural: &Vector3<f64>,
+    c: &ControlConfig,
+) -> bool {
+    let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
+    let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
+    let opts = crate::robot::IkOptions {
+        restarts: 2,
+        ..Default::default()
+    };
+    let Some((h, q)) = std::iter::once(z + c.push_approach_m)
+        .chain(push_approach_low(z, c))
+        .find_map(|h| {
+            kin.ik(&push_pose(x, y, h, theta, natural), &opts)
+                .ok()
+                .map(|q| (h, q))
+        })
+    else {
+        return false;
+    };
+    let pieces = |d: f64| (d / 0.025).ceil() as usize;
+    kin.line_reachable(&q, &push_pose(x, y, z, theta, natural), pieces(h - z), 0.5)
+        .and_then(|q| {
+            kin.line_reachable(
+                &q,
+                &push_pose(x + dx, y + dy, z, theta, natural),
+                pieces(c.push_length_m),
+                0.5,
+            )
+        })
+        .is_some()
+}
+
+/// A 6-DoF grasp at `pose` as given (callers choose between its two symmetric forms, e.g.
+/// with [`prefer_closing`]): open to `width` + 2 cm, to the pre-grasp (0.10 m back along the
+/// approach), in along the approach, close with the force limit, lift 0.15 m (or less where
+/// the arm cannot), check the gap; if held, carry to the bin and open; then home.
 pub fn grasp(
     pose: &Isometry3<f64>,
     width: f64,
     home: &[f64],
     bin_pose: &Isometry3<f64>,
-    natural: &Vector3<f64>,
     gripper: &super::GripperModel,
     c: &ControlConfig,
 ) -> Program {
-    let pose = &prefer_closing(pose, natural);
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
     // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter.
@@ -136,9 +192,22 @@ pub fn grasp(
     let above_pre: Vec<Isometry3<f64>> = heights(c.transfer_height_m, pre.translation.vector.z)
         .map(|h| raise(&pre, h))
         .collect();
-    let lift = Translation3::new(0.0, 0.0, c.lift_m) * pose;
-    let transfer: Vec<Isometry3<f64>> = heights(c.transfer_height_m, lift.translation.vector.z)
-        .map(|h| raise(&lift, h))
+    let lifts: Vec<Isometry3<f64>> = lift_heights(c.lift_m)
+        .iter()
+        .map(|h| Translation3::new(0.0, 0.0, *h) * pose)
+        .collect();
+    let lift = lifts[0];
+    // Rise to the transfer height before carrying: straight up holding the grasp's
+    // orientation, else turning toward the bin pose's on the way up (a tilted grasp often
+    // cannot rise far as it is), else by a joint move, else stay.
+    let up: Vec<f64> = heights(c.transfer_height_m, lift.translation.vector.z)
+        .filter(|h| *h > lift.translation.vector.z + 1e-6)
+        .collect();
+    let turned = Isometry3::from_parts(lift.translation, bin_pose.rotation);
+    let transfer: Vec<Isometry3<f64>> = up
+        .iter()
+        .map(|h| raise(&lift, *h))
+        .chain(up.iter().map(|h| raise(&turned, *h)))
         .collect();
     let open = GripperCommand {
         position: gripper.position_for(width + 0.02),
@@ -152,9 +221,9 @@ pub fn grasp(
             Step::LineTo(pre),
             Step::LineTo(*pose),
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
-            Step::LineTo(lift),
+            Step::LineToFirst(lifts),
             Step::CheckGrasp,
-            Step::LineToFirst(transfer.clone()),
+            Step::RiseTo(transfer.clone()),
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, 300),
             Step::JointTo(home.to_vec()),

@@ -79,7 +79,10 @@ impl Trajectory {
     }
 
     /// A straight line of the tool from `kin.fk(from)` to `to` (rotation slerped) at up to
-    /// `speed` m/s and `accel` m/s², solving IK every 10 ticks from the previous solution.
+    /// `speed` m/s and `accel` m/s², solving IK every 10 ticks from the previous solution. Where
+    /// the joints cannot follow that speed (a line passing near the base axis turns joint 0 fast)
+    /// the line is slowed down, by up to [`MAX_LINE_SLOWDOWN`]; beyond that the IK branch jumped
+    /// (a singularity) and the line is an error.
     pub fn line(
         kin: &Kinematics,
         from: &[f64],
@@ -95,46 +98,35 @@ impl Trajectory {
         let t = quintic_time(dist, speed, accel)
             .max(quintic_time(angle, 1.0, 4.0))
             .max(dt);
-        let ticks = ((t / dt).ceil() as usize).max(1);
-        let every = 10usize;
-        let mut knots: Vec<(usize, Vec<f64>)> = vec![(0, from.to_vec())];
-        // No restarts and no posture pull: each knot stays next to the previous one.
-        let opts = IkOptions {
-            restarts: 0,
-            posture_gain: 0.0,
-            ..IkOptions::default()
-        };
-        let mut q = from.to_vec();
-        let mut i = every.min(ticks);
-        loop {
-            let s = quintic(i as f64 / ticks as f64);
-            let pose = start.lerp_slerp(to, s);
-            q = kin.ik_from(&pose, &q, &opts).map_err(|e| {
-                Error::invalid(
+        let (knots, excess) = line_knots(kin, from, &start, to, t, joint_speed, dt)?;
+        let knots = if excess > 1.0 {
+            if excess > MAX_LINE_SLOWDOWN {
+                let j = excess_joint(&knots, joint_speed, dt);
+                return Err(Error::invalid(
                     "Cartesian line",
-                    format!("at {:.0} % of the way: {e}", s * 100.0),
-                )
-            })?;
-            let prev = &knots.last().expect("knot").1;
-            let span = (i - knots.last().expect("knot").0) as f64 * dt;
-            for j in 0..q.len() {
-                if (q[j] - prev[j]).abs() / span > joint_speed[j] * 1.2 {
-                    return Err(Error::invalid(
-                        "Cartesian line",
-                        format!("joint {j} would exceed its speed limit (near a singularity?)"),
-                    ));
-                }
+                    format!(
+                        "joint {j} would need {excess:.1}× its speed limit (an IK branch jump near \
+                         a singularity?)"
+                    ),
+                ));
             }
-            knots.push((i, q.clone()));
-            if i == ticks {
-                break;
+            let (k, e) = line_knots(kin, from, &start, to, t * excess * 1.05, joint_speed, dt)?;
+            if e > 1.0 {
+                let j = excess_joint(&k, joint_speed, dt);
+                return Err(Error::invalid(
+                    "Cartesian line",
+                    format!("joint {j} exceeds its speed limit even slowed down"),
+                ));
             }
-            i = (i + every).min(ticks);
-        }
+            k
+        } else {
+            knots
+        };
         // Cubic Hermite (Catmull–Rom) between knots: continuous joint velocity, so the guard's
         // acceleration limit does not make the arm lag behind the line.
         let dof = from.len();
         let n = knots.len();
+        let ticks = knots[n - 1].0;
         let tangent = |k: usize, j: usize| -> f64 {
             if k == 0 || k + 1 == n {
                 0.0
@@ -164,4 +156,71 @@ impl Trajectory {
         }
         Ok(Self { dof, samples })
     }
+}
+
+/// How much slower than planned a Cartesian line may run before it counts as infeasible.
+pub const MAX_LINE_SLOWDOWN: f64 = 8.0;
+
+/// (tick, joint values) knots of a line.
+type Knots = Vec<(usize, Vec<f64>)>;
+
+/// IK knots every 10 ticks along a line of duration `t`, and the largest ratio of a joint's
+/// speed between knots to its limit.
+fn line_knots(
+    kin: &Kinematics,
+    from: &[f64],
+    start: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+    t: f64,
+    joint_speed: &[f64],
+    dt: f64,
+) -> Result<(Knots, f64)> {
+    let ticks = ((t / dt).ceil() as usize).max(1);
+    let every = 10usize;
+    let mut knots: Knots = vec![(0, from.to_vec())];
+    // No restarts and no posture pull: each knot stays next to the previous one.
+    let opts = IkOptions {
+        restarts: 0,
+        posture_gain: 0.0,
+        ..IkOptions::default()
+    };
+    let mut q = from.to_vec();
+    let mut excess = 0.0f64;
+    let mut i = every.min(ticks);
+    loop {
+        let s = quintic(i as f64 / ticks as f64);
+        let pose = start.lerp_slerp(to, s);
+        q = kin.ik_from(&pose, &q, &opts).map_err(|e| {
+            Error::invalid(
+                "Cartesian line",
+                format!("at {:.0} % of the way: {e}", s * 100.0),
+            )
+        })?;
+        let (i0, prev) = knots.last().expect("knot");
+        let span = (i - i0) as f64 * dt;
+        for j in 0..q.len() {
+            excess = excess.max((q[j] - prev[j]).abs() / span / joint_speed[j]);
+        }
+        knots.push((i, q.clone()));
+        if i == ticks {
+            break;
+        }
+        i = (i + every).min(ticks);
+    }
+    Ok((knots, excess))
+}
+
+/// The joint with the largest speed-to-limit ratio between knots.
+fn excess_joint(knots: &Knots, joint_speed: &[f64], dt: f64) -> usize {
+    let mut best = (0, 0.0);
+    for w in knots.windows(2) {
+        let span = (w[1].0 - w[0].0) as f64 * dt;
+        for (j, lim) in joint_speed.iter().enumerate() {
+            let r = (w[1].1[j] - w[0].1[j]).abs() / span / lim;
+            if r > best.1 {
+                best = (j, r);
+            }
+        }
+    }
+    best.0
 }

@@ -14,6 +14,9 @@ pub struct StepRecord {
     pub grasped: Option<bool>,
     pub changed: bool,
     pub outcome: String,
+    /// Why the controller cut the primitive short (an unreachable step, a guard fault).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detail: Option<String>,
     pub ticks: u64,
     pub binned: Vec<String>,
     pub gone: Vec<String>,

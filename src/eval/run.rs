@@ -90,7 +90,7 @@ pub fn action_cap(n: usize) -> usize {
 
 fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
     match name {
-        "geometric" => Ok(Box::new(Geometric)),
+        "geometric" => Ok(Box::new(Geometric::default())),
         "random" => Ok(Box::new(RandomPolicy::new(seeds.stream("random_policy")))),
         other => Err(Error::invalid(
             "policy",
@@ -140,6 +140,7 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
         let obs = env.observe()?;
         let d = policy.decide(&obs);
         let out = env.step(&obs, &d.action)?;
+        policy.outcome(&obs, &d.action, &out);
         r.actions += 1;
         if out.primitive == "grasp" {
             r.grasps += 1;
@@ -161,6 +162,7 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
             grasped: out.grasped,
             changed: out.changed,
             outcome: format!("{:?}", out.kind),
+            detail: out.detail,
             ticks: out.ticks,
             binned: out.binned,
             gone: out.gone,

@@ -159,6 +159,8 @@ pub(crate) mod ffi {
             kd: &[f64],
             max_force: &[f64],
         ) -> Result<()>;
+        fn couple_robot_joints(self: Pin<&mut World>, a: u32, b: u32, max_force: f64)
+            -> Result<()>;
         fn robot_link_poses(self: &World) -> Result<Vec<f64>>;
         fn robot_table_contacts(self: &World, depth: f64) -> u32;
         fn ray_cast(self: &World, from: &[f64], to: &[f64]) -> Result<Vec<f64>>;

@@ -122,6 +122,19 @@ fn ser_pose<S: serde::Serializer>(p: &Isometry3<f64>, s: S) -> Result<S::Ok, S::
 }
 
 impl GraspCandidate {
+    /// The same grasp turned half a turn about its approach (a parallel jaw is symmetric):
+    /// closing and hand axes negated, the contact sides swapped.
+    pub fn flipped(&self) -> Self {
+        let a = self.pose.rotation * Vector3::x_axis();
+        let flip = nalgebra::UnitQuaternion::from_axis_angle(&a, std::f64::consts::PI);
+        Self {
+            pose: Isometry3::from_parts(self.pose.translation, flip * self.pose.rotation),
+            hand_offset: -self.hand_offset,
+            contacts: (self.contacts.1, self.contacts.0),
+            ..self.clone()
+        }
+    }
+
     /// Approach direction (unit), world frame.
     pub fn approach(&self) -> Vector3<f64> {
         self.pose.rotation * Vector3::x()

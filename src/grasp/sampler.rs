@@ -49,6 +49,8 @@ pub struct GraspSearch {
     pub deepen_step: f64,
     /// Pre-grasp offset along the approach, m (for the filters).
     pub pregrasp: f64,
+    /// Lift after closing, m (the reachability filter checks the lift too).
+    pub lift: f64,
     /// Threads (rayon and PCL).
     pub threads: usize,
 }
@@ -69,6 +71,7 @@ impl Default for GraspSearch {
             axis_tolerance: 10f64.to_radians(),
             deepen_step: 0.005,
             pregrasp: 0.10,
+            lift: 0.15,
             threads: 2,
         }
     }
@@ -604,31 +607,66 @@ pub fn generate_views(
         }
     }
     if let Some(kin) = kin {
-        let opts = IkOptions {
-            restarts: 2,
-            ..IkOptions::default()
-        };
-        let ok: Vec<bool> = pool.install(|| {
+        let natural = kin.fk(&kin.rest).rotation * Vector3::y();
+        let before = kept.len();
+        kept = pool.install(|| {
             kept.par_iter()
-                .map(|g| {
-                    let pre = Isometry3::from_parts(
-                        Translation3::from(-g.approach() * search.pregrasp),
-                        UnitQuaternion::identity(),
-                    ) * g.pose;
-                    kin.ik(&g.pose, &opts).is_ok() && kin.ik(&pre, &opts).is_ok()
-                })
+                .filter_map(|g| executable(kin, g, &natural, search))
                 .collect()
         });
-        let before = kept.len();
-        kept = kept
-            .into_iter()
-            .zip(ok)
-            .filter_map(|(g, ok)| ok.then_some(g))
-            .collect();
         rep.removed_reach = before - kept.len();
     }
     rep.after_filters = kept.len();
     rep.filter_ms = ms(tf);
     rep.total_ms = ms(t0);
     Ok((hands, kept, rep))
+}
+
+/// The grasp as the arm can execute it, or `None`: of its two symmetric forms, the one whose
+/// closing axis is nearer `natural` (the arm's at rest, so the wrist does not turn half a turn)
+/// first. Executable means the pre-grasp has an IK solution, the approach line from it reaches
+/// the grasp without an IK branch jump, and one of the lift heights the primitive tries is
+/// reachable by a line from there.
+fn executable(
+    kin: &Kinematics,
+    g: &GraspCandidate,
+    natural: &Vector3<f64>,
+    search: &GraspSearch,
+) -> Option<GraspCandidate> {
+    let preferred = if g.closing().dot(natural) < 0.0 {
+        g.flipped()
+    } else {
+        g.clone()
+    };
+    let other = preferred.flipped();
+    [preferred, other]
+        .into_iter()
+        .find(|c| reachable(kin, &c.pose, search))
+}
+
+/// The largest joint step between poses 2.5 cm apart the reachability filter accepts, rad.
+const MAX_FILTER_STEP: f64 = 0.5;
+
+fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> bool {
+    let opts = IkOptions {
+        restarts: 2,
+        ..IkOptions::default()
+    };
+    let approach = pose.rotation * Vector3::x();
+    let pre = Translation3::from(-approach * search.pregrasp) * pose;
+    let Ok(q_pre) = kin.ik(&pre, &opts) else {
+        return false;
+    };
+    let pieces = (search.pregrasp / 0.025).ceil() as usize;
+    let Some(q) = kin.line_reachable(&q_pre, pose, pieces, MAX_FILTER_STEP) else {
+        return false;
+    };
+    crate::control::primitives::lift_heights(search.lift)
+        .iter()
+        .any(|h| {
+            let up = Translation3::new(0.0, 0.0, *h) * pose;
+            let pieces = (h / 0.025).ceil() as usize;
+            kin.line_reachable(&q, &up, pieces, MAX_FILTER_STEP)
+                .is_some()
+        })
 }

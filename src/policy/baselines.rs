@@ -9,9 +9,36 @@ use crate::rng::Stream;
 /// Heights above this count as occupied, m.
 const OCCUPIED: f32 = 0.01;
 
-/// Grasps the candidate with the best antipodal quality; pushes when there is none.
+/// Grasps the candidate with the best antipodal quality; pushes when there is none. It skips
+/// actions the arm already found unreachable in this trial (a deterministic policy would
+/// otherwise choose the same infeasible action until the trial's cap).
 #[derive(Debug, Default)]
-pub struct Geometric;
+pub struct Geometric {
+    unreachable_grasps: Vec<nalgebra::Isometry3<f64>>,
+    unreachable_pushes: Vec<((usize, usize), usize)>,
+}
+
+/// A candidate this near an unreachable grasp (position, m; approach, rad) is skipped.
+const SAME_GRASP: (f64, f64) = (0.01, 0.26);
+/// A push this near an unreachable one (pixels, same rotation) is skipped.
+const SAME_PUSH_PX: usize = 10;
+
+impl Geometric {
+    fn grasp_known_unreachable(&self, pose: &nalgebra::Isometry3<f64>) -> bool {
+        self.unreachable_grasps.iter().any(|u| {
+            (u.translation.vector - pose.translation.vector).norm() < SAME_GRASP.0
+                && u.rotation.angle_to(&pose.rotation) < SAME_GRASP.1
+        })
+    }
+
+    fn push_known_unreachable(&self, pixel: (usize, usize), rotation: usize) -> bool {
+        self.unreachable_pushes.iter().any(|(p, k)| {
+            *k == rotation
+                && p.0.abs_diff(pixel.0) <= SAME_PUSH_PX
+                && p.1.abs_diff(pixel.1) <= SAME_PUSH_PX
+        })
+    }
+}
 
 impl Policy for Geometric {
     fn name(&self) -> &str {
@@ -23,6 +50,7 @@ impl Policy for Geometric {
             .candidates
             .iter()
             .enumerate()
+            .filter(|(_, g)| !self.grasp_known_unreachable(&g.pose))
             .max_by(|a, b| a.1.quality.total_cmp(&b.1.quality).then(b.0.cmp(&a.0)));
         if let Some((i, g)) = best {
             return Decision {
@@ -30,18 +58,44 @@ impl Policy for Geometric {
                 score: g.quality,
             };
         }
-        let (pixel, rotation) = cluster_push(obs);
+        let pushes = cluster_pushes(obs);
+        let (pixel, rotation) = pushes
+            .iter()
+            .find(|(p, k)| !self.push_known_unreachable(*p, *k))
+            .or(pushes.first())
+            .copied()
+            .unwrap_or(((obs.heightmap.rows / 2, obs.heightmap.cols / 2), 0));
         Decision {
             action: Action::Push { pixel, rotation },
             score: 0.0,
         }
     }
+
+    fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::env::StepOutcome) {
+        if out.kind != crate::control::OutcomeKind::Unreachable {
+            return;
+        }
+        match action {
+            Action::Grasp { candidate } => {
+                if let Some(g) = obs.candidates.get(*candidate) {
+                    self.unreachable_grasps.push(g.pose);
+                }
+            }
+            Action::Push { pixel, rotation } => self.unreachable_pushes.push((*pixel, *rotation)),
+            Action::GraspTopDown { .. } => {}
+        }
+    }
 }
 
-/// The push that leaves the densest cluster toward free space: the centre of the 31 × 31 px
-/// window with the most occupied pixels, the rotation whose 10 cm ray from there crosses the
-/// fewest occupied pixels, starting 6 cm behind the centre.
-pub fn cluster_push(obs: &Observation) -> ((usize, usize), usize) {
+/// Clusters the ranked pushes come from.
+const PUSH_CLUSTERS: usize = 4;
+
+/// Pushes that leave dense clusters toward free space, best first: for each of the densest
+/// 31 × 31 px windows (each at least a window apart from the ones before it), every rotation,
+/// ordered by how few occupied pixels its 10 cm ray from the window's centre crosses, starting
+/// 6 cm behind the centre. Rotations toward the workspace's edge come last (an object pushed
+/// out is lost).
+pub fn cluster_pushes(obs: &Observation) -> Vec<((usize, usize), usize)> {
     let h = &obs.heightmap;
     let occ = |r: i64, c: i64| {
         r >= 0
@@ -68,55 +122,73 @@ pub fn cluster_push(obs: &Observation) -> ((usize, usize), usize) {
             - integral[r0 * (cols + 1) + c1]
             - integral[r1 * (cols + 1) + c0]
     };
-    let mut centre = (rows / 2, cols / 2);
-    let mut most = 0;
-    for r in 0..rows {
-        for c in 0..cols {
-            let n = window(r, c, 15);
-            if n > most {
-                most = n;
-                centre = (r, c);
+    let mut centres: Vec<(usize, usize)> = Vec::new();
+    for _ in 0..PUSH_CLUSTERS {
+        let mut centre = None;
+        let mut most = 0;
+        for r in 0..rows {
+            for c in 0..cols {
+                let apart = centres
+                    .iter()
+                    .all(|p| p.0.abs_diff(r) > 31 || p.1.abs_diff(c) > 31);
+                let n = window(r, c, 15);
+                if apart && n > most {
+                    most = n;
+                    centre = Some((r, c));
+                }
             }
         }
+        match centre {
+            Some(c) => centres.push(c),
+            None => break,
+        }
+    }
+    if centres.is_empty() {
+        centres.push((rows / 2, cols / 2));
     }
     let r_count = obs.rotations.max(1);
     let steps = (0.10 / h.resolution) as i64;
-    let mut best = (u32::MAX, 0);
-    for k in 0..r_count {
-        let theta = std::f64::consts::TAU * k as f64 / r_count as f64;
-        let (dx, dy) = (theta.cos(), theta.sin());
-        let mut blocked = 0;
-        for s in 8..=steps {
-            let (c, r) = (
-                centre.1 as f64 + dx * s as f64,
-                centre.0 as f64 + dy * s as f64,
-            );
-            if occ(r.round() as i64, c.round() as i64) {
-                blocked += 1;
-            }
-        }
-        // Never toward the workspace's edge: an object pushed out is lost.
-        let margin = 0.06 / h.resolution;
-        let (ec, er) = (
-            centre.1 as f64 + dx * (steps as f64 + margin),
-            centre.0 as f64 + dy * (steps as f64 + margin),
-        );
-        if ec < 0.0 || er < 0.0 || ec >= cols as f64 || er >= rows as f64 {
-            blocked += 10_000;
-        }
-        if blocked < best.0 {
-            best = (blocked, k);
+    let mut out = Vec::with_capacity(centres.len() * r_count);
+    for centre in centres {
+        let mut ranked: Vec<(u32, usize)> = (0..r_count)
+            .map(|k| {
+                let theta = std::f64::consts::TAU * k as f64 / r_count as f64;
+                let (dx, dy) = (theta.cos(), theta.sin());
+                let mut blocked = 0;
+                for s in 8..=steps {
+                    let (c, r) = (
+                        centre.1 as f64 + dx * s as f64,
+                        centre.0 as f64 + dy * s as f64,
+                    );
+                    if occ(r.round() as i64, c.round() as i64) {
+                        blocked += 1;
+                    }
+                }
+                let margin = 0.06 / h.resolution;
+                let (ec, er) = (
+                    centre.1 as f64 + dx * (steps as f64 + margin),
+                    centre.0 as f64 + dy * (steps as f64 + margin),
+                );
+                if ec < 0.0 || er < 0.0 || ec >= cols as f64 || er >= rows as f64 {
+                    blocked += 10_000;
+                }
+                (blocked, k)
+            })
+            .collect();
+        ranked.sort();
+        for (_, k) in ranked {
+            let theta = std::f64::consts::TAU * k as f64 / r_count as f64;
+            let back = 0.06 / h.resolution;
+            let r = (centre.0 as f64 - theta.sin() * back)
+                .round()
+                .clamp(0.0, (rows - 1) as f64) as usize;
+            let c = (centre.1 as f64 - theta.cos() * back)
+                .round()
+                .clamp(0.0, (cols - 1) as f64) as usize;
+            out.push(((r, c), k));
         }
     }
-    let theta = std::f64::consts::TAU * best.1 as f64 / r_count as f64;
-    let back = 0.06 / h.resolution;
-    let r = (centre.0 as f64 - theta.sin() * back)
-        .round()
-        .clamp(0.0, (rows - 1) as f64) as usize;
-    let c = (centre.1 as f64 - theta.cos() * back)
-        .round()
-        .clamp(0.0, (cols - 1) as f64) as usize;
-    ((r, c), best.1)
+    out
 }
 
 /// Seeded random actions: a candidate half the time (when any), else a push at an occupied

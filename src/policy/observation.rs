@@ -46,4 +46,7 @@ pub trait Policy: Send {
     fn name(&self) -> &str;
     /// Chooses an action.
     fn decide(&mut self, obs: &Observation) -> Decision;
+    /// Learns what the action chosen on `obs` did (learning policies train on it; the
+    /// baselines remember what the arm could not reach). Default: nothing.
+    fn outcome(&mut self, _obs: &Observation, _action: &Action, _out: &crate::env::StepOutcome) {}
 }

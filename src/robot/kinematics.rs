@@ -161,6 +161,35 @@ impl Kinematics {
             .all(|((lo, hi), v)| *v >= *lo - 1e-9 && *v <= *hi + 1e-9)
     }
 
+    /// Whether the tool can follow a straight line from `fk(from)` to `to`: IK at `pieces`
+    /// evenly spaced poses, each started from the last solution, with no joint moving more than
+    /// `max_step` rad between two of them (a larger step is an IK branch jump). Returns the
+    /// joints at `to`. A coarse, cheap version of the controller's Cartesian line.
+    pub fn line_reachable(
+        &self,
+        from: &[f64],
+        to: &Isometry3<f64>,
+        pieces: usize,
+        max_step: f64,
+    ) -> Option<Vec<f64>> {
+        let start = self.fk(from);
+        let opts = IkOptions {
+            restarts: 0,
+            posture_gain: 0.0,
+            ..IkOptions::default()
+        };
+        let mut q = from.to_vec();
+        for k in 1..=pieces.max(1) {
+            let pose = start.lerp_slerp(to, k as f64 / pieces.max(1) as f64);
+            let next = self.ik_from(&pose, &q, &opts).ok()?;
+            if next.iter().zip(&q).any(|(a, b)| (a - b).abs() > max_step) {
+                return None;
+            }
+            q = next;
+        }
+        Some(q)
+    }
+
     /// Solves for arm joints reaching `target` (tool frame, world). Starts from the rest
     /// posture, then from seeded random postures; an unreachable target is an error.
     pub fn ik(&self, target: &Isometry3<f64>, opts: &IkOptions) -> Result<Vec<f64>> {

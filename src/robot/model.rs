@@ -523,11 +523,25 @@ impl RobotModel {
             let t = mount.base.translation.vector;
             ([0.12, 0.12, z / 2.0], [t.x, t.y, z / 2.0])
         });
+        // The fingers move together, as the gripper's linkage moves them.
+        let finger_links: Vec<usize> = self
+            .body_links()
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| self.fingers.contains(j))
+            .filter_map(|(_, l)| *l)
+            .collect();
+        let couplings = finger_links
+            .iter()
+            .skip(1)
+            .map(|&b| (finger_links[0], b))
+            .collect();
         RobotBody {
             base: mount.base,
             base_shapes: root.shapes.iter().map(|(at, s)| (*at, shape(s))).collect(),
             links,
             pedestal,
+            couplings,
         }
     }
 }

@@ -61,6 +61,9 @@ pub struct RobotBody {
     pub links: Vec<BodyLink>,
     /// Optional static pedestal under the base: half extents and centre, m.
     pub pedestal: Option<([f64; 3], [f64; 3])>,
+    /// Joints moved together by a linkage (a gripper's fingers): (link a, link b), with
+    /// q_b = q_a held by a gear constraint.
+    pub couplings: Vec<(usize, usize)>,
 }
 
 /// Per-link motor command (fixed links ignored).

@@ -15,6 +15,9 @@ use crate::ffi::{bullet as ffi, common::Pose};
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
 pub struct ObjectId(pub usize);
 
+/// Force limit of a joint coupling (a gripper's finger linkage), N: well above the fingers'
+/// grip force, so the linkage holds while they squeeze.
+const COUPLING_FORCE_N: f64 = 500.0;
 /// Half extents of the table box, m. Its top (z = 0) extends well beyond the workspace.
 pub const TABLE_HALF_EXTENTS: [f64; 3] = [1.0, 1.0, 0.05];
 /// Centre of the table box in the world, m: under the workspace, top at z = 0.
@@ -617,6 +620,12 @@ impl World {
                 self.cfg.collision_margin_m,
             )
             .map_err(Error::bullet)?;
+        for &(a, b) in &body.couplings {
+            self.native
+                .pin_mut()
+                .couple_robot_joints(a as u32, b as u32, COUPLING_FORCE_N)
+                .map_err(Error::bullet)?;
+        }
         self.native
             .pin_mut()
             .set_robot_joint_state(q, &vec![0.0; q.len()])
