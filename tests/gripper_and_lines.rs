@@ -1,0 +1,152 @@
+//! The controller's grip and lines: coupled fingers centre an off-centre object and release it
+//! gently into the bin; Cartesian lines the joints cannot follow at full speed are slowed down,
+//! never run past the joint speed limits.
+
+use nalgebra::{Isometry3, Vector3};
+use pushgrasp::config::Config;
+use pushgrasp::control::primitives::{self, PrimitiveKind, Program, Step};
+use pushgrasp::control::trajectory::Trajectory;
+use pushgrasp::control::{Controller, GripperCommand};
+use pushgrasp::plant::{robot_setup, SimPlant};
+use pushgrasp::robot::reach::top_down;
+use pushgrasp::sim::objects::ObjectModel;
+use pushgrasp::sim::World;
+use std::sync::Arc;
+
+/// A 4 cm cube whose centre is `offset` along the grasp's closing axis from the grasp centre.
+fn off_centre_cube(offset: f64) -> (Controller<SimPlant>, Isometry3<f64>, Config) {
+    let cfg = Config::default();
+    let mut world = World::new(&cfg.sim).unwrap();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant_probe =
+        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
+    let probe = Controller::new(plant_probe, kin.clone(), &cfg, &cfg.robot.home);
+    let pose =
+        primitives::prefer_closing(&top_down([-0.5, 0.0, 0.02], 0.4), &probe.natural_closing());
+    let closing = pose.rotation * Vector3::y();
+    let c = pose.translation.vector + closing * offset;
+    let cube = Arc::new(ObjectModel::cuboid("cube4", 0.04, 0.04, 0.04, 0.06));
+    let rot = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4);
+    world
+        .add(
+            cube,
+            &Isometry3::from_parts(nalgebra::Translation3::new(c.x, c.y, 0.02), rot),
+            [0.2, 0.6, 0.2],
+        )
+        .unwrap();
+    world.settle().unwrap();
+    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    ctl.hold(100).unwrap();
+    (ctl, pose, cfg)
+}
+
+#[test]
+fn coupled_fingers_centre_an_off_centre_object_and_hold_it() {
+    let (mut ctl, pose, cfg) = off_centre_cube(0.012);
+    let c = &cfg.control;
+    let pre = nalgebra::Translation3::new(0.0, 0.0, c.pregrasp_m) * pose;
+    let lift = nalgebra::Translation3::new(0.0, 0.0, c.lift_m) * pose;
+    let program = Program {
+        kind: PrimitiveKind::Grasp,
+        steps: vec![
+            Step::Gripper(GripperCommand::OPEN, 300),
+            Step::JointToPose(pre),
+            Step::LineTo(pose),
+            Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
+            Step::LineTo(lift),
+            Step::Gripper(GripperCommand::CLOSE, 200),
+        ],
+        on_failure: vec![],
+    };
+    ctl.run(&program).unwrap();
+    let f = ctl.state().fingers.clone();
+    assert_eq!(f.len(), 2);
+    assert!(
+        (f[0] - f[1]).abs() < 1e-3,
+        "the fingers stay symmetric: {f:?}"
+    );
+    assert!(
+        ctl.state().gripper_gap > 0.035 && ctl.state().gripper_gap < 0.045,
+        "the cube is held across its 4 cm: gap {}",
+        ctl.state().gripper_gap
+    );
+    let w = &ctl.robot.world;
+    let (id, _) = w.objects().next().expect("the cube");
+    let com = w.centre_of_mass(id).unwrap();
+    assert!(com.z > c.lift_m, "the cube was lifted: {com:?}");
+    let tcp = pose.translation.vector;
+    let across = (com - tcp).dot(&(pose.rotation * Vector3::y())).abs();
+    assert!(
+        across < 3e-3,
+        "the cube ends centred between the fingers: {across} m off"
+    );
+}
+
+#[test]
+fn an_off_centre_grasp_releases_its_object_into_the_bin() {
+    let (mut ctl, pose, cfg) = off_centre_cube(0.012);
+    let program = primitives::grasp(
+        &pose,
+        0.04,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(out.grasped, Some(true), "{out:?}");
+    assert_eq!(ctl.robot.binned, vec!["cube4".to_string()], "{out:?}");
+    assert!(ctl
+        .robot
+        .world
+        .removals()
+        .iter()
+        .all(|r| r.reason == "released over the bin"));
+}
+
+#[test]
+fn lines_the_joints_cannot_follow_at_full_speed_are_slowed_down() {
+    let cfg = Config::default();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let scale = cfg.robot.speed_scale;
+    let limits: Vec<f64> = model.arm_speed_limits().iter().map(|s| s * scale).collect();
+    let dt = cfg.sim.dt_s;
+    let (speed, accel) = (1.0, 4.0);
+    // Lines across the base's side of the workspace: joint 0 turns fast there.
+    let mut slowed = 0;
+    for (a, b) in [
+        ([-0.30, -0.20, 0.05], [-0.70, -0.20, 0.05]),
+        ([-0.35, -0.15, 0.10], [-0.65, -0.15, 0.10]),
+        ([-0.40, 0.10, 0.05], [-0.60, 0.10, 0.05]),
+    ] {
+        let from = kin.ik(&top_down(a, 0.0), &Default::default()).unwrap();
+        let to = top_down(b, 0.0);
+        let line = Trajectory::line(&kin, &from, &to, speed, accel, &limits, dt).unwrap();
+        let dist = (Vector3::from(b) - Vector3::from(a)).norm();
+        let nominal = (1.875 * dist / speed).max((5.774 * dist / accel).sqrt()) / dt;
+        if line.len() as f64 > nominal * 1.1 {
+            slowed += 1;
+        }
+        let mut prev = from.clone();
+        for i in 0..line.len() {
+            let q = line.sample(i);
+            for j in 0..q.len() {
+                let v = (q[j] - prev[j]).abs() / dt;
+                assert!(
+                    v <= limits[j] * 1.1,
+                    "joint {j} at {v:.3} rad/s past its limit {:.3} (tick {i} of {})",
+                    limits[j],
+                    line.len()
+                );
+            }
+            prev = q.to_vec();
+        }
+        let end = kin.fk(line.last().unwrap());
+        assert!((end.translation.vector - to.translation.vector).norm() < 1e-3);
+    }
+    assert!(
+        slowed > 0,
+        "at least one of these lines needed slowing down"
+    );
+}
