@@ -344,19 +344,21 @@ impl<R: Robot> Controller<R> {
                     .ok()
                 })
             }
-            Step::RiseTo(poses) => {
-                let line = self.plan(&Step::LineToFirst(poses.clone()))?;
+            Step::RiseTo { lines, joints } => {
+                let line = self.plan(&Step::LineToFirst(lines.clone()))?;
                 line.or_else(|| {
-                    poses.iter().find_map(|p| {
+                    joints.iter().find_map(|p| {
                         let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
-                        Some(Trajectory::joint_move(
-                            &self.q_target,
-                            &q,
-                            &self.speed,
-                            &self.accel,
-                            scale * self.cfg.control.carry_speed_scale,
-                            self.dt,
-                        ))
+                        self.rises(&q).then(|| {
+                            Trajectory::joint_move(
+                                &self.q_target,
+                                &q,
+                                &self.speed,
+                                &self.accel,
+                                scale * self.cfg.control.carry_speed_scale,
+                                self.dt,
+                            )
+                        })
                     })
                 })
             }
@@ -490,6 +492,20 @@ impl<R: Robot> Controller<R> {
             self.follow(&rise)?;
         }
         Ok(())
+    }
+
+    /// Whether a joint move from the current target to `q` keeps the tool at or above its
+    /// starting height (checked at 20 points of the joint interpolation).
+    fn rises(&self, q: &[f64]) -> bool {
+        let z0 = self.kin.fk(&self.q_target).translation.vector.z;
+        let mut qi = q.to_vec();
+        (1..=20).all(|k| {
+            let s = k as f64 / 20.0;
+            for (j, v) in qi.iter_mut().enumerate() {
+                *v = self.q_target[j] + (q[j] - self.q_target[j]) * s;
+            }
+            self.kin.fk(&qi).translation.vector.z >= z0 - 0.01
+        })
     }
 
     /// The bin pose: tool above the bin pointing down.

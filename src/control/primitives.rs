@@ -22,9 +22,13 @@ pub enum Step {
     JointToFirst(Vec<Isometry3<f64>>),
     /// Straight line to the first reachable of these poses; none reachable = stay.
     LineToFirst(Vec<Isometry3<f64>>),
-    /// As `LineToFirst`; when no line reaches any of them, a joint move to the first with an
-    /// IK solution (rising from a posture near its joint limits, where lines fail).
-    RiseTo(Vec<Isometry3<f64>>),
+    /// A line to the first reachable of `lines`; when none is, a joint move to the first of
+    /// `joints` whose IK solution the arm reaches without lowering the tool on the way (rising
+    /// from a posture near its joint limits, where lines fail); else stay.
+    RiseTo {
+        lines: Vec<Isometry3<f64>>,
+        joints: Vec<Isometry3<f64>>,
+    },
     /// Set the gripper registers and hold for this many ticks.
     Gripper(GripperCommand, u64),
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
@@ -203,12 +207,16 @@ pub fn grasp(
     let up: Vec<f64> = heights(c.transfer_height_m, lift.translation.vector.z)
         .filter(|h| *h > lift.translation.vector.z + 1e-6)
         .collect();
+    let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
     let turned = Isometry3::from_parts(lift.translation, bin_pose.rotation);
-    let transfer: Vec<Isometry3<f64>> = up
-        .iter()
-        .map(|h| raise(&lift, *h))
-        .chain(up.iter().map(|h| raise(&turned, *h)))
-        .collect();
+    let rise = Step::RiseTo {
+        lines: transfer.clone(),
+        joints: transfer
+            .iter()
+            .cloned()
+            .chain(up.iter().map(|h| raise(&turned, *h)))
+            .collect(),
+    };
     let open = GripperCommand {
         position: gripper.position_for(width + 0.02),
         ..GripperCommand::OPEN
@@ -223,7 +231,7 @@ pub fn grasp(
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
             Step::LineToFirst(lifts),
             Step::CheckGrasp,
-            Step::RiseTo(transfer.clone()),
+            rise,
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, 300),
             Step::JointTo(home.to_vec()),
