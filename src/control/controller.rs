@@ -327,54 +327,23 @@ impl<R: Robot> Controller<R> {
                     last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
                 );
             }
-            Step::LineToFirst(poses) => {
-                let c = &self.cfg.control;
-                let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
-                poses.iter().find_map(|p| {
-                    Trajectory::line(
-                        &self.kin,
-                        &self.q_target,
-                        p,
-                        c.line_speed_m_s,
-                        c.line_accel_m_s2,
-                        &speeds,
-                        self.dt,
-                    )
-                    .map_err(|e| tracing::trace!(error = %e, "waypoint skipped"))
-                    .ok()
-                })
-            }
-            Step::RiseTo { lines, joints } => {
-                let line = self.plan(&Step::LineToFirst(lines.clone()))?;
-                line.or_else(|| {
-                    joints.iter().find_map(|p| {
-                        let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
-                        self.rises(&q).then(|| {
-                            Trajectory::joint_move(
-                                &self.q_target,
-                                &q,
-                                &self.speed,
-                                &self.accel,
-                                scale * self.cfg.control.carry_speed_scale,
-                                self.dt,
-                            )
-                        })
+            Step::LineToFirst(poses) => self.first_line(poses),
+            Step::RiseTo { lines, joints } => self.first_line(lines).or_else(|| {
+                joints.iter().find_map(|p| {
+                    let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
+                    self.rises(&q).then(|| {
+                        Trajectory::joint_move(
+                            &self.q_target,
+                            &q,
+                            &self.speed,
+                            &self.accel,
+                            scale * self.cfg.control.carry_speed_scale,
+                            self.dt,
+                        )
                     })
                 })
-            }
-            Step::LineTo(p) => {
-                let c = &self.cfg.control;
-                let speeds: Vec<f64> = self.speed.iter().map(|s| s * scale).collect();
-                Some(Trajectory::line(
-                    &self.kin,
-                    &self.q_target,
-                    p,
-                    c.line_speed_m_s,
-                    c.line_accel_m_s2,
-                    &speeds,
-                    self.dt,
-                )?)
-            }
+            }),
+            Step::LineTo(p) => Some(self.line_to(p)?),
             _ => None,
         })
     }
@@ -466,32 +435,44 @@ impl<R: Robot> Controller<R> {
         self.hold(200)?;
         let here = self.kin.fk(&self.q_target);
         let z = here.translation.vector.z;
+        let ups: Vec<Isometry3<f64>> = [self.cfg.control.transfer_height_m - z, 0.15, 0.08, 0.04]
+            .into_iter()
+            .filter(|dz| *dz > 0.0)
+            .map(|dz| nalgebra::Translation3::new(0.0, 0.0, dz) * here)
+            .collect();
+        if let Some(rise) = self.first_line(&ups) {
+            self.follow(&rise)?;
+        }
+        Ok(())
+    }
+
+    /// A Cartesian line of the tool from the current target to `p`, at the configured line
+    /// speed within the scaled joint speed limits.
+    fn line_to(&self, p: &Isometry3<f64>) -> Result<Trajectory> {
         let c = &self.cfg.control;
         let speeds: Vec<f64> = self
             .speed
             .iter()
             .map(|s| s * self.cfg.robot.speed_scale)
             .collect();
-        let rise = [c.transfer_height_m - z, 0.15, 0.08, 0.04]
-            .into_iter()
-            .filter(|dz| *dz > 0.0)
-            .find_map(|dz| {
-                let up = nalgebra::Translation3::new(0.0, 0.0, dz) * here;
-                Trajectory::line(
-                    &self.kin,
-                    &self.q_target,
-                    &up,
-                    c.line_speed_m_s,
-                    c.line_accel_m_s2,
-                    &speeds,
-                    self.dt,
-                )
+        Trajectory::line(
+            &self.kin,
+            &self.q_target,
+            p,
+            c.line_speed_m_s,
+            c.line_accel_m_s2,
+            &speeds,
+            self.dt,
+        )
+    }
+
+    /// The line to the first of `poses` the tool can reach by one; `None` when none can.
+    fn first_line(&self, poses: &[Isometry3<f64>]) -> Option<Trajectory> {
+        poses.iter().find_map(|p| {
+            self.line_to(p)
+                .map_err(|e| tracing::trace!(error = %e, "waypoint skipped"))
                 .ok()
-            });
-        if let Some(rise) = rise {
-            self.follow(&rise)?;
-        }
-        Ok(())
+        })
     }
 
     /// Whether a joint move from the current target to `q` keeps the tool at or above its

@@ -153,26 +153,14 @@ pub fn push_reachable(
         restarts: 2,
         ..Default::default()
     };
-    let Some((h, q)) = std::iter::once(z + c.push_approach_m)
+    let Some(q) = std::iter::once(z + c.push_approach_m)
         .chain(push_approach_low(z, c))
-        .find_map(|h| {
-            kin.ik(&push_pose(x, y, h, theta, natural), &opts)
-                .ok()
-                .map(|q| (h, q))
-        })
+        .find_map(|h| kin.ik(&push_pose(x, y, h, theta, natural), &opts).ok())
     else {
         return false;
     };
-    let pieces = |d: f64| (d / 0.025).ceil() as usize;
-    kin.line_reachable(&q, &push_pose(x, y, z, theta, natural), pieces(h - z), 0.5)
-        .and_then(|q| {
-            kin.line_reachable(
-                &q,
-                &push_pose(x + dx, y + dy, z, theta, natural),
-                pieces(c.push_length_m),
-                0.5,
-            )
-        })
+    kin.line_reachable(&q, &push_pose(x, y, z, theta, natural))
+        .and_then(|q| kin.line_reachable(&q, &push_pose(x + dx, y + dy, z, theta, natural)))
         .is_some()
 }
 

@@ -98,10 +98,9 @@ impl Trajectory {
         let t = quintic_time(dist, speed, accel)
             .max(quintic_time(angle, 1.0, 4.0))
             .max(dt);
-        let (knots, excess) = line_knots(kin, from, &start, to, t, joint_speed, dt)?;
+        let (knots, excess, j) = line_knots(kin, from, &start, to, t, joint_speed, dt)?;
         let knots = if excess > 1.0 {
             if excess > MAX_LINE_SLOWDOWN {
-                let j = excess_joint(&knots, joint_speed, dt);
                 return Err(Error::invalid(
                     "Cartesian line",
                     format!(
@@ -110,9 +109,8 @@ impl Trajectory {
                     ),
                 ));
             }
-            let (k, e) = line_knots(kin, from, &start, to, t * excess * 1.05, joint_speed, dt)?;
+            let (k, e, j) = line_knots(kin, from, &start, to, t * excess * 1.05, joint_speed, dt)?;
             if e > 1.0 {
-                let j = excess_joint(&k, joint_speed, dt);
                 return Err(Error::invalid(
                     "Cartesian line",
                     format!("joint {j} exceeds its speed limit even slowed down"),
@@ -164,8 +162,8 @@ pub const MAX_LINE_SLOWDOWN: f64 = 8.0;
 /// (tick, joint values) knots of a line.
 type Knots = Vec<(usize, Vec<f64>)>;
 
-/// IK knots every 10 ticks along a line of duration `t`, and the largest ratio of a joint's
-/// speed between knots to its limit.
+/// IK knots every 10 ticks along a line of duration `t`, the largest ratio of a joint's speed
+/// between knots to its limit, and that joint.
 fn line_knots(
     kin: &Kinematics,
     from: &[f64],
@@ -174,7 +172,7 @@ fn line_knots(
     t: f64,
     joint_speed: &[f64],
     dt: f64,
-) -> Result<(Knots, f64)> {
+) -> Result<(Knots, f64, usize)> {
     let ticks = ((t / dt).ceil() as usize).max(1);
     let every = 10usize;
     let mut knots: Knots = vec![(0, from.to_vec())];
@@ -185,7 +183,7 @@ fn line_knots(
         ..IkOptions::default()
     };
     let mut q = from.to_vec();
-    let mut excess = 0.0f64;
+    let (mut excess, mut worst) = (0.0f64, 0);
     let mut i = every.min(ticks);
     loop {
         let s = quintic(i as f64 / ticks as f64);
@@ -199,7 +197,10 @@ fn line_knots(
         let (i0, prev) = knots.last().expect("knot");
         let span = (i - i0) as f64 * dt;
         for j in 0..q.len() {
-            excess = excess.max((q[j] - prev[j]).abs() / span / joint_speed[j]);
+            let r = (q[j] - prev[j]).abs() / span / joint_speed[j];
+            if r > excess {
+                (excess, worst) = (r, j);
+            }
         }
         knots.push((i, q.clone()));
         if i == ticks {
@@ -207,20 +208,5 @@ fn line_knots(
         }
         i = (i + every).min(ticks);
     }
-    Ok((knots, excess))
-}
-
-/// The joint with the largest speed-to-limit ratio between knots.
-fn excess_joint(knots: &Knots, joint_speed: &[f64], dt: f64) -> usize {
-    let mut best = (0, 0.0);
-    for w in knots.windows(2) {
-        let span = (w[1].0 - w[0].0) as f64 * dt;
-        for (j, lim) in joint_speed.iter().enumerate() {
-            let r = (w[1].1[j] - w[0].1[j]).abs() / span / lim;
-            if r > best.1 {
-                best = (j, r);
-            }
-        }
-    }
-    best.0
+    Ok((knots, excess, worst))
 }

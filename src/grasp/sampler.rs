@@ -644,9 +644,6 @@ fn executable(
         .find(|c| reachable(kin, &c.pose, search))
 }
 
-/// The largest joint step between poses 2.5 cm apart the reachability filter accepts, rad.
-const MAX_FILTER_STEP: f64 = 0.5;
-
 fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> bool {
     let opts = IkOptions {
         restarts: 2,
@@ -657,16 +654,13 @@ fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> b
     let Ok(q_pre) = kin.ik(&pre, &opts) else {
         return false;
     };
-    let pieces = (search.pregrasp / 0.025).ceil() as usize;
-    let Some(q) = kin.line_reachable(&q_pre, pose, pieces, MAX_FILTER_STEP) else {
+    let Some(q) = kin.line_reachable(&q_pre, pose) else {
         return false;
     };
     crate::control::primitives::lift_heights(search.lift)
         .iter()
         .any(|h| {
             let up = Translation3::new(0.0, 0.0, *h) * pose;
-            let pieces = (h / 0.025).ceil() as usize;
-            kin.line_reachable(&q, &up, pieces, MAX_FILTER_STEP)
-                .is_some()
+            kin.line_reachable(&q, &up).is_some()
         })
 }

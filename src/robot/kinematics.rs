@@ -11,6 +11,11 @@ use super::model::{JointKind, LinkShape, RobotModel};
 use crate::error::{Error, Result};
 use crate::rng::Seeds;
 
+/// Spacing of the IK solves of [`Kinematics::line_reachable`], m.
+pub const COARSE_LINE_SPACING_M: f64 = 0.025;
+/// The largest joint step between two solves of [`Kinematics::line_reachable`], rad.
+pub const COARSE_LINE_MAX_STEP: f64 = 0.5;
+
 /// IK tolerances and effort.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct IkOptions {
@@ -161,28 +166,30 @@ impl Kinematics {
             .all(|((lo, hi), v)| *v >= *lo - 1e-9 && *v <= *hi + 1e-9)
     }
 
-    /// Whether the tool can follow a straight line from `fk(from)` to `to`: IK at `pieces`
-    /// evenly spaced poses, each started from the last solution, with no joint moving more than
-    /// `max_step` rad between two of them (a larger step is an IK branch jump). Returns the
-    /// joints at `to`. A coarse, cheap version of the controller's Cartesian line.
-    pub fn line_reachable(
-        &self,
-        from: &[f64],
-        to: &Isometry3<f64>,
-        pieces: usize,
-        max_step: f64,
-    ) -> Option<Vec<f64>> {
+    /// Whether the tool can follow a straight line from `fk(from)` to `to`: IK every
+    /// [`COARSE_LINE_SPACING_M`] along it, each started from the last solution, with no joint
+    /// moving more than [`COARSE_LINE_MAX_STEP`] between two of them (a larger step is an IK
+    /// branch jump). Returns the joints at `to`. A coarse, cheap version of the controller's
+    /// Cartesian line, for filtering candidate actions.
+    pub fn line_reachable(&self, from: &[f64], to: &Isometry3<f64>) -> Option<Vec<f64>> {
         let start = self.fk(from);
+        let dist = (to.translation.vector - start.translation.vector).norm();
+        // `from` meets its pose within the IK tolerance: a whole number of spacings stays whole.
+        let pieces = ((dist / COARSE_LINE_SPACING_M - 0.05).ceil() as usize).max(1);
         let opts = IkOptions {
             restarts: 0,
             posture_gain: 0.0,
             ..IkOptions::default()
         };
         let mut q = from.to_vec();
-        for k in 1..=pieces.max(1) {
-            let pose = start.lerp_slerp(to, k as f64 / pieces.max(1) as f64);
+        for k in 1..=pieces {
+            let pose = start.lerp_slerp(to, k as f64 / pieces as f64);
             let next = self.ik_from(&pose, &q, &opts).ok()?;
-            if next.iter().zip(&q).any(|(a, b)| (a - b).abs() > max_step) {
+            if next
+                .iter()
+                .zip(&q)
+                .any(|(a, b)| (a - b).abs() > COARSE_LINE_MAX_STEP)
+            {
                 return None;
             }
             q = next;
