@@ -28,6 +28,12 @@ pub struct Config {
     pub robot: RobotConfig,
     /// The controller and the primitives.
     pub control: ControlConfig,
+    /// The Robotiq gripper's register → physical mapping.
+    pub gripper: crate::control::GripperModel,
+    /// The GPG-style grasp candidate search (its cloud, hand and antipodal test).
+    pub grasp: crate::grasp::GraspSearch,
+    /// The push-change test between two depth heightmaps.
+    pub change: crate::perception::change::ChangeTest,
 }
 
 impl Default for Config {
@@ -42,6 +48,9 @@ impl Default for Config {
             policy: PolicyConfig::default(),
             robot: RobotConfig::default(),
             control: ControlConfig::default(),
+            gripper: crate::control::GripperModel::default(),
+            grasp: crate::grasp::GraspSearch::default(),
+            change: crate::perception::change::ChangeTest::default(),
         }
     }
 }
@@ -269,10 +278,6 @@ pub struct PerceptionConfig {
     pub heightmap_resolution_m: f64,
     /// Points less than this above the table are the table, m. Default 0.002.
     pub table_clearance_m: f64,
-    /// Voxel-grid leaf for the grasp cloud, m. Default 0.003 (GPG's).
-    pub voxel_m: f64,
-    /// Radius of the normal-estimation neighbourhood, m. Default 0.01 (GPG's).
-    pub normal_radius_m: f64,
     /// Statistical outlier removal neighbours; 0 (default) = off.
     pub outlier_k: usize,
     /// Statistical outlier removal threshold, standard deviations. Default 1.0.
@@ -291,8 +296,6 @@ impl Default for PerceptionConfig {
             ],
             heightmap_resolution_m: 0.002,
             table_clearance_m: 0.002,
-            voxel_m: 0.003,
-            normal_radius_m: 0.01,
             outlier_k: 0,
             outlier_std: 1.0,
         }
@@ -327,6 +330,13 @@ pub struct RobotConfig {
     pub kd: f64,
     /// Finger-pad friction. Default 1.0.
     pub finger_friction: f64,
+    /// Finger motor position gain. Default 0.5.
+    pub finger_kp: f64,
+    /// Finger motor velocity gain. Default 0.5.
+    pub finger_kd: f64,
+    /// Inverse-kinematics tolerances and effort (planned moves; the line and filter checks
+    /// derive theirs from it).
+    pub ik: crate::robot::IkOptions,
 }
 
 impl Default for RobotConfig {
@@ -343,6 +353,9 @@ impl Default for RobotConfig {
             kp: 0.3,
             kd: 1.0,
             finger_friction: 1.0,
+            finger_kp: 0.5,
+            finger_kd: 0.5,
+            ik: crate::robot::IkOptions::default(),
         }
     }
 }
@@ -384,8 +397,12 @@ pub struct ControlConfig {
     /// removed as binned, m. Default [0.14, 0.14]: wide enough that a released can cannot roll
     /// out before it is caught (it stays clear of the workspace and the pedestal).
     pub bin_half: [f64; 2],
-    /// Stop after this many consecutive ticks of real-time deadline misses (0 = never). Default 0.
-    pub max_consecutive_misses: u64,
+    /// Expected width of VPG's top-down grasps and the scripted ones, m. Default 0.06.
+    pub topdown_grasp_width_m: f64,
+    /// How the decision task runs: "inline" (default), "worker" (overlapped with the servo
+    /// task's L ticks of holding; the same trajectory) or "real_time" (ticks paced to the wall
+    /// clock).
+    pub decision_mode: crate::control::DecisionMode,
 }
 
 impl Default for ControlConfig {
@@ -405,7 +422,8 @@ impl Default for ControlConfig {
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.14, 0.14],
-            max_consecutive_misses: 0,
+            topdown_grasp_width_m: 0.06,
+            decision_mode: crate::control::DecisionMode::Inline,
         }
     }
 }
@@ -424,6 +442,12 @@ pub struct PolicyConfig {
     pub rotate: crate::policy::push_net::RotateMode,
     /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
     pub imagenet_weights: Option<std::path::PathBuf>,
+    /// SGD learning rate. Default 1e-4 (VPG's).
+    pub learning_rate: f64,
+    /// SGD momentum. Default 0.9 (VPG's).
+    pub momentum: f64,
+    /// SGD weight decay. Default 2e-5 (VPG's).
+    pub weight_decay: f64,
 }
 
 impl Default for PolicyConfig {
@@ -434,11 +458,25 @@ impl Default for PolicyConfig {
             rotations: 16,
             rotate: crate::policy::push_net::RotateMode::Inputs,
             imagenet_weights: None,
+            learning_rate: 1e-4,
+            momentum: 0.9,
+            weight_decay: 2e-5,
         }
     }
 }
 
 impl Config {
+    /// The grasp search as the environment runs it: the configured search with the config's
+    /// threads and the primitives' pre-grasp and lift.
+    pub fn grasp_search(&self) -> crate::grasp::GraspSearch {
+        crate::grasp::GraspSearch {
+            threads: self.threads,
+            pregrasp: self.control.pregrasp_m,
+            lift: self.control.lift_m,
+            ..self.grasp.clone()
+        }
+    }
+
     /// A stable hash of the whole configuration (recorded with saved nets and results).
     pub fn hash(&self) -> String {
         let text = toml::to_string(self).unwrap_or_default();
@@ -446,7 +484,8 @@ impl Config {
     }
 }
 
-fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
+/// A configuration error naming the file (or `<memory>`) and the field.
+pub(crate) fn bad(path: &str, field: &str, reason: impl Into<String>) -> Error {
     Error::Config {
         path: path.into(),
         field: field.into(),
@@ -480,15 +519,45 @@ impl Config {
     }
 
     fn validate_as(&self, o: &str) -> Result<()> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        let nonneg = |v: f64| v.is_finite() && v >= 0.0;
         if self.threads == 0 || self.threads > 256 {
             return Err(bad(o, "threads", "must be in 1..=256"));
         }
+        self.workspace.validate(o)?;
+        self.sim.validate(o)?;
+        self.scene.validate(o, &self.workspace)?;
+        self.perception.validate(o)?;
+        self.grasp.validate(o)?;
+        self.change.validate(o)?;
+        self.policy.validate(o)?;
+        self.robot.validate(o)?;
+        self.gripper.validate(o)?;
+        self.control.validate(o)?;
+        Ok(())
+    }
+}
+
+/// Checks helpers shared by the sections' `validate`: a value is positive / non-negative.
+pub(crate) fn pos(v: f64) -> bool {
+    v.is_finite() && v > 0.0
+}
+pub(crate) fn nonneg(v: f64) -> bool {
+    v.is_finite() && v >= 0.0
+}
+
+/// The first `(name, value)` that is not > 0, as a config error.
+pub(crate) fn all_positive(o: &str, section: &str, fields: &[(&str, f64)]) -> Result<()> {
+    match fields.iter().find(|(_, v)| !pos(*v)) {
+        Some((name, _)) => Err(bad(o, &format!("{section}.{name}"), "must be > 0")),
+        None => Ok(()),
+    }
+}
+
+impl Workspace {
+    fn validate(&self, o: &str) -> Result<()> {
         for (name, r) in [
-            ("workspace.x", self.workspace.x),
-            ("workspace.y", self.workspace.y),
-            ("workspace.z", self.workspace.z),
+            ("workspace.x", self.x),
+            ("workspace.y", self.y),
+            ("workspace.z", self.z),
         ] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
                 return Err(bad(
@@ -498,7 +567,13 @@ impl Config {
                 ));
             }
         }
-        let s = &self.sim;
+        Ok(())
+    }
+}
+
+impl SimConfig {
+    fn validate(&self, o: &str) -> Result<()> {
+        let s = self;
         if !pos(s.dt_s) || s.dt_s > 0.1 {
             return Err(bad(o, "sim.dt_s", "must be in (0, 0.1] s"));
         }
@@ -524,79 +599,124 @@ impl Config {
         if !s.fall_z_m.is_finite() || s.fall_z_m >= 0.0 {
             return Err(bad(o, "sim.fall_z_m", "must be below the table (< 0)"));
         }
-        if !pos(s.max_speed_m_s) {
-            return Err(bad(o, "sim.max_speed_m_s", "must be > 0"));
-        }
-        if !pos(s.settle.linear_m_s) {
-            return Err(bad(o, "sim.settle.linear_m_s", "must be > 0"));
-        }
-        if !pos(s.settle.angular_rad_s) {
-            return Err(bad(o, "sim.settle.angular_rad_s", "must be > 0"));
-        }
+        all_positive(
+            o,
+            "sim",
+            &[
+                ("max_speed_m_s", s.max_speed_m_s),
+                ("settle.linear_m_s", s.settle.linear_m_s),
+                ("settle.angular_rad_s", s.settle.angular_rad_s),
+                ("hacd.concavity", s.hacd.concavity),
+            ],
+        )?;
         if s.settle.still_ticks == 0 || s.settle.max_ticks < s.settle.still_ticks {
             return Err(bad(o, "sim.settle", "need 0 < still_ticks <= max_ticks"));
         }
         if s.hacd.max_vertices_per_hull < 4 {
             return Err(bad(o, "sim.hacd.max_vertices_per_hull", "must be >= 4"));
         }
-        if !pos(s.hacd.concavity) {
-            return Err(bad(o, "sim.hacd.concavity", "must be > 0"));
+        Ok(())
+    }
+}
+
+impl SceneConfig {
+    fn validate(&self, o: &str, ws: &Workspace) -> Result<()> {
+        let half_w = (ws.x[1] - ws.x[0]).min(ws.y[1] - ws.y[0]) / 2.0;
+        if !nonneg(self.drop_inset_m) || self.drop_inset_m >= half_w {
+            return Err(bad(
+                o,
+                "scene.drop_inset_m",
+                "must be >= 0 and leave room inside the workspace",
+            ));
         }
-        let p = &self.perception;
-        if p.cameras.is_empty() {
+        if !nonneg(self.drop_interval_s) || self.drop_interval_s > 10.0 {
+            return Err(bad(o, "scene.drop_interval_s", "must be in [0, 10] s"));
+        }
+        if !nonneg(self.drop_gap_m) {
+            return Err(bad(o, "scene.drop_gap_m", "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
+impl CameraConfig {
+    fn validate(&self, o: &str, i: usize) -> Result<()> {
+        let c = self;
+        let f = |name: &str| format!("perception.cameras[{i}].{name}");
+        if c.width == 0 || c.height == 0 || c.width * c.height > 16_000_000 {
+            return Err(bad(o, &f("width"), "image must be 1..16M pixels"));
+        }
+        if !(c.fov_deg > 0.0 && c.fov_deg < 179.0) {
+            return Err(bad(o, &f("fov_deg"), "must be in (0, 179) degrees"));
+        }
+        if !(c.near_m > 0.0 && c.far_m > c.near_m && c.far_m.is_finite()) {
+            return Err(bad(o, &f("near_m"), "need 0 < near_m < far_m"));
+        }
+        if c.eye
+            .iter()
+            .chain(&c.target)
+            .chain(&c.up)
+            .any(|v| !v.is_finite())
+        {
+            return Err(bad(o, &f("eye"), "eye, target and up must be finite"));
+        }
+        if !nonneg(c.noise_sigma0_m) || !nonneg(c.noise_sigma2_per_m) {
+            return Err(bad(
+                o,
+                &f("noise_sigma0_m"),
+                "noise coefficients must be >= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl PerceptionConfig {
+    fn validate(&self, o: &str) -> Result<()> {
+        if self.cameras.is_empty() {
             return Err(bad(o, "perception.cameras", "needs at least one camera"));
         }
-        for (i, c) in p.cameras.iter().enumerate() {
-            let f = |name: &str| format!("perception.cameras[{i}].{name}");
-            if c.width == 0 || c.height == 0 || c.width * c.height > 16_000_000 {
-                return Err(bad(o, &f("width"), "image must be 1..16M pixels"));
-            }
-            if !(c.fov_deg > 0.0 && c.fov_deg < 179.0) {
-                return Err(bad(o, &f("fov_deg"), "must be in (0, 179) degrees"));
-            }
-            if !(c.near_m > 0.0 && c.far_m > c.near_m && c.far_m.is_finite()) {
-                return Err(bad(o, &f("near_m"), "need 0 < near_m < far_m"));
-            }
-            if c.eye
-                .iter()
-                .chain(&c.target)
-                .chain(&c.up)
-                .any(|v| !v.is_finite())
-            {
-                return Err(bad(o, &f("eye"), "eye, target and up must be finite"));
-            }
-            if !nonneg(c.noise_sigma0_m) || !nonneg(c.noise_sigma2_per_m) {
-                return Err(bad(
-                    o,
-                    &f("noise_sigma0_m"),
-                    "noise coefficients must be >= 0",
-                ));
-            }
+        for (i, c) in self.cameras.iter().enumerate() {
+            c.validate(o, i)?;
         }
-        for (name, v) in [
-            (
-                "perception.heightmap_resolution_m",
-                p.heightmap_resolution_m,
-            ),
-            ("perception.voxel_m", p.voxel_m),
-            ("perception.normal_radius_m", p.normal_radius_m),
-            ("perception.outlier_std", p.outlier_std),
-        ] {
-            if !pos(v) {
-                return Err(bad(o, name, "must be > 0"));
-            }
-        }
-        if !nonneg(p.table_clearance_m) {
+        all_positive(
+            o,
+            "perception",
+            &[
+                ("heightmap_resolution_m", self.heightmap_resolution_m),
+                ("outlier_std", self.outlier_std),
+            ],
+        )?;
+        if !nonneg(self.table_clearance_m) {
             return Err(bad(o, "perception.table_clearance_m", "must be >= 0"));
         }
-        let pc = &self.policy;
-        if !(1..=64).contains(&pc.rotations) {
+        Ok(())
+    }
+}
+
+impl PolicyConfig {
+    fn validate(&self, o: &str) -> Result<()> {
+        if !(1..=64).contains(&self.rotations) {
             return Err(bad(o, "policy.rotations", "must be in 1..=64"));
         }
-        if !(4..=512).contains(&pc.light_width) || pc.light_width % 2 != 0 {
+        if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
             return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));
         }
-        let r = &self.robot;
+        all_positive(o, "policy", &[("learning_rate", self.learning_rate)])?;
+        if !(nonneg(self.momentum) && self.momentum < 1.0) || !nonneg(self.weight_decay) {
+            return Err(bad(
+                o,
+                "policy.momentum",
+                "momentum must be in [0, 1) and weight_decay >= 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
+impl RobotConfig {
+    fn validate(&self, o: &str) -> Result<()> {
+        let r = self;
         if r.home.len() != r.rest.len() {
             return Err(bad(
                 o,
@@ -617,34 +737,43 @@ impl Config {
                 "base, base_yaw_deg, home and rest must be finite",
             ));
         }
-        for (name, v) in [
-            ("robot.accel_limit", r.accel_limit),
-            ("robot.kp", r.kp),
-            ("robot.kd", r.kd),
-            ("robot.finger_friction", r.finger_friction),
-        ] {
-            if !pos(v) {
-                return Err(bad(o, name, "must be > 0"));
-            }
-        }
+        all_positive(
+            o,
+            "robot",
+            &[
+                ("accel_limit", r.accel_limit),
+                ("kp", r.kp),
+                ("kd", r.kd),
+                ("finger_kp", r.finger_kp),
+                ("finger_kd", r.finger_kd),
+                ("finger_friction", r.finger_friction),
+            ],
+        )?;
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
             return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));
         }
-        let c = &self.control;
-        for (name, v) in [
-            ("control.line_speed_m_s", c.line_speed_m_s),
-            ("control.line_accel_m_s2", c.line_accel_m_s2),
-            ("control.push_length_m", c.push_length_m),
-            ("control.push_approach_m", c.push_approach_m),
-            ("control.pregrasp_m", c.pregrasp_m),
-            ("control.lift_m", c.lift_m),
-            ("control.transfer_height_m", c.transfer_height_m),
-            ("control.grasp_gap_threshold_m", c.grasp_gap_threshold_m),
-        ] {
-            if !pos(v) {
-                return Err(bad(o, name, "must be > 0"));
-            }
-        }
+        r.ik.validate(o)
+    }
+}
+
+impl ControlConfig {
+    fn validate(&self, o: &str) -> Result<()> {
+        let c = self;
+        all_positive(
+            o,
+            "control",
+            &[
+                ("line_speed_m_s", c.line_speed_m_s),
+                ("line_accel_m_s2", c.line_accel_m_s2),
+                ("push_length_m", c.push_length_m),
+                ("push_approach_m", c.push_approach_m),
+                ("pregrasp_m", c.pregrasp_m),
+                ("lift_m", c.lift_m),
+                ("transfer_height_m", c.transfer_height_m),
+                ("grasp_gap_threshold_m", c.grasp_gap_threshold_m),
+                ("topdown_grasp_width_m", c.topdown_grasp_width_m),
+            ],
+        )?;
         if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
             return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
         }
@@ -655,22 +784,8 @@ impl Config {
                 "close_ticks must be > 0 and push_clearance_m >= 0",
             ));
         }
-        let sc = &self.scene;
-        let half_w = (self.workspace.x[1] - self.workspace.x[0])
-            .min(self.workspace.y[1] - self.workspace.y[0])
-            / 2.0;
-        if !nonneg(sc.drop_inset_m) || sc.drop_inset_m >= half_w {
-            return Err(bad(
-                o,
-                "scene.drop_inset_m",
-                "must be >= 0 and leave room inside the workspace",
-            ));
-        }
-        if !nonneg(sc.drop_interval_s) || sc.drop_interval_s > 10.0 {
-            return Err(bad(o, "scene.drop_interval_s", "must be in [0, 10] s"));
-        }
-        if !nonneg(sc.drop_gap_m) {
-            return Err(bad(o, "scene.drop_gap_m", "must be >= 0"));
+        if c.latency_ticks > 1_000_000 {
+            return Err(bad(o, "control.latency_ticks", "must be <= 1000000"));
         }
         Ok(())
     }

@@ -1,23 +1,28 @@
-//! The MDP environment: a world with the robot, cameras and the grasp sampler.
-//! `reset` builds a scene, `observe` renders heightmaps and candidates, `step` executes an
-//! action through the controller and reports what the robot itself can tell (grasp success from
-//! the gripper, scene change from the OpenCV difference) plus the objects left.
+//! The MDP environment: a world with the robot, cameras and the grasp sampler, driven through
+//! the one control loop. `reset` builds a scene; `decide` runs the loop's decision task (the
+//! cameras read at tick T, then render → cloud → candidates → the policy, inline or on the
+//! worker thread, applied at T + L); `step` executes the action through the same loop and
+//! reports what the robot itself can tell (grasp success from the gripper, scene change from
+//! the OpenCV difference) plus the objects left. `observe` is the decision's perception alone,
+//! for tools and tests.
 
 use std::sync::Arc;
 
 use crate::config::Config;
-use crate::control::{primitives, Controller, OutcomeKind};
+use crate::control::{primitives, ControlLoop, Controller, Decided, DecisionTask};
 use crate::error::{Error, Result};
 use crate::grasp::{self, GraspSearch};
-use crate::perception::{self, camera::Camera, change::ChangeTest, heightmap::Heightmap};
+use crate::perception::{self, camera::Camera, heightmap::Heightmap, raster};
 use crate::plant::{robot_setup, SimPlant};
-use crate::policy::{Action, Observation};
+use crate::policy::{Action, Decision, Observation, Policy};
 use crate::rng::Seeds;
 use crate::robot::reach::top_down;
-use crate::robot::RobotModel;
+use crate::robot::{Kinematics, RobotModel};
 use crate::scripted::local_max;
 use crate::sim::scene::{self, Arrangement};
-use crate::sim::{ShapeSet, World};
+use crate::sim::{RemovalReason, ShapeSet, World};
+
+pub use crate::outcome::{PrimitiveKind, StepOutcome};
 
 /// What a trial's scene is.
 #[derive(Clone, Debug)]
@@ -28,35 +33,11 @@ pub enum SceneSpec {
     Arrangement(Arc<Arrangement>),
 }
 
-/// What one step did.
-#[derive(Clone, Debug, PartialEq, serde::Serialize)]
-pub struct StepOutcome {
-    /// "push" or "grasp".
-    pub primitive: &'static str,
-    /// For grasps: whether the gripper held something after lifting.
-    pub grasped: Option<bool>,
-    /// Whether the depth heightmap changed (DESIGN.md push-change test).
-    pub changed: bool,
-    pub changed_pixels: u64,
-    /// How the controller ended the primitive.
-    pub kind: OutcomeKind,
-    /// Why the controller cut it short, if it did.
-    pub detail: Option<String>,
-    /// Ticks the primitive took.
-    pub ticks: u64,
-    /// Objects carried to the bin during this step.
-    pub binned: Vec<String>,
-    /// Objects that left the workspace or fell off the table during this step.
-    pub gone: Vec<String>,
-    /// Objects left in the workspace.
-    pub objects_left: usize,
-}
-
 /// Removes every object whose centre is outside the workspace's x/y bounds, recording `reason`.
 fn remove_outside(
     world: &mut World,
     ws: &crate::config::Workspace,
-    reason: &'static str,
+    reason: RemovalReason,
 ) -> Result<()> {
     let outside: Vec<_> = world
         .objects()
@@ -80,10 +61,82 @@ pub struct Env {
     cams: Vec<Camera>,
     search: GraspSearch,
     seeds: Seeds,
-    ctl: Controller<SimPlant>,
+    /// The decision task's copy of the arm's kinematics (the grasp filters run on the worker).
+    kin: Kinematics,
+    lp: ControlLoop<SimPlant>,
     observations: u64,
     last_heights: Option<Vec<f32>>,
     reset_tick: u64,
+}
+
+/// The perception of one decision: render → cloud → heightmaps → reachable candidates.
+struct Perceive<'a> {
+    cams: &'a [Camera],
+    cfg: &'a Config,
+    kin: &'a Kinematics,
+    search: &'a GraspSearch,
+    seeds: &'a Seeds,
+}
+
+impl Perceive<'_> {
+    /// Observation number `index` of the trial from the world's geometry `items`.
+    fn observation(&self, items: &[raster::Item], index: u64) -> Result<Observation> {
+        let obs = perception::observe_items(
+            items,
+            self.cams,
+            self.cfg,
+            &self.seeds.child("observation", index),
+        )?;
+        let views = grasp::observation_views(
+            &obs,
+            &self.cfg.workspace,
+            self.cfg.perception.table_clearance_m as f32,
+        );
+        let vs: Vec<grasp::View> = views
+            .iter()
+            .map(|(c, vp)| grasp::View {
+                cloud: c,
+                normals: None,
+                viewpoint: *vp,
+            })
+            .collect();
+        let seeds = self.seeds.child("grasp_sampling", index);
+        let (_, candidates, _) = grasp::generate_views(
+            &vs,
+            &self.cfg.workspace,
+            Some(self.kin),
+            self.search,
+            &seeds,
+        )?;
+        Ok(Observation {
+            heightmap: obs.heightmap,
+            candidates,
+            rotations: self.cfg.policy.rotations as usize,
+        })
+    }
+}
+
+/// The environment's decision task: the cameras read at the request tick, then perception and
+/// the policy.
+struct PolicyTask<'a> {
+    perceive: Perceive<'a>,
+    policy: &'a mut dyn Policy,
+    index: u64,
+}
+
+impl DecisionTask<SimPlant> for PolicyTask<'_> {
+    type Frame = Vec<raster::Item>;
+    type Decision = (Observation, Decision);
+
+    fn sense(&mut self, ctl: &Controller<SimPlant>) -> Result<Self::Frame> {
+        raster::world_items(&ctl.robot.world)
+    }
+
+    fn decide(&mut self, items: Self::Frame) -> Result<Self::Decision> {
+        let obs = self.perceive.observation(&items, self.index)?;
+        let d = self.policy.decide(&obs);
+        Ok((obs, d))
+    }
 }
 
 impl Env {
@@ -91,24 +144,29 @@ impl Env {
     pub fn new(cfg: &Config, seeds: Seeds) -> Result<Self> {
         let (model, kin) = robot_setup(cfg)?;
         let plant = SimPlant::new(World::new(&cfg.sim)?, &model, cfg, &cfg.robot.home)?;
-        let ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
-        let search = GraspSearch {
-            threads: cfg.threads,
-            pregrasp: cfg.control.pregrasp_m,
-            lift: cfg.control.lift_m,
-            ..GraspSearch::default()
-        };
+        let lp = Self::control_loop(plant, kin.clone(), cfg);
         Ok(Self {
             cfg: cfg.clone(),
             model,
             cams: perception::cameras(&cfg.perception)?,
-            search,
+            search: cfg.grasp_search(),
             seeds,
-            ctl,
+            kin,
+            lp,
             observations: 0,
             last_heights: None,
             reset_tick: 0,
         })
+    }
+
+    fn control_loop(plant: SimPlant, kin: Kinematics, cfg: &Config) -> ControlLoop<SimPlant> {
+        let ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
+        ControlLoop::new(ctl, cfg.control.latency_ticks, cfg.control.decision_mode)
+    }
+
+    /// The control loop the environment runs (its controller, clock and decision counts).
+    pub fn control(&self) -> &ControlLoop<SimPlant> {
+        &self.lp
     }
 
     /// Builds a fresh scene (the arm parked); returns the objects in the workspace.
@@ -126,19 +184,18 @@ impl Env {
         remove_outside(
             &mut world,
             &self.cfg.workspace,
-            "outside the workspace at reset",
+            RemovalReason::OutsideTheWorkspaceAtReset,
         )?;
         let plant = SimPlant::new(world, &self.model, &self.cfg, &self.cfg.robot.home)?;
-        let kin = self.ctl.kin.clone();
-        self.ctl = Controller::new(plant, kin, &self.cfg, &self.cfg.robot.home);
+        self.lp = Self::control_loop(plant, self.kin.clone(), &self.cfg);
         self.last_heights = None;
-        self.reset_tick = self.ctl.robot.world.tick();
+        self.reset_tick = self.lp.ctl.robot.world.tick();
         Ok(self.objects_left())
     }
 
     /// Objects whose centre is inside the workspace.
     pub fn objects_left(&self) -> usize {
-        let w = &self.ctl.robot.world;
+        let w = &self.lp.ctl.robot.world;
         w.objects()
             .filter(|(id, _)| {
                 w.centre_of_mass(*id)
@@ -149,57 +206,68 @@ impl Env {
 
     /// Simulated seconds since the last reset.
     pub fn sim_seconds(&self) -> f64 {
-        (self.ctl.robot.world.tick() - self.reset_tick) as f64 * self.cfg.sim.dt_s
+        (self.lp.ctl.robot.world.tick() - self.reset_tick) as f64 * self.cfg.sim.dt_s
     }
 
     fn render(&mut self) -> Result<perception::Observation> {
         self.observations += 1;
         perception::observe(
-            &self.ctl.robot.world,
+            &self.lp.ctl.robot.world,
             &self.cams,
             &self.cfg,
             &self.seeds.child("observation", self.observations),
         )
     }
 
-    /// Renders the heightmaps and samples the reachable antipodal grasp candidates.
+    fn perceive(&self) -> Perceive<'_> {
+        Perceive {
+            cams: &self.cams,
+            cfg: &self.cfg,
+            kin: &self.kin,
+            search: &self.search,
+            seeds: &self.seeds,
+        }
+    }
+
+    /// Renders the heightmaps and samples the reachable grasp candidates now (no decision
+    /// latency: for tools and tests; a trial decides through [`Env::decide`]).
     pub fn observe(&mut self) -> Result<Observation> {
-        let obs = self.render()?;
-        let views = grasp::observation_views(
-            &obs,
-            &self.cfg.workspace,
-            self.cfg.perception.table_clearance_m as f32,
-        );
-        let vs: Vec<grasp::View> = views
-            .iter()
-            .map(|(c, vp)| grasp::View {
-                cloud: c,
-                normals: None,
-                viewpoint: *vp,
-            })
-            .collect();
-        let seeds = self.seeds.child("grasp_sampling", self.observations);
-        let (_, candidates, _) = grasp::generate_views(
-            &vs,
-            &self.cfg.workspace,
-            Some(&self.ctl.kin),
-            &self.search,
-            &seeds,
-        )?;
+        self.observations += 1;
+        let items = raster::world_items(&self.lp.ctl.robot.world)?;
+        let obs = self.perceive().observation(&items, self.observations)?;
         self.last_heights = Some(obs.heightmap.filled(0.0));
-        Ok(Observation {
-            heightmap: obs.heightmap,
-            candidates,
-            rotations: self.cfg.policy.rotations as usize,
-        })
+        Ok(obs)
+    }
+
+    /// Runs the control loop's decision task with `policy`: the cameras are read now (tick T),
+    /// perception and the policy run inline or on the worker thread while the arm holds, and
+    /// the decision returns at T + L with the observation it was made on.
+    pub fn decide(&mut self, policy: &mut dyn Policy) -> Result<Decided<(Observation, Decision)>> {
+        self.observations += 1;
+        let mut task = PolicyTask {
+            perceive: Perceive {
+                cams: &self.cams,
+                cfg: &self.cfg,
+                kin: &self.kin,
+                search: &self.search,
+                seeds: &self.seeds,
+            },
+            policy,
+            index: self.observations,
+        };
+        let decided = self.lp.decide(&mut task)?.ok_or_else(|| {
+            Error::invalid("decision", "the control loop's tick budget ended")
+        })?;
+        self.last_heights = Some(decided.decision.0.heightmap.filled(0.0));
+        Ok(decided)
     }
 
     /// Executes `action` (chosen on `obs`).
     pub fn step(&mut self, obs: &Observation, action: &Action) -> Result<StepOutcome> {
         let h = &obs.heightmap;
         let c = &self.cfg.control;
-        let natural = self.ctl.natural_closing();
-        let home = self.ctl.home().to_vec();
+        let natural = self.lp.ctl.natural_closing();
+        let home = self.lp.ctl.home().to_vec();
         let tip = self.search.hand.centre_from_tip;
         let check_pixel = |p: (usize, usize)| {
             if p.0 >= h.rows || p.1 >= h.cols {
@@ -212,14 +280,14 @@ impl Env {
             }
         };
         let theta = |k: usize| std::f64::consts::TAU * k as f64 / obs.rotations.max(1) as f64;
-        let (program, primitive) = match action {
+        let program = match action {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let surface = local_max(h, x, y, 0.01);
                 let th = theta(*rotation);
                 // A closed gripper pushes the same either way round: take the other closing
                 // sign when only that one is reachable.
-                let kin = &self.ctl.kin;
+                let kin = &self.lp.ctl.kin;
                 let sign = if !primitives::push_reachable(kin, x, y, th, surface, tip, &natural, c)
                     && primitives::push_reachable(kin, x, y, th, surface, tip, &-natural, c)
                 {
@@ -227,10 +295,7 @@ impl Env {
                 } else {
                     natural
                 };
-                (
-                    primitives::push(x, y, th, surface, tip, &home, &sign, c),
-                    "push",
-                )
+                primitives::push(x, y, th, surface, tip, &home, &sign, c)
             }
             Action::Grasp { candidate } => {
                 let g = obs.candidates.get(*candidate).ok_or_else(|| {
@@ -239,47 +304,41 @@ impl Env {
                         format!("{candidate} of {}", obs.candidates.len()),
                     )
                 })?;
-                (
-                    // The sampler's reachability filter already chose the executable form.
-                    primitives::grasp(
-                        &g.pose,
-                        g.width,
-                        &home,
-                        &self.ctl.bin_pose(),
-                        &self.ctl.gripper_model(),
-                        c,
-                    ),
-                    "grasp",
+                // The sampler's reachability filter already chose the executable form.
+                primitives::grasp(
+                    &g.pose,
+                    g.width,
+                    &home,
+                    &self.lp.ctl.bin_pose(),
+                    &self.lp.ctl.gripper_model(),
+                    c,
                 )
             }
             Action::GraspTopDown { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let top = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64;
                 let pose = top_down([x, y, (top - 0.02).max(0.02)], theta(*rotation));
-                (
-                    primitives::grasp(
-                        &primitives::prefer_closing(&pose, &natural),
-                        0.06,
-                        &home,
-                        &self.ctl.bin_pose(),
-                        &self.ctl.gripper_model(),
-                        c,
-                    ),
-                    "grasp",
+                primitives::grasp(
+                    &primitives::prefer_closing(&pose, &natural),
+                    c.topdown_grasp_width_m,
+                    &home,
+                    &self.lp.ctl.bin_pose(),
+                    &self.lp.ctl.gripper_model(),
+                    c,
                 )
             }
         };
-        let binned_before = self.ctl.robot.binned.len();
-        let removed_before = self.ctl.robot.world.removals().len();
-        let out = self.ctl.run(&program)?;
+        let binned_before = self.lp.ctl.robot.binned.len();
+        let removed_before = self.lp.ctl.robot.world.removals().len();
+        let out = self.lp.execute(&program)?;
         // Anything now outside the workspace is gone (pushed or dropped out).
-        let w = &mut self.ctl.robot.world;
-        remove_outside(w, &self.cfg.workspace, "left the workspace")?;
+        let w = &mut self.lp.ctl.robot.world;
+        remove_outside(w, &self.cfg.workspace, RemovalReason::LeftTheWorkspace)?;
         w.settle()?;
-        let binned = self.ctl.robot.binned[binned_before..].to_vec();
-        let gone = self.ctl.robot.world.removals()[removed_before..]
+        let binned = self.lp.ctl.robot.binned[binned_before..].to_vec();
+        let gone = self.lp.ctl.robot.world.removals()[removed_before..]
             .iter()
-            .filter(|r| r.reason != "released over the bin")
+            .filter(|r| r.reason != RemovalReason::ReleasedOverTheBin)
             .map(|r| format!("{} ({})", r.name, r.reason))
             .collect();
         let after = self.render()?;
@@ -287,10 +346,12 @@ impl Env {
             .last_heights
             .clone()
             .unwrap_or_else(|| obs.heightmap.filled(0.0));
-        let change =
-            ChangeTest::default().compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
+        let change = self
+            .cfg
+            .change
+            .compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
         Ok(StepOutcome {
-            primitive,
+            primitive: program.kind,
             grasped: out.grasped,
             changed: change.changed,
             changed_pixels: change.changed_pixels,

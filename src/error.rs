@@ -30,9 +30,21 @@ pub enum Error {
         reason: String,
     },
 
-    /// A mesh file is malformed or unusable.
+    /// A mesh file (OBJ, STL) is malformed or unusable.
     #[error("mesh {path}: {reason}")]
     Mesh { path: PathBuf, reason: String },
+
+    /// A robot description (URDF) is malformed or not a serial arm.
+    #[error("URDF {path}: {reason}")]
+    Urdf { path: PathBuf, reason: String },
+
+    /// A point-cloud file (PCD) is malformed or unusable.
+    #[error("PCD {path}: {reason}")]
+    Pcd { path: PathBuf, reason: String },
+
+    /// Inverse kinematics found no joint solution for a tool pose.
+    #[error("IK: tool position ({x:.3}, {y:.3}, {z:.3}) is unreachable within the joint limits (best position error {error_m:.4} m)")]
+    Unreachable { x: f64, y: f64, z: f64, error_m: f64 },
 
     /// A native library (Bullet, PCL, OpenCV, libtorch) reported an error.
     #[error("{lib}: {message}")]

@@ -6,10 +6,12 @@
 pub mod config;
 pub mod control;
 pub mod env;
+pub mod bench;
 pub mod error;
 pub mod eval;
 pub(crate) mod ffi;
 pub mod grasp;
+pub mod outcome;
 pub mod perception;
 pub mod plant;
 pub mod policy;

@@ -23,6 +23,8 @@ pub struct SimPlant {
     qd: Vec<f64>,
     kp: f64,
     kd: f64,
+    finger_kp: f64,
+    finger_kd: f64,
     bin: ([f64; 2], [f64; 2]),
     /// Bodies removed over the bin, by name.
     pub binned: Vec<String>,
@@ -45,7 +47,8 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
             ),
         });
     }
-    let kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
+    let mut kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
+    kin.ik = cfg.robot.ik;
     Ok((model, kin))
 }
 
@@ -114,6 +117,8 @@ impl SimPlant {
             qd: vec![0.0; n],
             kp: cfg.robot.kp,
             kd: cfg.robot.kd,
+            finger_kp: cfg.robot.finger_kp,
+            finger_kd: cfg.robot.finger_kd,
             bin,
             binned: Vec::new(),
         })
@@ -139,7 +144,7 @@ impl SimPlant {
             }
         }
         for (id, name) in gone {
-            self.world.remove(id, "released over the bin")?;
+            self.world.remove(id, crate::sim::world::RemovalReason::ReleasedOverTheBin)?;
             self.binned.push(name);
         }
         Ok(())
@@ -177,8 +182,8 @@ impl Robot for SimPlant {
         for &l in &self.fingers {
             self.motors.position[l] = c.finger_target;
             self.motors.velocity[l] = 0.0;
-            self.motors.kp[l] = 0.5;
-            self.motors.kd[l] = 0.5;
+            self.motors.kp[l] = self.finger_kp;
+            self.motors.kd[l] = self.finger_kd;
             self.motors.max_force[l] = c.finger_force;
         }
         self.world.set_robot_motors(&self.motors)

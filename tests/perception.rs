@@ -201,7 +201,7 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     assert!(!unchanged.changed);
     // Move the block 10 cm along +x, as a push would.
     let pose = world.pose(block).unwrap();
-    world.remove(block, "pushed").unwrap();
+    world.remove(block, pushgrasp::sim::world::RemovalReason::TakenOut).unwrap();
     world
         .add(
             scene::model("cuboid", &cfg).unwrap(),

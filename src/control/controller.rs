@@ -15,23 +15,9 @@ use super::trajectory::Trajectory;
 use super::{Command, Robot, RobotState};
 use crate::config::Config;
 use crate::error::Result;
-use crate::robot::{IkOptions, Kinematics};
+use crate::robot::Kinematics;
 
-/// How a primitive ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum OutcomeKind {
-    /// Every step ran.
-    Executed,
-    /// IK or a Cartesian line failed; the arm went home.
-    Unreachable,
-    /// Ran, but the arm touched the table.
-    TableCollision,
-    /// The guard stopped the arm.
-    GuardStop,
-    /// The run's tick budget ended it.
-    Interrupted,
-}
+pub use crate::outcome::OutcomeKind;
 
 /// What a primitive did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -115,7 +101,7 @@ impl<R: Robot> Controller<R> {
         Self {
             robot,
             guard: Guard::new(limits, dt, q0),
-            gripper: GripperServo::new(GripperModel::default()),
+            gripper: GripperServo::new(cfg.gripper),
             cfg: cfg.clone(),
             dt,
             home: cfg.robot.home.clone(),
@@ -279,7 +265,7 @@ impl<R: Robot> Controller<R> {
 
     fn plan(&self, step: &Step) -> Result<Option<Trajectory>> {
         let scale = self.cfg.robot.speed_scale;
-        let opts = IkOptions::default();
+        let opts = self.kin.ik;
         Ok(match step {
             Step::JointToPose(p) | Step::JointToPoseScaled(p, _) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.

@@ -26,16 +26,20 @@ impl GripperCommand {
     };
 }
 
-/// The register → physical mapping (datasheet: aperture up to ≈ 155 mm, force ≈ 15–60 N).
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// The register → physical mapping (datasheet: aperture up to ≈ 155 mm, force ≈ 15–60 N);
+/// the config's `[gripper]` section.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct GripperModel {
-    /// Gap between the pads at position 0, m.
+    /// Gap between the pads at position 0, m. Default 0.155.
     pub max_aperture: f64,
-    /// Closing speed at speed 0 and 255, m/s of gap.
+    /// Closing speed at speed register 0, m/s of gap. Default 0.022.
     pub min_speed: f64,
+    /// Closing speed at speed register 255, m/s of gap. Default 0.22.
     pub max_speed: f64,
-    /// Grip force at force 0 and 255, N.
+    /// Grip force at force register 0, N. Default 15.
     pub min_force: f64,
+    /// Grip force at force register 255, N. Default 60.
     pub max_force: f64,
 }
 
@@ -52,6 +56,28 @@ impl Default for GripperModel {
 }
 
 impl GripperModel {
+    /// Checks the `[gripper]` section.
+    pub fn validate(&self, o: &str) -> crate::error::Result<()> {
+        crate::config::all_positive(
+            o,
+            "gripper",
+            &[
+                ("max_aperture", self.max_aperture),
+                ("min_speed", self.min_speed),
+                ("max_force", self.max_force),
+            ],
+        )?;
+        if !(self.max_speed >= self.min_speed && self.max_force >= self.min_force)
+            || !crate::config::nonneg(self.min_force)
+        {
+            return Err(crate::config::bad(
+                o,
+                "gripper.max_speed",
+                "need min_speed <= max_speed and 0 <= min_force <= max_force",
+            ));
+        }
+        Ok(())
+    }
     /// Target gap for a position register, m.
     pub fn gap(&self, position: u8) -> f64 {
         self.max_aperture * (1.0 - position as f64 / 255.0)

@@ -3,6 +3,7 @@
 //! grasp primitives. No wall-clock reads in control logic; only the optional real-time pacer
 //! looks at the clock.
 
+pub mod control_loop;
 pub mod controller;
 pub mod gripper;
 pub mod guard;
@@ -10,6 +11,7 @@ pub mod primitives;
 pub mod trajectory;
 
 use crate::error::Result;
+pub use control_loop::{ControlLoop, Decided, DecisionMode, DecisionStats, DecisionTask};
 pub use controller::{Controller, Outcome, OutcomeKind};
 pub use gripper::{GripperCommand, GripperModel};
 

@@ -1,7 +1,6 @@
 //! The push and 6-DoF grasp primitives as programs of steps the controller executes.
 
 use nalgebra::{Isometry3, Translation3, Vector3};
-use serde::Serialize;
 
 use super::gripper::GripperCommand;
 use crate::config::ControlConfig;
@@ -43,13 +42,7 @@ pub struct Program {
     pub on_failure: Vec<Step>,
 }
 
-/// Which primitive.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum PrimitiveKind {
-    Push,
-    Grasp,
-}
+pub use crate::outcome::PrimitiveKind;
 
 /// Waypoint heights from `top` down toward `low` (the last is `low` itself): near the base the
 /// arm cannot rise as high.

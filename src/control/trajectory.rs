@@ -180,7 +180,7 @@ fn line_knots(
     let opts = IkOptions {
         restarts: 0,
         posture_gain: 0.0,
-        ..IkOptions::default()
+        ..kin.ik
     };
     let mut q = from.to_vec();
     let (mut excess, mut worst) = (0.0f64, 0);

@@ -3,17 +3,36 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::outcome::{OutcomeKind, PrimitiveKind};
+
+/// Why a trial ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrialEnd {
+    /// The workspace is empty and something was picked.
+    Cleared,
+    /// More than the allowed consecutive grasps failed.
+    FailedGrasps,
+    /// The action cap was reached.
+    ActionCap,
+    /// The workspace is empty and nothing was picked (everything left it).
+    LostAll,
+}
+
 /// One action of a trial.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord {
     pub action: crate::policy::Action,
     /// The policy's score for it (Q value or antipodal quality).
     pub score: f64,
-    /// "push" or "grasp".
-    pub primitive: String,
+    /// Simulated tick at which the cameras were read for this decision (since the reset).
+    pub requested_tick: u64,
+    /// Ticks from the decision's request to its application (L, more when late in real time).
+    pub latency_ticks: u64,
+    pub primitive: PrimitiveKind,
     pub grasped: Option<bool>,
     pub changed: bool,
-    pub outcome: String,
+    pub outcome: OutcomeKind,
     /// Why the controller cut the primitive short (an unreachable step, a guard fault).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub detail: Option<String>,
@@ -41,8 +60,8 @@ pub struct TrialResult {
     pub lost: usize,
     /// Every object was picked up.
     pub completed: bool,
-    /// Why it ended: "cleared", "failed_grasps", "action_cap", "lost_all".
-    pub ended: String,
+    /// Why it ended.
+    pub ended: TrialEnd,
     pub sim_seconds: f64,
     pub steps: Vec<StepRecord>,
 }
@@ -128,11 +147,10 @@ mod tests {
             lost: 0,
             completed,
             ended: if completed {
-                "cleared"
+                TrialEnd::Cleared
             } else {
-                "failed_grasps"
-            }
-            .into(),
+                TrialEnd::FailedGrasps
+            },
             sim_seconds: 10.0,
             steps: vec![],
         }

@@ -7,7 +7,8 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
-use super::metrics::{metrics, Metrics, StepRecord, TrialResult};
+use super::metrics::{metrics, Metrics, StepRecord, TrialEnd, TrialResult};
+use crate::outcome::PrimitiveKind;
 use super::suite::{Suite, TrialSpec};
 use crate::config::Config;
 use crate::env::Env;
@@ -57,7 +58,7 @@ pub struct TrialSummary {
     pub picked: usize,
     pub lost: usize,
     pub completed: bool,
-    pub ended: String,
+    pub ended: TrialEnd,
     pub sim_seconds: f64,
 }
 
@@ -74,7 +75,7 @@ impl From<&TrialResult> for TrialSummary {
             picked: t.picked,
             lost: t.lost,
             completed: t.completed,
-            ended: t.ended.clone(),
+            ended: t.ended,
             sim_seconds: t.sim_seconds,
         }
     }
@@ -117,7 +118,7 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
         picked: 0,
         lost: 0,
         completed: false,
-        ended: String::new(),
+        ended: TrialEnd::ActionCap,
         sim_seconds: 0.0,
         steps: Vec::new(),
     };
@@ -125,24 +126,25 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
     r.ended = loop {
         if env.objects_left() == 0 {
             break if r.picked > 0 || objects == 0 {
-                "cleared"
+                TrialEnd::Cleared
             } else {
-                "lost_all"
-            }
-            .to_string();
+                TrialEnd::LostAll
+            };
         }
         if fails > MAX_CONSECUTIVE_FAILURES {
-            break "failed_grasps".into();
+            break TrialEnd::FailedGrasps;
         }
         if r.actions >= cap {
-            break "action_cap".into();
+            break TrialEnd::ActionCap;
         }
-        let obs = env.observe()?;
-        let d = policy.decide(&obs);
+        let decided = env.decide(policy.as_mut())?;
+        // The controller starts at tick 0 at every reset.
+        let (requested_tick, latency_ticks) = (decided.requested_tick, decided.latency_ticks());
+        let (obs, d) = decided.decision;
         let out = env.step(&obs, &d.action)?;
         policy.outcome(&obs, &d.action, &out);
         r.actions += 1;
-        if out.primitive == "grasp" {
+        if out.primitive == PrimitiveKind::Grasp {
             r.grasps += 1;
             if out.grasped == Some(true) {
                 r.grasp_successes += 1;
@@ -158,10 +160,12 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
         r.steps.push(StepRecord {
             action: d.action,
             score: d.score,
-            primitive: out.primitive.into(),
+            requested_tick,
+            latency_ticks,
+            primitive: out.primitive,
             grasped: out.grasped,
             changed: out.changed,
-            outcome: format!("{:?}", out.kind),
+            outcome: out.kind,
             detail: out.detail,
             ticks: out.ticks,
             binned: out.binned,

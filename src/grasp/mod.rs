@@ -32,9 +32,9 @@ pub fn observation_views(
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
 pub const FEATURE_LEN: usize = 13;
 
-/// Hand geometry for the search, m.
+/// Hand geometry for the search, m (default: the Robotiq pinch hand).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct HandGeometry {
     /// Finger (pad) thickness along the closing axis.
     pub finger_width: f64,
@@ -48,6 +48,12 @@ pub struct HandGeometry {
     pub init_bite: f64,
     /// Grasp centre = this far back from the fingertips along the approach.
     pub centre_from_tip: f64,
+}
+
+impl Default for HandGeometry {
+    fn default() -> Self {
+        Self::robotiq_pinch()
+    }
 }
 
 impl HandGeometry {

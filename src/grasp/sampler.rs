@@ -19,25 +19,28 @@ use crate::perception::cloud::Cloud;
 use crate::rng::Seeds;
 use crate::robot::{IkOptions, Kinematics};
 
-/// Search parameters (GPG's defaults, DESIGN.md "Parameters").
-#[derive(Clone, Debug, PartialEq)]
+/// Search parameters (GPG's defaults, DESIGN.md "Parameters"); the config's `[grasp]` section
+/// (`threads`, `pregrasp` and `lift` come from the config's `threads` and `[control]`).
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct GraspSearch {
+    /// The hand's geometry (`[grasp.hand]`). Default: the Robotiq 3-finger in pinch mode.
     pub hand: HandGeometry,
-    /// Sample points drawn from the cloud.
+    /// Sample points drawn from the cloud. Default 1000.
     pub samples: usize,
-    /// Hand orientations about the curvature axis, evenly in [−π/2, π/2).
+    /// Hand orientations about the curvature axis, evenly in [−π/2, π/2). Default 8.
     pub orientations: usize,
-    /// Finger placements across the aperture.
+    /// Finger placements across the aperture. Default 10.
     pub placements: usize,
-    /// Voxel leaf, m (0 = none).
+    /// Voxel leaf of the grasp cloud, m (0 = none). Default 0.003 (GPG's).
     pub voxel: f64,
-    /// Neighbourhood radius of the local frame, m.
+    /// Neighbourhood radius of the local frame, m. Default 0.01.
     pub frame_radius: f64,
-    /// Normal-estimation radius, m.
+    /// Normal-estimation radius, m. Default 0.01 (GPG's).
     pub normal_radius: f64,
-    /// Half-angle of the friction cone, rad.
+    /// Half-angle of the friction cone, rad. Default 20° (GPD's).
     pub friction_cone: f64,
-    /// Minimum contacts inside the cone on each side.
+    /// Minimum contacts inside the cone on each side. Default 6 (GPD's).
     pub min_contacts: usize,
     /// Points whose surface variation exceeds this (edges, with blended normals) are not
     /// contacts. Default 0.05.
@@ -45,14 +48,63 @@ pub struct GraspSearch {
     /// An antipodal grasp's contact normals must also agree with its closing axis: each side's
     /// mean contact normal within this of ∓ closing (rad). Default 10°.
     pub axis_tolerance: f64,
-    /// Step of the deepening search, m.
+    /// Step of the deepening search, m. Default 0.005.
     pub deepen_step: f64,
-    /// Pre-grasp offset along the approach, m (for the filters).
+    /// Pre-grasp offset along the approach, m (for the filters; set from `control.pregrasp_m`).
+    #[serde(skip)]
     pub pregrasp: f64,
-    /// Lift after closing, m (the reachability filter checks the lift too).
+    /// Lift after closing, m (the reachability filter checks the lift too; set from
+    /// `control.lift_m`).
+    #[serde(skip)]
     pub lift: f64,
-    /// Threads (rayon and PCL).
+    /// Threads (rayon and PCL; set from the config's `threads`).
+    #[serde(skip)]
     pub threads: usize,
+}
+
+impl GraspSearch {
+    /// Checks the `[grasp]` section.
+    pub fn validate(&self, o: &str) -> Result<()> {
+        use crate::config::{all_positive, bad, nonneg};
+        let h = &self.hand;
+        all_positive(
+            o,
+            "grasp",
+            &[
+                ("frame_radius", self.frame_radius),
+                ("normal_radius", self.normal_radius),
+                ("friction_cone", self.friction_cone),
+                ("axis_tolerance", self.axis_tolerance),
+                ("deepen_step", self.deepen_step),
+                ("hand.finger_width", h.finger_width),
+                ("hand.outer_diameter", h.outer_diameter),
+                ("hand.depth", h.depth),
+                ("hand.height", h.height),
+            ],
+        )?;
+        if !nonneg(self.voxel) || !nonneg(h.init_bite) || !nonneg(h.centre_from_tip) {
+            return Err(bad(
+                o,
+                "grasp.voxel",
+                "voxel, hand.init_bite and hand.centre_from_tip must be >= 0",
+            ));
+        }
+        if h.outer_diameter <= 2.0 * h.finger_width {
+            return Err(bad(
+                o,
+                "grasp.hand.outer_diameter",
+                "must exceed two finger widths",
+            ));
+        }
+        if self.samples == 0 || self.orientations == 0 || self.placements == 0 {
+            return Err(bad(
+                o,
+                "grasp.samples",
+                "samples, orientations and placements must be >= 1",
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Default for GraspSearch {
@@ -647,7 +699,7 @@ fn executable(
 fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> bool {
     let opts = IkOptions {
         restarts: 2,
-        ..IkOptions::default()
+        ..kin.ik
     };
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * search.pregrasp) * pose;

@@ -3,14 +3,15 @@
 use crate::error::{Error, Result};
 use crate::ffi::opencv as ffi;
 
-/// Thresholds of the push-change test (DESIGN.md "Parameters").
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// Thresholds of the push-change test (DESIGN.md "Parameters"); the config's `[change]`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ChangeTest {
-    /// A pixel changed when |Δ depth| exceeds this, m. 0.01.
+    /// A pixel changed when |Δ depth| exceeds this, m. Default 0.01.
     pub min_delta_m: f32,
-    /// ... and stays below this (larger jumps are noise or a fallen object), m. 0.3.
+    /// ... and stays below this (larger jumps are noise or a fallen object), m. Default 0.3.
     pub max_delta_m: f32,
-    /// The scene changed when more than this many pixels changed. 300.
+    /// The scene changed when more than this many pixels changed. Default 300.
     pub min_pixels: u64,
 }
 
@@ -34,6 +35,14 @@ pub struct Change {
 }
 
 impl ChangeTest {
+    /// Checks the `[change]` section.
+    pub fn validate(&self, o: &str) -> Result<()> {
+        if !(self.min_delta_m.is_finite() && self.min_delta_m >= 0.0 && self.max_delta_m > self.min_delta_m && self.max_delta_m.is_finite()) {
+            return Err(crate::config::bad(o, "change.min_delta_m", "need 0 <= min_delta_m < max_delta_m"));
+        }
+        Ok(())
+    }
+
     /// Compares two row-major depth images of `rows × cols`, m.
     pub fn compare(
         &self,

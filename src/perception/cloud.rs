@@ -211,7 +211,7 @@ impl Cloud {
         if coloured {
             schema.push(("rgb", ValueKind::U32, 1));
         }
-        let err = |e: pcd_rs::Error| Error::Mesh {
+        let err = |e: pcd_rs::Error| Error::Pcd {
             path: path.into(),
             reason: format!("writing PCD: {e}"),
         };
@@ -248,7 +248,7 @@ impl Cloud {
 
     /// As [`Cloud::read_pcd`], also returning the normal_x/y/z fields when the file has them.
     pub fn read_pcd_with_normals(path: &Path) -> Result<(Cloud, Option<Vec<[f32; 3]>>)> {
-        let err = |reason: String| Error::Mesh {
+        let err = |reason: String| Error::Pcd {
             path: path.into(),
             reason,
         };

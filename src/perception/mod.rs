@@ -68,12 +68,22 @@ pub fn observe(
     cfg: &Config,
     seeds: &Seeds,
 ) -> Result<Observation> {
+    observe_items(&raster::world_items(world)?, cameras, cfg, seeds)
+}
+
+/// As [`observe`], from the world's geometry captured earlier by [`raster::world_items`] (the
+/// control loop captures it at the decision's request tick and renders on its worker thread).
+pub fn observe_items(
+    items: &[raster::Item],
+    cameras: &[Camera],
+    cfg: &Config,
+    seeds: &Seeds,
+) -> Result<Observation> {
     let t0 = Instant::now();
-    let items = raster::world_items(world)?;
     let mut images = Vec::with_capacity(cameras.len());
     let mut noise_rng = seeds.stream("depth_noise");
     for cam in cameras {
-        let mut img = raster::render(cam, &items);
+        let mut img = raster::render(cam, items);
         if let Some(n) = cam.noise {
             n.apply(&mut img.depth, &mut noise_rng);
         }

@@ -71,8 +71,8 @@ impl Policy for Geometric {
         }
     }
 
-    fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::env::StepOutcome) {
-        if out.kind != crate::control::OutcomeKind::Unreachable {
+    fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::outcome::StepOutcome) {
+        if out.kind != crate::outcome::OutcomeKind::Unreachable {
             return;
         }
         match action {

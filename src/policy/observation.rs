@@ -2,6 +2,7 @@
 //! (already filtered for reachability), and the two primitives' action spaces.
 
 use crate::grasp::GraspCandidate;
+pub use crate::outcome::StepOutcome;
 use crate::perception::heightmap::Heightmap;
 
 /// One decision's observation.
@@ -48,5 +49,5 @@ pub trait Policy: Send {
     fn decide(&mut self, obs: &Observation) -> Decision;
     /// Learns what the action chosen on `obs` did (learning policies train on it; the
     /// baselines remember what the arm could not reach). Default: nothing.
-    fn outcome(&mut self, _obs: &Observation, _action: &Action, _out: &crate::env::StepOutcome) {}
+    fn outcome(&mut self, _obs: &Observation, _action: &Action, _out: &StepOutcome) {}
 }

@@ -16,21 +16,41 @@ pub const COARSE_LINE_SPACING_M: f64 = 0.025;
 /// The largest joint step between two solves of [`Kinematics::line_reachable`], rad.
 pub const COARSE_LINE_MAX_STEP: f64 = 0.5;
 
-/// IK tolerances and effort.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// IK tolerances and effort; the config's `[robot.ik]`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct IkOptions {
-    /// Position tolerance, m.
+    /// Position tolerance, m. Default 5e-4.
     pub position_tol: f64,
-    /// Orientation tolerance, rad.
+    /// Orientation tolerance, rad. Default 5e-3.
     pub orientation_tol: f64,
-    /// Iterations per start.
+    /// Iterations per start. Default 200.
     pub iterations: usize,
-    /// Random restarts after the fixed start.
+    /// Random restarts after the fixed start. Default 6.
     pub restarts: usize,
-    /// Damping λ of the least-squares step.
+    /// Damping λ of the least-squares step. Default 0.05.
     pub damping: f64,
-    /// Gain of the null-space pull toward the rest posture.
+    /// Gain of the null-space pull toward the rest posture. Default 0.1.
     pub posture_gain: f64,
+}
+
+impl IkOptions {
+    /// Checks the `[robot.ik]` section.
+    pub fn validate(&self, o: &str) -> Result<()> {
+        crate::config::all_positive(
+            o,
+            "robot.ik",
+            &[
+                ("position_tol", self.position_tol),
+                ("orientation_tol", self.orientation_tol),
+                ("damping", self.damping),
+            ],
+        )?;
+        if self.iterations == 0 || self.iterations > 100_000 || self.restarts > 1000 || !crate::config::nonneg(self.posture_gain) {
+            return Err(crate::config::bad(o, "robot.ik.iterations", "need 1..=100000 iterations, <= 1000 restarts, posture_gain >= 0"));
+        }
+        Ok(())
+    }
 }
 
 impl Default for IkOptions {
@@ -54,6 +74,8 @@ pub struct Kinematics {
     pub base: Isometry3<f64>,
     /// The fixed IK start and null-space rest posture.
     pub rest: Vec<f64>,
+    /// IK tolerances and effort of planned moves (`robot.ik`); the line checks derive theirs.
+    pub ik: IkOptions,
 }
 
 fn motion(kind: JointKind, axis: &nalgebra::Unit<Vector3<f64>>, q: f64) -> Isometry3<f64> {
@@ -84,7 +106,12 @@ impl Kinematics {
                 format!("{} values for {} joints", rest.len(), model.dof()),
             ));
         }
-        Ok(Self { model, base, rest })
+        Ok(Self {
+            model,
+            base,
+            rest,
+            ik: IkOptions::default(),
+        })
     }
 
     /// World frame of every link for arm joint values `q` and finger values `fingers`.
@@ -179,7 +206,7 @@ impl Kinematics {
         let opts = IkOptions {
             restarts: 0,
             posture_gain: 0.0,
-            ..IkOptions::default()
+            ..self.ik
         };
         let mut q = from.to_vec();
         for k in 1..=pieces {
@@ -237,10 +264,12 @@ impl Kinematics {
             }
         }
         let t = target.translation.vector;
-        Err(Error::invalid(
-            "IK target",
-            format!("({:.3}, {:.3}, {:.3}) is unreachable within joint limits (best position error {:.4} m)", t.x, t.y, t.z, best),
-        ))
+        Err(Error::Unreachable {
+            x: t.x,
+            y: t.y,
+            z: t.z,
+            error_m: best,
+        })
     }
 
     fn solve(

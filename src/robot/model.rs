@@ -178,7 +178,7 @@ impl RobotModel {
     /// Loads a serial-arm URDF (optionally ending in a gripper with finger joints).
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let bad = |reason: String| Error::Mesh {
+        let bad = |reason: String| Error::Urdf {
             path: path.into(),
             reason,
         };

@@ -7,4 +7,4 @@ pub mod scene;
 pub mod world;
 
 pub use objects::{ObjectModel, ShapeSet};
-pub use world::{ObjectId, Settle, Snapshot, World};
+pub use world::{ObjectId, Removal, RemovalReason, Settle, Snapshot, World};

@@ -281,7 +281,7 @@ fn report(
     let fallen = world
         .removals()
         .iter()
-        .filter(|r| r.reason == "fell off the table")
+        .filter(|r| r.reason == super::world::RemovalReason::FellOffTheTable)
         .count();
     Ok(SceneReport {
         objects,

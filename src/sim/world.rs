@@ -33,14 +33,45 @@ pub struct Object {
     native: u32,
 }
 
-/// Why an object left the world.
+/// Why an object left the world (serialised, and displayed, as the sentence it stands for).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RemovalReason {
+    /// Its centre fell below `sim.fall_z_m`.
+    FellOffTheTable,
+    /// The gripper released it over the bin (a pick).
+    ReleasedOverTheBin,
+    /// An action pushed or dropped it out of the workspace.
+    LeftTheWorkspace,
+    /// It came to rest outside the workspace while the scene was built.
+    OutsideTheWorkspaceAtReset,
+    /// The scene was cleared to start another.
+    SceneReset,
+    /// A caller took it out (tests, tools).
+    TakenOut,
+}
+
+impl std::fmt::Display for RemovalReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::FellOffTheTable => "fell off the table",
+            Self::ReleasedOverTheBin => "released over the bin",
+            Self::LeftTheWorkspace => "left the workspace",
+            Self::OutsideTheWorkspaceAtReset => "outside the workspace at reset",
+            Self::SceneReset => "scene reset",
+            Self::TakenOut => "taken out",
+        })
+    }
+}
+
+/// An object that left the world.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Removal {
     pub id: ObjectId,
     pub name: String,
     /// Tick at which it was removed.
     pub tick: u64,
-    pub reason: &'static str,
+    pub reason: RemovalReason,
 }
 
 /// The outcome of a settle.
@@ -330,8 +361,17 @@ impl World {
         Ok(r.into_iter().map(|f| (f >= 0.0).then_some(f)).collect())
     }
 
+    /// Removes every object, recording `reason`.
+    pub fn clear(&mut self, reason: RemovalReason) -> Result<()> {
+        let ids: Vec<ObjectId> = self.objects().map(|(id, _)| id).collect();
+        for id in ids {
+            self.remove(id, reason)?;
+        }
+        Ok(())
+    }
+
     /// Removes an object, recording `reason`.
-    pub fn remove(&mut self, id: ObjectId, reason: &'static str) -> Result<()> {
+    pub fn remove(&mut self, id: ObjectId, reason: RemovalReason) -> Result<()> {
         let o = self.object(id)?.clone();
         self.native
             .pin_mut()
@@ -344,7 +384,7 @@ impl World {
             tick: self.tick,
             reason,
         });
-        tracing::debug!(id = id.0, name = %o.model.name, reason, tick = self.tick, "object removed");
+        tracing::debug!(id = id.0, name = %o.model.name, %reason, tick = self.tick, "object removed");
         Ok(())
     }
 
@@ -406,7 +446,7 @@ impl World {
             }
         }
         for &id in &fallen {
-            self.remove(id, "fell off the table")?;
+            self.remove(id, RemovalReason::FellOffTheTable)?;
         }
         Ok(fallen)
     }

@@ -1,0 +1,161 @@
+//! `bench sim | perception | nets`: the library's measurements (`pushgrasp::bench`), printed.
+
+use anyhow::{bail, Result};
+use clap::{Args, Subcommand};
+
+use super::{apply_seed, Report};
+use pushgrasp::bench::{nets::NetsReport, perception::PerceptionReport, sim::SimReport};
+use pushgrasp::config::Config;
+use pushgrasp::policy::{push_net::RotateMode, trunk::TrunkKind, Architecture, NetSpec};
+
+#[derive(Subcommand)]
+pub enum BenchCommand {
+    /// Physics throughput: drop N objects as the scene generator does (the arm holding its home
+    /// pose) and time T simulated seconds.
+    Sim(BenchSimArgs),
+    /// Perception stages on a settled random scene: median wall time of each.
+    Perception(BenchPerceptionArgs),
+    /// Q-network latency: push map (all rotations), 200 grasp candidates, one train step.
+    Nets(BenchNetsArgs),
+}
+
+#[derive(Args)]
+pub struct BenchSimArgs {
+    /// Objects to drop (from the training set).
+    #[arg(long, default_value_t = 30)]
+    objects: usize,
+    /// Physics rate, Hz (the step is 1/H s).
+    #[arg(long, default_value_t = 1000.0)]
+    hz: f64,
+    /// Simulated seconds timed from the first drop.
+    #[arg(long, default_value_t = 3.0)]
+    seconds: f64,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Repetitions; the median is reported.
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct BenchPerceptionArgs {
+    /// Objects in the scene (test set).
+    #[arg(long, default_value_t = 30)]
+    objects: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Repetitions per stage; the median is reported.
+    #[arg(long, default_value_t = 11)]
+    repeat: usize,
+    /// Threads for PCL's normal estimation (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct BenchNetsArgs {
+    /// Trunk to measure.
+    #[arg(long, value_enum, default_value = "light")]
+    trunk: TrunkKind,
+    /// libtorch threads (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Light-trunk base width (default: the config's `policy.light_width`).
+    #[arg(long)]
+    light_width: Option<i64>,
+    /// Rotate inputs (the paper's) or trunk features (faster).
+    #[arg(long, value_enum)]
+    rotate: Option<RotateMode>,
+    /// Grasp candidates scored per pass.
+    #[arg(long, default_value_t = 200)]
+    candidates: i64,
+    /// Timed repetitions per measurement (after one warm-up); the median is reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl Report for SimReport {
+    fn print(&self) {
+        println!(
+            "bench sim: {} objects at {} Hz for {} s ({} steps)",
+            self.objects, self.hz, self.seconds, self.steps
+        );
+        println!("  steps/s (median of {})  {:.0}", self.repeat, self.steps_per_s);
+    }
+}
+
+impl Report for PerceptionReport {
+    fn print(&self) {
+        println!(
+            "bench perception: {} objects, {}x{} px, {} triangles, median of {}",
+            self.objects, self.width, self.height, self.triangles, self.repeat
+        );
+        for (name, v) in self.stages() {
+            println!("  {name:<24} {v:>9.2} ms");
+        }
+        println!("  points {} -> voxel {}", self.points, self.voxel_points);
+    }
+}
+
+impl Report for NetsReport {
+    fn print(&self) {
+        println!(
+            "bench nets: trunk {} (width {}), rotate {}, {} rotations, {} threads, median of {}",
+            self.trunk, self.light_width, self.rotate, self.rotations, self.threads, self.repeat
+        );
+        println!("  push forward (all rotations)   {:>9.1} ms", self.push_forward_ms);
+        println!(
+            "  grasp forward ({} candidates) {:>9.1} ms",
+            self.candidates, self.grasp_forward_ms
+        );
+        println!("  train step (push + grasp)      {:>9.1} ms", self.train_step_ms);
+        println!(
+            "  parameters: push {}, grasp {}, total {}",
+            self.push_params, self.grasp_params, self.total_params
+        );
+    }
+}
+
+pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
+    match c {
+        BenchCommand::Sim(a) => {
+            apply_seed(&mut cfg, a.seed);
+            if !(a.hz.is_finite() && (10.0..=100_000.0).contains(&a.hz)) {
+                bail!("--hz must be in [10, 100000], got {}", a.hz);
+            }
+            cfg.sim.dt_s = 1.0 / a.hz;
+            cfg.validate()?;
+            pushgrasp::bench::sim::steps_per_second(&cfg, a.objects, a.seconds, a.repeat)?
+                .emit(a.json)
+        }
+        BenchCommand::Perception(a) => {
+            apply_seed(&mut cfg, a.seed);
+            let threads = a.threads.unwrap_or(cfg.threads);
+            pushgrasp::bench::perception::stages(&cfg, a.objects, a.repeat, threads)?
+                .emit(a.json)
+        }
+        BenchCommand::Nets(a) => {
+            let spec = NetSpec {
+                architecture: Architecture::Paper,
+                trunk: a.trunk,
+                light_width: a.light_width.unwrap_or(cfg.policy.light_width),
+                rotations: cfg.policy.rotations,
+                rotate: a.rotate.unwrap_or(cfg.policy.rotate),
+            };
+            let threads = a.threads.unwrap_or(cfg.threads);
+            pushgrasp::bench::nets::latency(&cfg, spec, threads, a.candidates, a.repeat)?
+                .emit(a.json)
+        }
+    }
+}

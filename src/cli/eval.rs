@@ -1,0 +1,202 @@
+//! `eval`, `merge` and `demo`: seeded trials of a policy and the paper's table.
+
+use anyhow::{bail, Result};
+use clap::Args;
+use serde::Serialize;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::{apply_seed, Report, SetArg};
+use pushgrasp::config::Config;
+use pushgrasp::eval::{self, run::TrialSummary, EvalOptions, EvalReport, Suite};
+use pushgrasp::sim::ShapeSet;
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Policy: geometric (best antipodal candidate, else a push) or random (seeded floor).
+    #[arg(long, default_value = "geometric")]
+    policy: String,
+    /// Suite: random, fewer, adversarial, ycb, or cases:DIR.
+    #[arg(long, default_value = "random")]
+    suite: String,
+    /// Objects per scene for random and ycb.
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// Shape set for random: train or test.
+    #[arg(long, value_enum, default_value = "test")]
+    shapes: SetArg,
+    /// Trials (per arrangement for adversarial and cases:DIR, per N for fewer).
+    #[arg(long, default_value_t = 10)]
+    trials: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Parallel workers (one world each).
+    #[arg(long, default_value_t = 1)]
+    workers: usize,
+    /// Run shard i of n (1-based), e.g. 2/4; merge shards with `pushgrasp merge`.
+    #[arg(long, value_name = "I/N", default_value = "1/1")]
+    shard: String,
+    /// Directory for trials/, results.json, results.md, traces.jsonl, timing.json.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Keep trials already recorded in --out and run only the rest.
+    #[arg(long)]
+    resume: bool,
+    /// Directory that mesh names in arrangement files resolve against.
+    #[arg(long, value_name = "DIR", default_value = ".")]
+    mesh_dir: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct MergeArgs {
+    /// Shard output directories.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+    /// Output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct DemoArgs {
+    /// Output directory of the demo's records.
+    #[arg(long, value_name = "DIR", default_value = "target/demo")]
+    out: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct EvalOutput {
+    policy: String,
+    suite: String,
+    seed: u64,
+    completion: f64,
+    grasp_success: Option<f64>,
+    action_efficiency: Option<f64>,
+    grasp_to_push: Option<f64>,
+    n_trials: usize,
+    actions: usize,
+    sim_seconds_mean: f64,
+    wall_s: f64,
+    out: PathBuf,
+    trials: Vec<TrialSummary>,
+    /// The paper's table for the human-readable output.
+    #[serde(skip)]
+    table: String,
+}
+
+impl EvalOutput {
+    fn new(r: EvalReport, started: Instant, out: PathBuf) -> Self {
+        let table = eval::run::table(&[&r]);
+        let m = r.metrics;
+        Self {
+            policy: r.policy,
+            suite: r.suite,
+            seed: r.seed,
+            completion: m.completion,
+            grasp_success: m.grasp_success,
+            action_efficiency: m.action_efficiency,
+            grasp_to_push: m.grasp_to_push,
+            n_trials: m.n_trials,
+            actions: m.actions,
+            sim_seconds_mean: m.sim_seconds_mean,
+            wall_s: started.elapsed().as_secs_f64(),
+            out,
+            trials: r.trials,
+            table,
+        }
+    }
+}
+
+impl Report for EvalOutput {
+    fn print(&self) {
+        print!("{}", self.table);
+        println!(
+            "records in {} ({:.1} s wall, {:.1} s simulated per trial)",
+            self.out.display(),
+            self.wall_s,
+            self.sim_seconds_mean
+        );
+    }
+}
+
+/// Runs an evaluation with a progress bar (unless `quiet`) and prints its table.
+fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
+    let started = Instant::now();
+    let bar = (!json).then(|| {
+        let b = indicatif::ProgressBar::new(0);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:30}] {pos}/{len} trials ({elapsed})",
+            )
+            .expect("a valid progress template")
+            .progress_chars("=> "),
+        );
+        b.set_message(format!("{} on {}", opts.policy, opts.suite.name()));
+        b
+    });
+    let progress = |done: usize, total: usize| {
+        if let Some(b) = &bar {
+            b.set_length(total as u64);
+            b.set_position(done as u64);
+        }
+    };
+    let r = eval::run_eval(cfg, &opts, &progress)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    EvalOutput::new(r, started, opts.out).emit(json)
+}
+
+pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
+    apply_seed(&mut cfg, a.seed);
+    let shard = a.shard.split_once('/').and_then(|(i, n)| {
+        Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?))
+    });
+    let Some(shard) = shard else {
+        bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard)
+    };
+    let opts = EvalOptions {
+        policy: a.policy,
+        suite: Suite::parse(&a.suite, a.objects, a.shapes.into())?,
+        trials: a.trials,
+        workers: a.workers,
+        shard,
+        out: a.out,
+        resume: a.resume,
+        mesh_dir: a.mesh_dir,
+    };
+    run_and_print(&cfg, opts, a.json)
+}
+
+pub fn merge(a: MergeArgs) -> Result<()> {
+    let started = Instant::now();
+    let r = eval::merge(&a.dirs, &a.out)?;
+    EvalOutput::new(r, started, a.out).emit(a.json)
+}
+
+pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
+    let opts = EvalOptions {
+        policy: "geometric".into(),
+        suite: Suite::Random {
+            shapes: ShapeSet::Train,
+            objects: 4,
+        },
+        trials: 2,
+        workers: 1,
+        shard: (1, 1),
+        out: a.out,
+        resume: false,
+        mesh_dir: ".".into(),
+    };
+    run_and_print(&cfg, opts, a.json)
+}

@@ -1,0 +1,164 @@
+//! One file per command: its arguments, its output and how it prints. Everything else lives
+//! in the library.
+
+mod bench;
+mod control;
+mod eval;
+mod grasps;
+mod robot;
+mod scene;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::PathBuf;
+
+use pushgrasp::config::Config;
+use pushgrasp::sim::ShapeSet;
+
+#[derive(Parser)]
+#[command(name = "pushgrasp", version, about = "Learning to clear clutter with pushes and 6-DoF grasps on a simulated iiwa 14", long_about = None)]
+pub struct Cli {
+    /// TOML configuration (defaults apply to every field left out; unknown keys are errors).
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// More logging on stderr (-v debug, -vv trace). RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Build a tabletop scene (seeded random clutter or an arrangement file), settle it, report it.
+    Scene(scene::SceneArgs),
+    /// Render the scene through the configured cameras and write what the robot sees.
+    Render(scene::RenderArgs),
+    /// Evaluate a policy on a suite of seeded trials (completion, grasp success, action efficiency).
+    Eval(eval::EvalArgs),
+    /// Merge the records of eval shards into one result (identical to an unsharded run).
+    Merge(eval::MergeArgs),
+    /// The main job: the geometric policy on a short seeded suite, printed as the paper's table.
+    Demo(eval::DemoArgs),
+    /// Generate 6-DoF grasp candidates (GPG-style) from a cloud or a scene.
+    Grasps(grasps::GraspsArgs),
+    /// Describe a robot (default: the project's iiwa 14 + Robotiq pinch) and check its reach.
+    Robot(robot::RobotArgs),
+    /// Run the fixed-rate control loop on the simulated plant: scripted pushes and grasps over
+    /// seeded scenes, exactly T·hz ticks, with tick-cost percentiles.
+    Control(control::ControlArgs),
+    /// Measure a stage of the system.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// Logs to stderr, coloured only on a terminal.
+pub fn init_logging(verbose: u8) {
+    let default = match verbose {
+        0 => "info",
+        1 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::stderr().is_terminal())
+        .with_target(false)
+        .init();
+}
+
+/// Loads the configuration and runs the command.
+pub fn run(cli: Cli) -> Result<()> {
+    let cfg = match &cli.config {
+        Some(path) => Config::load(path)?,
+        None => Config::default(),
+    };
+    match cli.command {
+        Command::Scene(a) => scene::scene(cfg, a),
+        Command::Render(a) => scene::render(cfg, a),
+        Command::Robot(a) => robot::robot(cfg, a),
+        Command::Grasps(a) => grasps::grasps(cfg, a),
+        Command::Eval(a) => eval::eval(cfg, a),
+        Command::Merge(a) => eval::merge(a),
+        Command::Demo(a) => eval::demo(cfg, a),
+        Command::Control(a) => control::control(cfg, a),
+        Command::Bench(c) => bench::bench(cfg, c),
+    }
+}
+
+/// A command's output: one JSON object with `--json`, lines for a person otherwise.
+pub trait Report: Serialize {
+    /// The human-readable form.
+    fn print(&self);
+
+    /// Prints as asked.
+    fn emit(&self, json: bool) -> Result<()> {
+        if json {
+            println!("{}", serde_json::to_string(self)?);
+        } else {
+            self.print();
+        }
+        Ok(())
+    }
+}
+
+/// `--seed` overrides the config's master seed.
+fn apply_seed(cfg: &mut Config, seed: Option<u64>) {
+    if let Some(s) = seed {
+        cfg.seed = s;
+    }
+}
+
+/// Parses "X,Y,Z" (three finite numbers).
+fn parse_xyz(s: &str) -> std::result::Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().map_err(|e| format!("'{p}': {e}")))
+        .collect::<std::result::Result<_, _>>()?;
+    match v.as_slice() {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([*x, *y, *z]),
+        _ => Err(format!("expected X,Y,Z (three finite numbers), got '{s}'")),
+    }
+}
+
+/// A shape set on the command line.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SetArg {
+    /// The 5 training blocks.
+    Train,
+    /// The training blocks and 5 novel shapes.
+    Test,
+    /// 12 YCB objects.
+    Ycb,
+}
+
+impl SetArg {
+    fn name(self) -> &'static str {
+        match self {
+            SetArg::Train => "train",
+            SetArg::Test => "test",
+            SetArg::Ycb => "ycb",
+        }
+    }
+}
+
+impl From<SetArg> for ShapeSet {
+    fn from(s: SetArg) -> Self {
+        match s {
+            SetArg::Train => ShapeSet::Train,
+            SetArg::Test => ShapeSet::Test,
+            SetArg::Ycb => ShapeSet::Ycb,
+        }
+    }
+}
+
+/// Aligned "label  value" lines.
+fn rows(rows: &[(&str, String)]) {
+    for (k, v) in rows {
+        println!("  {k:<22} {v}");
+    }
+}
