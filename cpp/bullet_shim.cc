@@ -238,7 +238,7 @@ double World::body_support(uint32_t id, std::array<double, 3> d) const {
   return support(shape, t);
 }
 
-int64_t World::step(uint32_t n, double max_speed) {
+StepResult World::step(uint32_t n, double max_speed) {
   for (uint32_t i = 0; i < n; ++i) {
     // maxSubSteps = 0: one internal step of exactly dt, no interpolation.
     world_->stepSimulation(dt_, 0, dt_);
@@ -249,7 +249,7 @@ int64_t World::step(uint32_t n, double max_speed) {
       const btVector3& v = b.getLinearVelocity();
       if (!finite(b.getWorldTransform().getOrigin()) || !finite(v) ||
           !finite(b.getAngularVelocity()) || v.length() > max_speed) {
-        return (static_cast<int64_t>(i) << 32) | static_cast<int64_t>(id);
+        return StepResult{i + 1, true, static_cast<uint32_t>(id), false};
       }
     }
     if (robot_) {
@@ -257,12 +257,12 @@ int64_t World::step(uint32_t n, double max_speed) {
       for (int l = 0; l < mb->getNumLinks(); ++l) {
         if (mb->getLink(l).m_jointType == btMultibodyLink::eFixed) continue;
         if (!std::isfinite(mb->getJointPos(l)) || !std::isfinite(mb->getJointVel(l))) {
-          return (static_cast<int64_t>(i) << 32) | static_cast<int64_t>(0xffffffffu);
+          return StepResult{i + 1, true, 0, true};
         }
       }
     }
   }
-  return -1;
+  return StepResult{n, false, 0, false};
 }
 
 rust::Vec<double> World::ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const {
@@ -295,19 +295,19 @@ std::unique_ptr<btCollisionShape> make_shape(const ShapeSpec& s, rust::Slice<con
                                              double margin) {
   std::unique_ptr<btCollisionShape> shape;
   switch (s.kind) {
-    case 0:
+    case ShapeKind::Box:
       shape = std::make_unique<btBoxShape>(btVector3(s.dims[0], s.dims[1], s.dims[2]));
       break;
-    case 1:
+    case ShapeKind::Sphere:
       shape = std::make_unique<btSphereShape>(s.dims[0]);
       break;
-    case 2:
+    case ShapeKind::CylinderZ:
       shape = std::make_unique<btCylinderShapeZ>(btVector3(s.dims[0], s.dims[0], s.dims[1]));
       break;
-    case 3:
+    case ShapeKind::CapsuleZ:
       shape = std::make_unique<btCapsuleShapeZ>(s.dims[0], 2.0 * s.dims[1]);
       break;
-    case 4: {
+    case ShapeKind::ConvexHull: {
       if (static_cast<size_t>(s.hull_start + s.hull_count) * 3 > hull_points.size() || s.hull_count < 4) {
         throw std::invalid_argument("robot hull shape points out of range");
       }
@@ -324,7 +324,7 @@ std::unique_ptr<btCollisionShape> make_shape(const ShapeSpec& s, rust::Slice<con
     default:
       throw std::invalid_argument("unknown robot shape kind");
   }
-  if (s.kind != 4) shape->setMargin(margin);
+  if (s.kind != ShapeKind::ConvexHull) shape->setMargin(margin);
   return shape;
 }
 
@@ -350,13 +350,13 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
     btVector3 to_pivot(l.parent_com_to_pivot[0], l.parent_com_to_pivot[1], l.parent_com_to_pivot[2]);
     btVector3 to_com(l.pivot_to_com[0], l.pivot_to_com[1], l.pivot_to_com[2]);
     switch (l.joint) {
-      case 0:
+      case JointType::Fixed:
         mb->setupFixed(i, l.mass, inertia, l.parent, rot, to_pivot, to_com);
         break;
-      case 1:
+      case JointType::Revolute:
         mb->setupRevolute(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com, true);
         break;
-      case 2:
+      case JointType::Prismatic:
         mb->setupPrismatic(i, l.mass, inertia, l.parent, rot, axis, to_pivot, to_com, true);
         break;
       default:
@@ -403,7 +403,7 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
 
   robot->motors.resize(n);
   for (int i = 0; i < n; ++i) {
-    if (links[i].joint == 0) continue;
+    if (links[i].joint == JointType::Fixed) continue;
     auto motor = std::make_unique<btMultiBodyJointMotor>(mb, i, 0.0, links[i].max_force * dt_);
     world_->addMultiBodyConstraint(motor.get());
     robot->motors[i] = std::move(motor);
@@ -439,14 +439,18 @@ void World::couple_robot_joints(uint32_t a, uint32_t b, double max_force) {
   robot_->couplings.push_back(std::move(gear));
 }
 
-rust::Vec<double> World::robot_joint_state() const {
+void World::robot_joint_state(rust::Slice<double> q, rust::Slice<double> qd) const {
   if (!robot_) throw std::logic_error("no robot");
   const btMultiBody* mb = robot_->body.get();
-  rust::Vec<double> out;
   const int n = mb->getNumLinks();
-  for (int i = 0; i < n; ++i) out.push_back(mb->getLink(i).m_jointType == btMultibodyLink::eFixed ? 0.0 : mb->getJointPos(i));
-  for (int i = 0; i < n; ++i) out.push_back(mb->getLink(i).m_jointType == btMultibodyLink::eFixed ? 0.0 : mb->getJointVel(i));
-  return out;
+  if (q.size() != static_cast<size_t>(n) || qd.size() != static_cast<size_t>(n)) {
+    throw std::invalid_argument("joint state buffers must hold one value per link");
+  }
+  for (int i = 0; i < n; ++i) {
+    const bool fixed = mb->getLink(i).m_jointType == btMultibodyLink::eFixed;
+    q[i] = fixed ? 0.0 : mb->getJointPos(i);
+    qd[i] = fixed ? 0.0 : mb->getJointVel(i);
+  }
 }
 
 void World::set_robot_joint_state(rust::Slice<const double> q, rust::Slice<const double> qd) {

@@ -29,6 +29,7 @@ struct HullSet;
 struct HacdParams;
 struct LinkSpec;
 struct ShapeSpec;
+struct StepResult;
 
 /// One rigid body and the shapes it owns.
 struct Body {
@@ -70,7 +71,7 @@ class World {
   /// Steps `n` fixed steps; after each, checks every dynamic body for a non-finite
   /// state or a speed above `max_speed`. Returns -1 when all are sane, else
   /// (step index << 32 | body id) of the first offender, and stops there.
-  int64_t step(uint32_t n, double max_speed);
+  StepResult step(uint32_t n, double max_speed);
   /// Closest-hit fraction along each ray from[i] -> to[i] (xyz triples), or -1 for a miss.
   rust::Vec<double> ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const;
   /// Builds the robot (one per world). Shapes are in each link's centre-of-mass frame;
@@ -79,7 +80,7 @@ class World {
                  rust::Slice<const ShapeSpec> shapes, rust::Slice<const double> hull_points,
                  double friction, double margin);
   /// Joint positions then velocities of every link (fixed links report 0).
-  rust::Vec<double> robot_joint_state() const;
+  void robot_joint_state(rust::Slice<double> q, rust::Slice<double> qd) const;
   void set_robot_joint_state(rust::Slice<const double> q, rust::Slice<const double> qd);
   /// Per link: position target, velocity target, gains and force limit (fixed links ignored).
   void set_robot_motors(rust::Slice<const double> q, rust::Slice<const double> qd,

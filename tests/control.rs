@@ -72,3 +72,151 @@ fn real_time_pacing_does_not_change_the_trajectory() {
         assert_eq!(sim["trajectory_hash"], rt["trajectory_hash"]);
     }
 }
+
+// --- The control loop as a library type -------------------------------------------------------
+
+use pushgrasp::config::Config;
+use pushgrasp::control::{Controller, DecisionMode};
+use pushgrasp::scripted::{run_control, ControlRun};
+
+fn scripted(mode: DecisionMode, seed: u64) -> pushgrasp::scripted::ControlReport {
+    let cfg = Config {
+        seed,
+        ..Config::default()
+    };
+    let run = ControlRun {
+        ticks: 4000,
+        objects: 4,
+        mode,
+    };
+    run_control(&cfg, &run, &|_, _| {}).expect("scripted run")
+}
+
+#[test]
+fn decisions_on_the_worker_thread_give_the_inline_trajectory() {
+    let inline = scripted(DecisionMode::Inline, 2);
+    let worker = scripted(DecisionMode::Worker, 2);
+    assert!(inline.decisions >= 1, "{inline:?}");
+    assert_eq!(inline.ticks, 4000);
+    assert_eq!(inline.trajectory_hash, worker.trajectory_hash);
+    assert_eq!(inline.outcomes, worker.outcomes);
+    assert_eq!((inline.decisions, worker.late_decisions), (worker.decisions, 0));
+}
+
+#[test]
+fn the_library_loop_is_the_one_the_control_command_runs() {
+    // The same seeded run started from the command line and from the library.
+    let cli = run_with("3", "4", false);
+    let cfg = Config {
+        seed: 3,
+        ..Config::default()
+    };
+    let run = ControlRun {
+        ticks: 4000,
+        objects: 5,
+        mode: DecisionMode::Inline,
+    };
+    let lib = run_control(&cfg, &run, &|_, _| {}).unwrap();
+    assert_eq!(cli["trajectory_hash"], lib.trajectory_hash.as_str());
+}
+
+#[test]
+fn an_eval_trial_is_the_same_whether_decisions_run_inline_or_on_the_worker() {
+    use pushgrasp::env::SceneSpec;
+    use pushgrasp::eval::run::run_trial;
+    use pushgrasp::eval::suite::TrialSpec;
+    use pushgrasp::sim::ShapeSet;
+    let spec = TrialSpec {
+        index: 0,
+        label: "random:train:2".into(),
+        scene: SceneSpec::Random {
+            set: ShapeSet::Train,
+            n: 2,
+        },
+    };
+    let mut cfg = Config {
+        seed: 4,
+        ..Config::default()
+    };
+    let inline = run_trial("geometric", &spec, &cfg).unwrap();
+    cfg.control.decision_mode = DecisionMode::Worker;
+    let worker = run_trial("geometric", &spec, &cfg).unwrap();
+    assert!(!inline.steps.is_empty());
+    assert!(inline
+        .steps
+        .iter()
+        .all(|s| s.latency_ticks == cfg.control.latency_ticks));
+    assert_eq!(inline, worker);
+}
+
+// --- The servo tick allocates nothing -----------------------------------------------------------
+
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        static COUNTING: Cell<bool> = const { Cell::new(false) };
+        static COUNT: Cell<u64> = const { Cell::new(0) };
+    }
+
+    /// Counts allocations made on a thread while it counts.
+    pub struct Counting;
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            if COUNTING.with(Cell::get) {
+                COUNT.with(|c| c.set(c.get() + 1));
+            }
+            System.alloc(layout)
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            System.dealloc(ptr, layout)
+        }
+    }
+
+    /// Allocations `f` makes on this thread.
+    pub fn allocations(f: impl FnOnce()) -> u64 {
+        COUNT.with(|c| c.set(0));
+        COUNTING.with(|c| c.set(true));
+        f();
+        COUNTING.with(|c| c.set(false));
+        COUNT.with(Cell::get)
+    }
+}
+
+#[global_allocator]
+static ALLOC: counting::Counting = counting::Counting;
+
+#[test]
+fn the_servo_tick_allocates_nothing() {
+    let cfg = Config::default();
+    let (model, kin) = pushgrasp::plant::robot_setup(&cfg).unwrap();
+    let mut world = pushgrasp::sim::World::new(&cfg.sim).unwrap();
+    pushgrasp::sim::scene::random_clutter(
+        &mut world,
+        pushgrasp::sim::ShapeSet::Train,
+        3,
+        &pushgrasp::rng::Seeds::new(1),
+        &cfg,
+    )
+    .unwrap();
+    let plant = pushgrasp::plant::SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    ctl.stop_at = Some(10_000);
+    ctl.enable_timing();
+    // The counter sees this thread's allocations.
+    let probe = counting::allocations(|| {
+        std::hint::black_box(vec![0u8; 16]);
+    });
+    assert_eq!(probe, 1);
+    ctl.hold(50).unwrap(); // first ticks size every buffer
+    let target = ctl.commanded().to_vec();
+    let n = counting::allocations(|| {
+        for _ in 0..500 {
+            ctl.servo_tick(&target).unwrap();
+        }
+        ctl.hold(500).unwrap();
+    });
+    assert_eq!(n, 0, "the servo tick allocated {n} times in 1000 ticks");
+}

@@ -102,7 +102,7 @@ fn an_off_centre_grasp_releases_its_object_into_the_bin() {
         .world
         .removals()
         .iter()
-        .all(|r| r.reason == "released over the bin"));
+        .all(|r| r.reason == pushgrasp::sim::RemovalReason::ReleasedOverTheBin));
 }
 
 #[test]

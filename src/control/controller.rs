@@ -70,6 +70,8 @@ pub struct Controller<R: Robot> {
     q_cmd: Vec<f64>,
     /// The last target given to the guard: plans start here so the command stream is continuous.
     q_target: Vec<f64>,
+    /// The target while holding.
+    q_hold: Vec<f64>,
     /// Ticks run.
     pub tick: u64,
     /// FNV-1a over the raw bits of every tick's measured joint positions (determinism checks).
@@ -122,6 +124,7 @@ impl<R: Robot> Controller<R> {
             },
             q_cmd: q0.to_vec(),
             q_target: q0.to_vec(),
+            q_hold: q0.to_vec(),
             kin,
             tick: 0,
             trajectory_hash: 0xcbf2_9ce4_8422_2325,
@@ -132,9 +135,16 @@ impl<R: Robot> Controller<R> {
         }
     }
 
-    /// Records tick timing from now on.
+    /// Records tick timing from now on (buffers reserved for the tick budget when one is set,
+    /// so recording allocates nothing per tick).
     pub fn enable_timing(&mut self) {
-        self.times = Some(TickTimes::default());
+        let n = self.stop_at.map_or(0, |s| s.saturating_sub(self.tick)) as usize;
+        self.times = Some(TickTimes {
+            tick_us: Vec::with_capacity(n),
+            servo_us: Vec::with_capacity(n),
+            jitter_us: Vec::with_capacity(n),
+            deadline_misses: 0,
+        });
     }
 
     /// Paces every tick to real time from now on.
@@ -223,16 +233,24 @@ impl<R: Robot> Controller<R> {
 
     /// Holds the current command for `ticks`.
     pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
-        let q = self.q_target.clone();
+        // The held target in a buffer of its own (reused: holding allocates nothing).
+        let mut q = std::mem::take(&mut self.q_hold);
+        q.clone_from(&self.q_target);
+        let mut result = Ok(None);
         for _ in 0..ticks {
             if self.out_of_ticks() {
-                return Ok(None);
+                break;
             }
-            if let Some(f) = self.servo_tick(&q)? {
-                return Ok(Some(f));
+            match self.servo_tick(&q) {
+                Ok(None) => {}
+                other => {
+                    result = other;
+                    break;
+                }
             }
         }
-        Ok(None)
+        self.q_hold = q;
+        result
     }
 
     /// Whether the tick budget is spent.

@@ -53,13 +53,50 @@ pub(crate) mod ffi {
         pub add_faces_points: bool,
     }
 
+    /// The joint of a robot link to its parent.
+    #[derive(Debug)]
+    #[repr(u8)]
+    pub enum JointType {
+        Fixed,
+        Revolute,
+        Prismatic,
+    }
+
+    /// The kind of a robot link's collision shape.
+    #[derive(Debug)]
+    #[repr(u8)]
+    pub enum ShapeKind {
+        /// dims = half extents.
+        Box,
+        /// dims[0] = radius.
+        Sphere,
+        /// dims = (radius, half length) about z.
+        CylinderZ,
+        /// dims = (radius, half length of the segment) about z.
+        CapsuleZ,
+        /// Points in `hull_points`.
+        ConvexHull,
+    }
+
+    /// What `World::step` did: all `n` steps, or where it stopped on a diverged body.
+    #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+    pub struct StepResult {
+        /// Steps taken, the diverging one included.
+        pub steps: u32,
+        /// Whether a body's state became non-finite or exceeded the speed limit.
+        pub diverged: bool,
+        /// The diverged rigid body's id (when `robot` is false).
+        pub body: u32,
+        /// The robot's joint state diverged.
+        pub robot: bool,
+    }
+
     /// One link of a fixed-base multibody robot (Bullet's frames: each link at its centre of mass).
     #[derive(Clone, Copy, Debug, PartialEq)]
     pub struct LinkSpec {
         /// Index of the parent link, −1 for the base; parents precede children.
         pub parent: i32,
-        /// 0 fixed, 1 revolute, 2 prismatic.
-        pub joint: u8,
+        pub joint: JointType,
         /// Joint axis in this link's frame.
         pub axis: [f64; 3],
         /// Quaternion [x, y, z, w] rotating parent-frame vectors into this frame at q = 0.
@@ -84,9 +121,7 @@ pub(crate) mod ffi {
     /// One collision shape of a robot link, in the link's centre-of-mass frame.
     #[derive(Clone, Copy, Debug, PartialEq)]
     pub struct ShapeSpec {
-        /// 0 box (half extents), 1 sphere (r), 2 z-cylinder (r, half length), 3 z-capsule
-        /// (r, half length of the segment), 4 convex hull (points in `hull_points`).
-        pub kind: u8,
+        pub kind: ShapeKind,
         pub dims: [f64; 3],
         pub pose: Pose,
         pub hull_start: u32,
@@ -137,7 +172,7 @@ pub(crate) mod ffi {
         fn set_body_state(self: Pin<&mut World>, id: u32, state: &BodyState) -> Result<()>;
         fn body_aabb(self: &World, id: u32) -> Result<[f64; 6]>;
         fn body_support(self: &World, id: u32, dir: [f64; 3]) -> Result<f64>;
-        fn step(self: Pin<&mut World>, n: u32, max_speed: f64) -> Result<i64>;
+        fn step(self: Pin<&mut World>, n: u32, max_speed: f64) -> Result<StepResult>;
         fn max_speeds(self: &World) -> [f64; 2];
         fn add_robot(
             self: Pin<&mut World>,
@@ -149,7 +184,9 @@ pub(crate) mod ffi {
             friction: f64,
             margin: f64,
         ) -> Result<()>;
-        fn robot_joint_state(self: &World) -> Result<Vec<f64>>;
+        /// Joint positions and velocities of every link (0 for fixed joints) into the
+        /// caller's buffers, one value per link each.
+        fn robot_joint_state(self: &World, q: &mut [f64], qd: &mut [f64]) -> Result<()>;
         fn set_robot_joint_state(self: Pin<&mut World>, q: &[f64], qd: &[f64]) -> Result<()>;
         fn set_robot_motors(
             self: Pin<&mut World>,

@@ -76,6 +76,18 @@ pub struct MotorCommand {
     pub max_force: Vec<f64>,
 }
 
+impl MotorCommand {
+    /// Copies `other` into this command's buffers (reusing them: the servo tick allocates
+    /// nothing once the buffers have the robot's size).
+    pub fn copy_from(&mut self, other: &MotorCommand) {
+        self.position.clone_from(&other.position);
+        self.velocity.clone_from(&other.velocity);
+        self.kp.clone_from(&other.kp);
+        self.kd.clone_from(&other.kd);
+        self.max_force.clone_from(&other.max_force);
+    }
+}
+
 /// Render mesh of a robot body's shapes (boxes and cylinders tessellated), per link.
 pub fn shape_mesh(shape: &BodyShape) -> Mesh {
     use super::mesh::{cuboid, extrude, regular_polygon};

@@ -398,11 +398,10 @@ impl World {
                 .pin_mut()
                 .step(chunk, self.cfg.max_speed_m_s)
                 .map_err(Error::bullet)?;
-            if r >= 0 {
-                let at = (r >> 32) as u64;
-                let native = (r & 0xffff_ffff) as u32;
-                self.tick += at + 1;
-                if native == u32::MAX {
+            if r.diverged {
+                self.tick += u64::from(r.steps);
+                let native = r.body;
+                if r.robot {
                     tracing::warn!(tick = self.tick, "robot joint state diverged");
                     return Err(Error::SimDiverged {
                         tick: self.tick,
@@ -435,12 +434,10 @@ impl World {
 
     /// Removes every object whose centre of mass is below `fall_z_m`; returns their ids.
     pub fn remove_fallen(&mut self) -> Result<Vec<ObjectId>> {
+        // Only the fallen are collected (the plant checks every 20 ticks: nothing allocates
+        // while everything stays on the table).
         let mut fallen = Vec::new();
-        for (id, _) in self
-            .objects()
-            .map(|(i, o)| (i, o.native))
-            .collect::<Vec<_>>()
-        {
+        for (id, _) in self.objects() {
             if self.centre_of_mass(id)?.z < self.cfg.fall_z_m {
                 fallen.push(id);
             }
@@ -597,20 +594,22 @@ impl World {
                            hull: &mut Vec<f64>| {
             for (at, s) in list {
                 let (kind, dims, start, count) = match s {
-                    BodyShape::Box { half } => (0u8, *half, 0, 0),
-                    BodyShape::Sphere { radius } => (1, [*radius, 0.0, 0.0], 0, 0),
+                    BodyShape::Box { half } => (ffi::ShapeKind::Box, *half, 0, 0),
+                    BodyShape::Sphere { radius } => {
+                        (ffi::ShapeKind::Sphere, [*radius, 0.0, 0.0], 0, 0)
+                    }
                     BodyShape::Cylinder {
                         radius,
                         half_length,
-                    } => (2, [*radius, *half_length, 0.0], 0, 0),
+                    } => (ffi::ShapeKind::CylinderZ, [*radius, *half_length, 0.0], 0, 0),
                     BodyShape::Capsule {
                         radius,
                         half_length,
-                    } => (3, [*radius, *half_length, 0.0], 0, 0),
+                    } => (ffi::ShapeKind::CapsuleZ, [*radius, *half_length, 0.0], 0, 0),
                     BodyShape::Hull { points } => {
                         let start = (hull.len() / 3) as u32;
                         hull.extend(points.iter().flatten());
-                        (4, [0.0; 3], start, points.len() as u32)
+                        (ffi::ShapeKind::ConvexHull, [0.0; 3], start, points.len() as u32)
                     }
                 };
                 shapes.push(ffi::ShapeSpec {
@@ -632,9 +631,9 @@ impl World {
             links.push(ffi::LinkSpec {
                 parent: l.parent.map_or(-1, |p| p as i32),
                 joint: match l.joint {
-                    BodyJoint::Fixed => 0,
-                    BodyJoint::Revolute => 1,
-                    BodyJoint::Prismatic => 2,
+                    BodyJoint::Fixed => ffi::JointType::Fixed,
+                    BodyJoint::Revolute => ffi::JointType::Revolute,
+                    BodyJoint::Prismatic => ffi::JointType::Prismatic,
                 },
                 axis: l.axis.into(),
                 rot_parent_to_this: [q.i, q.j, q.k, q.w],
@@ -699,21 +698,17 @@ impl World {
 
     /// Joint positions and velocities of every multibody link (fixed links 0).
     pub fn robot_joints(&self) -> Result<(Vec<f64>, Vec<f64>)> {
-        let v = self.native.robot_joint_state().map_err(Error::bullet)?;
-        let n = v.len() / 2;
-        Ok((v[..n].to_vec(), v[n..].to_vec()))
+        let n = self.robot.as_ref().map_or(0, |r| r.command.position.len());
+        let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
+        self.robot_joints_into(&mut q, &mut qd)?;
+        Ok((q, qd))
     }
 
     /// Joint positions and velocities into caller buffers (no allocation on the Rust side).
     pub fn robot_joints_into(&self, q: &mut [f64], qd: &mut [f64]) -> Result<()> {
-        let v = self.native.robot_joint_state().map_err(Error::bullet)?;
-        let n = v.len() / 2;
-        if q.len() != n || qd.len() != n {
-            return Err(Error::invalid("joint buffers", format!("need {n} values")));
-        }
-        q.copy_from_slice(&v[..n]);
-        qd.copy_from_slice(&v[n..]);
-        Ok(())
+        self.native
+            .robot_joint_state(q, qd)
+            .map_err(Error::bullet)
     }
 
     /// Sets the motor targets of every link (applied from the next step).
@@ -723,7 +718,7 @@ impl World {
             .set_robot_motors(&c.position, &c.velocity, &c.kp, &c.kd, &c.max_force)
             .map_err(Error::bullet)?;
         if let Some(r) = &mut self.robot {
-            r.command.clone_from(c);
+            r.command.copy_from(c);
         }
         Ok(())
     }
