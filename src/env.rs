@@ -255,9 +255,10 @@ impl Env {
             policy,
             index: self.observations,
         };
-        let decided = self.lp.decide(&mut task)?.ok_or_else(|| {
-            Error::invalid("decision", "the control loop's tick budget ended")
-        })?;
+        let decided = self
+            .lp
+            .decide(&mut task)?
+            .ok_or_else(|| Error::invalid("decision", "the control loop's tick budget ended"))?;
         self.last_heights = Some(decided.decision.0.heightmap.filled(0.0));
         Ok(decided)
     }
@@ -283,19 +284,23 @@ impl Env {
         let program = match action {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
-                let surface = local_max(h, x, y, 0.01);
-                let th = theta(*rotation);
+                let start = primitives::PushStart {
+                    x,
+                    y,
+                    theta: theta(*rotation),
+                    surface: local_max(h, x, y, 0.01),
+                };
                 // A closed gripper pushes the same either way round: take the other closing
                 // sign when only that one is reachable.
                 let kin = &self.lp.ctl.kin;
-                let sign = if !primitives::push_reachable(kin, x, y, th, surface, tip, &natural, c)
-                    && primitives::push_reachable(kin, x, y, th, surface, tip, &-natural, c)
+                let sign = if !primitives::push_reachable(kin, &start, tip, &natural, c)
+                    && primitives::push_reachable(kin, &start, tip, &-natural, c)
                 {
                     -natural
                 } else {
                     natural
                 };
-                primitives::push(x, y, th, surface, tip, &home, &sign, c)
+                primitives::push(&start, tip, &home, &sign, c)
             }
             Action::Grasp { candidate } => {
                 let g = obs.candidates.get(*candidate).ok_or_else(|| {
@@ -346,10 +351,10 @@ impl Env {
             .last_heights
             .clone()
             .unwrap_or_else(|| obs.heightmap.filled(0.0));
-        let change = self
-            .cfg
-            .change
-            .compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
+        let change =
+            self.cfg
+                .change
+                .compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
         Ok(StepOutcome {
             primitive: program.kind,
             grasped: out.grasped,

@@ -44,7 +44,12 @@ pub enum Error {
 
     /// Inverse kinematics found no joint solution for a tool pose.
     #[error("IK: tool position ({x:.3}, {y:.3}, {z:.3}) is unreachable within the joint limits (best position error {error_m:.4} m)")]
-    Unreachable { x: f64, y: f64, z: f64, error_m: f64 },
+    Unreachable {
+        x: f64,
+        y: f64,
+        z: f64,
+        error_m: f64,
+    },
 
     /// A native library (Bullet, PCL, OpenCV, libtorch) reported an error.
     #[error("{lib}: {message}")]

@@ -3,10 +3,10 @@
 //! Robotiq 3-finger gripper. Data flows one way (see DESIGN.md "Architecture"):
 //! scene → `sim` → `perception` → `grasp` / `policy` → action → `control` → `sim`.
 
+pub mod bench;
 pub mod config;
 pub mod control;
 pub mod env;
-pub mod bench;
 pub mod error;
 pub mod eval;
 pub(crate) mod ffi;

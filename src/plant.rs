@@ -144,7 +144,8 @@ impl SimPlant {
             }
         }
         for (id, name) in gone {
-            self.world.remove(id, crate::sim::world::RemovalReason::ReleasedOverTheBin)?;
+            self.world
+                .remove(id, crate::sim::world::RemovalReason::ReleasedOverTheBin)?;
             self.binned.push(name);
         }
         Ok(())
@@ -191,10 +192,10 @@ impl Robot for SimPlant {
 
     fn tick(&mut self) -> Result<()> {
         self.world.step(1)?;
-        if self.world.tick() % 5 == 0 {
+        if self.world.tick().is_multiple_of(5) {
             self.remove_binned()?;
         }
-        if self.world.tick() % 20 == 0 {
+        if self.world.tick().is_multiple_of(20) {
             self.world.remove_fallen()?;
         }
         Ok(())

@@ -56,7 +56,7 @@ pub fn decide(h: &Heightmap, n: u64, width: f64) -> Option<Action> {
     }
     let [x, y] = h.world_of(best.0 / h.cols, best.0 % h.cols);
     let top = best.1 as f64;
-    if n % 2 == 0 {
+    if n.is_multiple_of(2) {
         let z = (top - 0.02).max(0.02);
         Some(Action::Grasp {
             pose: top_down([x, y, z], 0.0),
@@ -259,7 +259,10 @@ pub fn run_control(
         };
         let Some(action) = decided.decision else {
             // Nothing left in view (objects outside the workspace): start a new scene.
-            lp.ctl.robot.world.clear(crate::sim::RemovalReason::SceneReset)?;
+            lp.ctl
+                .robot
+                .world
+                .clear(crate::sim::RemovalReason::SceneReset)?;
             continue;
         };
         let ctl = &lp.ctl;
@@ -270,10 +273,12 @@ pub fn run_control(
                 theta,
                 surface,
             } => primitives::push(
-                x,
-                y,
-                theta,
-                surface,
+                &primitives::PushStart {
+                    x,
+                    y,
+                    theta,
+                    surface,
+                },
                 tip,
                 ctl.home(),
                 &ctl.natural_closing(),

@@ -100,7 +100,10 @@ fn decisions_on_the_worker_thread_give_the_inline_trajectory() {
     assert_eq!(inline.ticks, 4000);
     assert_eq!(inline.trajectory_hash, worker.trajectory_hash);
     assert_eq!(inline.outcomes, worker.outcomes);
-    assert_eq!((inline.decisions, worker.late_decisions), (worker.decisions, 0));
+    assert_eq!(
+        (inline.decisions, worker.late_decisions),
+        (worker.decisions, 0)
+    );
 }
 
 #[test]

@@ -201,7 +201,9 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     assert!(!unchanged.changed);
     // Move the block 10 cm along +x, as a push would.
     let pose = world.pose(block).unwrap();
-    world.remove(block, pushgrasp::sim::world::RemovalReason::TakenOut).unwrap();
+    world
+        .remove(block, pushgrasp::sim::world::RemovalReason::TakenOut)
+        .unwrap();
     world
         .add(
             scene::model("cuboid", &cfg).unwrap(),
@@ -329,7 +331,7 @@ fn bad_input_gives_errors_or_empty_results_never_a_panic() {
         let path = dir.path().join(name);
         std::fs::write(&path, text).unwrap();
         let e = Cloud::read_pcd(&path).unwrap_err().to_string();
-        assert!(e.contains(name), "{e}");
+        assert!(e.contains(name) && e.starts_with("PCD "), "{e}");
     }
     assert!(Cloud::read_pcd(&dir.path().join("missing.pcd")).is_err());
     // Bad camera and heightmap parameters are errors.

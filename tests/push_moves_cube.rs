@@ -28,22 +28,20 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
         world.settle().unwrap();
         let before = world.pose(id).unwrap();
         let (model, kin) = robot_setup(&cfg).unwrap();
-        let tip = 0.015; // fingertips below the tool frame (the project's hand)
+        let tip = cfg.grasp.hand.centre_from_tip; // fingertips below the tool frame
         let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
         let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
         let dir = Vector3::new(theta.cos(), theta.sin(), 0.0);
         // Far enough back that the closed fingers clear the cube's corners when they come down.
         let start = before.translation.vector - dir * 0.055;
-        let program = primitives::push(
-            start.x,
-            start.y,
+        let push = primitives::PushStart {
+            x: start.x,
+            y: start.y,
             theta,
-            0.0,
-            tip,
-            ctl.home(),
-            &ctl.natural_closing(),
-            &cfg.control,
-        );
+            surface: 0.0,
+        };
+        let program =
+            primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
         let out = ctl.run(&program).unwrap();
         assert_eq!(out.kind, OutcomeKind::Executed, "rotation {k}: {out:?}");
         ctl.robot.world.settle().unwrap();

@@ -144,6 +144,7 @@ fn any_serial_urdf_loads_and_bad_ones_name_the_problem() {
             .unwrap_or_else(|| panic!("{name} loaded"))
             .to_string();
         assert!(e.contains(needle) && e.contains(name), "{name}: {e}");
+        assert!(e.starts_with("URDF "), "the error names the file kind: {e}");
     }
 }
 
@@ -182,6 +183,10 @@ fn fk_ik_round_trips_and_unreachable_targets_are_errors() {
     for far in [[1.5, 0.0, 0.3], [-0.5, -0.4, 2.0]] {
         let e = kin.ik(&top_down(far, 0.0), &opts).unwrap_err().to_string();
         assert!(e.contains("unreachable"), "{e}");
+        assert!(matches!(
+            kin.ik(&top_down(far, 0.0), &opts),
+            Err(pushgrasp::Error::Unreachable { .. })
+        ));
     }
     let nan = Isometry3::translation(f64::NAN, 0.0, 0.0);
     assert!(kin.ik(&nan, &opts).is_err());

@@ -195,9 +195,14 @@ fn bodies_that_fall_off_the_table_are_removed_and_recorded() {
     assert!(world.pose(off).is_err());
     assert_eq!(world.removals().len(), 1);
     assert_eq!(world.removals()[0].id, off);
-    world.remove(keep, pushgrasp::sim::world::RemovalReason::TakenOut).unwrap();
+    world
+        .remove(keep, pushgrasp::sim::world::RemovalReason::TakenOut)
+        .unwrap();
     assert!(world.is_empty());
-    assert_eq!(world.removals()[1].reason, pushgrasp::sim::world::RemovalReason::TakenOut);
+    assert_eq!(
+        world.removals()[1].reason,
+        pushgrasp::sim::world::RemovalReason::TakenOut
+    );
 }
 
 #[test]

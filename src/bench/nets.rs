@@ -65,9 +65,8 @@ pub fn latency(
         median_ms(repeat, f)
     };
     tracing::info!(trunk = spec.trunk.name(), threads, "timing push forward");
-    let push_forward_ms = timed(&mut || {
-        tch::no_grad(|| push.forward_t(&color, &depth, false)).map(|_| ())
-    })?;
+    let push_forward_ms =
+        timed(&mut || tch::no_grad(|| push.forward_t(&color, &depth, false)).map(|_| ()))?;
     let grasp_forward_ms = timed(&mut || {
         tch::no_grad(|| -> Result<()> {
             let fmap = grasp.feature_map(&color, false)?;

@@ -51,7 +51,9 @@ pub fn steps_per_second(
             q: cfg.robot.home.clone(),
             qd: vec![0.0; n],
             finger_target: cfg.gripper.max_aperture / 2.0,
-            finger_force: cfg.gripper.force(crate::control::GripperCommand::OPEN.force),
+            finger_force: cfg
+                .gripper
+                .force(crate::control::GripperCommand::OPEN.force),
         })?;
         let world = &mut plant.world;
         let drops = scene::plan_drops(ShapeSet::Train, objects, &Seeds::new(cfg.seed), cfg)?;

@@ -91,7 +91,10 @@ impl Report for SimReport {
             "bench sim: {} objects at {} Hz for {} s ({} steps)",
             self.objects, self.hz, self.seconds, self.steps
         );
-        println!("  steps/s (median of {})  {:.0}", self.repeat, self.steps_per_s);
+        println!(
+            "  steps/s (median of {})  {:.0}",
+            self.repeat, self.steps_per_s
+        );
     }
 }
 
@@ -114,12 +117,18 @@ impl Report for NetsReport {
             "bench nets: trunk {} (width {}), rotate {}, {} rotations, {} threads, median of {}",
             self.trunk, self.light_width, self.rotate, self.rotations, self.threads, self.repeat
         );
-        println!("  push forward (all rotations)   {:>9.1} ms", self.push_forward_ms);
+        println!(
+            "  push forward (all rotations)   {:>9.1} ms",
+            self.push_forward_ms
+        );
         println!(
             "  grasp forward ({} candidates) {:>9.1} ms",
             self.candidates, self.grasp_forward_ms
         );
-        println!("  train step (push + grasp)      {:>9.1} ms", self.train_step_ms);
+        println!(
+            "  train step (push + grasp)      {:>9.1} ms",
+            self.train_step_ms
+        );
         println!(
             "  parameters: push {}, grasp {}, total {}",
             self.push_params, self.grasp_params, self.total_params
@@ -142,8 +151,7 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
         BenchCommand::Perception(a) => {
             apply_seed(&mut cfg, a.seed);
             let threads = a.threads.unwrap_or(cfg.threads);
-            pushgrasp::bench::perception::stages(&cfg, a.objects, a.repeat, threads)?
-                .emit(a.json)
+            pushgrasp::bench::perception::stages(&cfg, a.objects, a.repeat, threads)?.emit(a.json)
         }
         BenchCommand::Nets(a) => {
             let spec = NetSpec {

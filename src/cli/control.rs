@@ -55,7 +55,12 @@ impl Report for ControlReport {
         );
         let rt = self
             .jitter_us_p99
-            .map(|j| format!(", jitter p99 {j:.1} µs, late decisions {}", self.late_decisions))
+            .map(|j| {
+                format!(
+                    ", jitter p99 {j:.1} µs, late decisions {}",
+                    self.late_decisions
+                )
+            })
             .unwrap_or_default();
         println!("  deadline misses {}{rt}", self.deadline_misses);
         let p = &self.primitives;
@@ -74,9 +79,8 @@ impl Report for ControlReport {
 
 pub fn control(mut cfg: Config, a: ControlArgs) -> Result<()> {
     apply_seed(&mut cfg, a.seed);
-    if !(a.hz.is_finite() && (10.0..=10_000.0).contains(&a.hz))
-        || !(a.seconds.is_finite() && a.seconds > 0.0)
-    {
+    let hz_ok = a.hz.is_finite() && (10.0..=10_000.0).contains(&a.hz);
+    if !(hz_ok && a.seconds.is_finite() && a.seconds > 0.0) {
         bail!("--hz must be in [10, 10000] and --seconds > 0");
     }
     cfg.sim.dt_s = 1.0 / a.hz;

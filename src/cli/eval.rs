@@ -160,7 +160,10 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
 pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
     apply_seed(&mut cfg, a.seed);
     let shard = a.shard.split_once('/').and_then(|(i, n)| {
-        Some((i.trim().parse::<usize>().ok()?, n.trim().parse::<usize>().ok()?))
+        Some((
+            i.trim().parse::<usize>().ok()?,
+            n.trim().parse::<usize>().ok()?,
+        ))
     });
     let Some(shard) = shard else {
         bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard)

@@ -109,7 +109,13 @@ impl Report for GraspsOutput {
 
 /// The clouds to search: one view per camera (or the file), optional normals, the heightmap
 /// for the overlay, and whether to filter by IK.
-type Views = (String, Vec<(Cloud, [f32; 3])>, Option<Vec<[f32; 3]>>, Heightmap, bool);
+type Views = (
+    String,
+    Vec<(Cloud, [f32; 3])>,
+    Option<Vec<[f32; 3]>>,
+    Heightmap,
+    bool,
+);
 
 fn views(cfg: &mut Config, a: &GraspsArgs) -> Result<Views> {
     if let Some(path) = &a.cloud {
@@ -127,7 +133,13 @@ fn views(cfg: &mut Config, a: &GraspsArgs) -> Result<Views> {
             cfg.perception.heightmap_resolution_m,
         )?;
         let source = path.display().to_string();
-        return Ok((source, vec![(cloud, vp)], normals, hm, a.ik.unwrap_or(false)));
+        return Ok((
+            source,
+            vec![(cloud, vp)],
+            normals,
+            hm,
+            a.ik.unwrap_or(false),
+        ));
     }
     let (source, world) = a.scene.build_with_arm(cfg)?;
     let cams = perception::cameras(&cfg.perception)?;
@@ -169,10 +181,16 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
             })
             .collect();
         let result = grasp::generate_views(&vs, &cfg.workspace, kin, &search, &seeds)?;
-        tracing::info!(repeat = r, total_ms = result.2.total_ms, kept = result.1.len(), "grasp search");
+        tracing::info!(
+            repeat = r,
+            total_ms = result.2.total_ms,
+            kept = result.1.len(),
+            "grasp search"
+        );
         runs.push(result);
     }
-    let med = |f: fn(&SearchReport) -> f64| median(&runs.iter().map(|r| f(&r.2)).collect::<Vec<_>>());
+    let med =
+        |f: fn(&SearchReport) -> f64| median(&runs.iter().map(|r| f(&r.2)).collect::<Vec<_>>());
     let (normals_ms, search_ms, filter_ms, total_ms) = (
         med(|r| r.normals_ms),
         med(|r| r.search_ms),
@@ -186,7 +204,11 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
     if let Some(out) = &a.out {
         grasp::overlay::write(&heightmap, &kept, out)?;
     }
-    let hand = if search.hand == HandGeometry::gpg() { "gpg" } else { "robotiq" };
+    let hand = if search.hand == HandGeometry::gpg() {
+        "gpg"
+    } else {
+        "robotiq"
+    };
     GraspsOutput {
         source,
         hand: hand.into(),

@@ -35,7 +35,11 @@ pub struct SceneSource {
 
 impl SceneSource {
     /// Builds the scene into `world`; returns its description and report.
-    pub fn build(&self, cfg: &mut Config, world: &mut World) -> Result<(String, scene::SceneReport)> {
+    pub fn build(
+        &self,
+        cfg: &mut Config,
+        world: &mut World,
+    ) -> Result<(String, scene::SceneReport)> {
         apply_seed(cfg, self.seed);
         match (&self.case, self.set) {
             (Some(case), _) => {
@@ -45,7 +49,11 @@ impl SceneSource {
                 Ok((case.display().to_string(), report))
             }
             (None, Some(set)) => {
-                tracing::info!(objects = self.objects, seed = cfg.seed, "dropping random clutter");
+                tracing::info!(
+                    objects = self.objects,
+                    seed = cfg.seed,
+                    "dropping random clutter"
+                );
                 let seeds = Seeds::new(cfg.seed);
                 let report = scene::random_clutter(world, set.into(), self.objects, &seeds, cfg)?;
                 Ok((format!("random:{}", set.name()), report))
@@ -62,7 +70,10 @@ impl SceneSource {
         let mut world = World::new(&cfg.sim)?;
         let (source, _) = self.build(cfg, &mut world)?;
         let (model, _) = robot_setup(cfg)?;
-        Ok((source, SimPlant::new(world, &model, cfg, &cfg.robot.home)?.world))
+        Ok((
+            source,
+            SimPlant::new(world, &model, cfg, &cfg.robot.home)?.world,
+        ))
     }
 }
 
@@ -98,7 +109,10 @@ impl Report for SceneOutput {
             ("in workspace", r.objects_in_workspace.to_string()),
             ("skipped (outside)", r.skipped.to_string()),
             ("fell off the table", r.fallen.to_string()),
-            ("settled", format!("{settled} after {} ticks", r.settle_ticks)),
+            (
+                "settled",
+                format!("{settled} after {} ticks", r.settle_ticks),
+            ),
             (
                 "simulated",
                 format!("{:.3} s in {:.0} ms wall", r.sim_seconds, self.wall_ms),
@@ -197,18 +211,30 @@ pub fn render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     let grasp_cloud = obs.cloud.voxel_filter(cfg.grasp.voxel as f32)?;
     let normals = grasp_cloud.normals(cfg.grasp.normal_radius as f32, view, cfg.threads)?;
     let normals_ms = t.elapsed().as_secs_f64() * 1e3;
-    tracing::debug!(points = grasp_cloud.len(), normals = normals.normals.len(), "grasp cloud");
+    tracing::debug!(
+        points = grasp_cloud.len(),
+        normals = normals.normals.len(),
+        "grasp cloud"
+    );
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut files = Vec::new();
     for (i, (img, cloud)) in obs.images.iter().zip(&obs.camera_clouds).enumerate() {
-        let sfx = if i == 0 { String::new() } else { format!("_{i}") };
+        let sfx = if i == 0 {
+            String::new()
+        } else {
+            format!("_{i}")
+        };
         let name = |stem: &str, ext: &str| format!("{stem}{sfx}.{ext}");
         images::write_rgb(img, &a.out.join(name("rgb", "png")))?;
         images::write_depth(img, &a.out.join(name("depth", "png")))?;
         cloud
             .crop(&cfg.workspace)
             .write_pcd(&a.out.join(name("cloud", "pcd")))?;
-        files.extend([name("rgb", "png"), name("depth", "png"), name("cloud", "pcd")]);
+        files.extend([
+            name("rgb", "png"),
+            name("depth", "png"),
+            name("cloud", "pcd"),
+        ]);
     }
     images::write_heightmap_color(&obs.heightmap, &a.out.join("heightmap_color.png"))?;
     images::write_heightmap_depth(&obs.heightmap, &a.out.join("heightmap_depth.png"))?;

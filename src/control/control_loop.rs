@@ -141,7 +141,7 @@ impl<R: Robot> ControlLoop<R> {
                     let worker = s.spawn(move || task.decide(frame));
                     if realtime {
                         // Hold tick by tick until both the latency passed and the result is in.
-                        while !(worker.is_finished() && ctl.tick >= due) && !ctl.out_of_ticks() {
+                        while !(ctl.out_of_ticks() || worker.is_finished() && ctl.tick >= due) {
                             ctl.hold(1)?;
                         }
                     } else {

@@ -67,8 +67,9 @@ impl GripperModel {
                 ("max_force", self.max_force),
             ],
         )?;
-        if !(self.max_speed >= self.min_speed && self.max_force >= self.min_force)
-            || !crate::config::nonneg(self.min_force)
+        if !(self.max_speed >= self.min_speed
+            && self.max_force >= self.min_force
+            && crate::config::nonneg(self.min_force))
         {
             return Err(crate::config::bad(
                 o,

@@ -7,6 +7,7 @@ pub mod control_loop;
 pub mod controller;
 pub mod gripper;
 pub mod guard;
+pub mod params;
 pub mod primitives;
 pub mod trajectory;
 

@@ -75,19 +75,34 @@ pub fn prefer_closing(pose: &Isometry3<f64>, natural: &Vector3<f64>) -> Isometry
     }
 }
 
+/// Where and which way a push starts (world frame).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PushStart {
+    /// Start position on the table, m.
+    pub x: f64,
+    pub y: f64,
+    /// Direction, rad counter-clockwise about +z from +x.
+    pub theta: f64,
+    /// The local heightmap maximum at the start, m.
+    pub surface: f64,
+}
+
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
 /// `surface` + clearance (never below the table), 0.10 m along θ at constant height, retract.
 /// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach.
 pub fn push(
-    x: f64,
-    y: f64,
-    theta: f64,
-    surface: f64,
+    start: &PushStart,
     tip_below_tcp: f64,
     home: &[f64],
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> Program {
+    let PushStart {
+        x,
+        y,
+        theta,
+        surface,
+    } = *start;
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
     // Onto the start from above: the transfer height first, lower near the base.
@@ -129,22 +144,24 @@ pub fn lift_heights(lift: f64) -> [f64; 3] {
 /// IK solution, and lines reach down to the start and along the push without an IK branch
 /// jump (a coarse version of the controller's lines, for choosing between the two closing
 /// signs and for policies that avoid pushes the arm cannot make).
-#[allow(clippy::too_many_arguments)]
 pub fn push_reachable(
     kin: &crate::robot::Kinematics,
-    x: f64,
-    y: f64,
-    theta: f64,
-    surface: f64,
+    start: &PushStart,
     tip_below_tcp: f64,
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> bool {
+    let PushStart {
+        x,
+        y,
+        theta,
+        surface,
+    } = *start;
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
     let opts = crate::robot::IkOptions {
         restarts: 2,
-        ..Default::default()
+        ..kin.ik
     };
     let Some(q) = std::iter::once(z + c.push_approach_m)
         .chain(push_approach_low(z, c))

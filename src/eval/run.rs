@@ -8,11 +8,11 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use super::metrics::{metrics, Metrics, StepRecord, TrialEnd, TrialResult};
-use crate::outcome::PrimitiveKind;
 use super::suite::{Suite, TrialSpec};
 use crate::config::Config;
 use crate::env::Env;
 use crate::error::{Error, Result};
+use crate::outcome::PrimitiveKind;
 use crate::policy::baselines::{Geometric, RandomPolicy};
 use crate::policy::Policy;
 use crate::rng::Seeds;

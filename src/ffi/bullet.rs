@@ -1,5 +1,7 @@
 //! The Bullet bridge (cpp/bullet_shim.cc). Safe wrapper: `crate::sim::World`.
 
+// `add_robot` mirrors the C++ signature: the robot's parts cross as slices side by side.
+#[allow(clippy::too_many_arguments)]
 #[cxx::bridge(namespace = "pushgrasp")]
 pub(crate) mod ffi {
     /// Dynamic state of one rigid body.

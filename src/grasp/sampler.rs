@@ -284,7 +284,7 @@ impl Searcher<'_> {
             let n = frame.column(0) * ct + frame.column(1) * st;
             let b = frame.column(1) * ct - frame.column(0) * st;
             let approach: Vector3<f64> = -n;
-            let closing: Vector3<f64> = b.into();
+            let closing: Vector3<f64> = b;
             let Some(mut best) = self.evaluate(approach, closing, sample, &neighbours, scratch)
             else {
                 continue;

@@ -115,7 +115,10 @@ impl Camera {
         let eye = Vector3::from(eye);
         let z = Vector3::from(target) - eye;
         let up = Vector3::from(up);
-        if !(z.norm() > 1e-9) || z.cross(&up).norm() < 1e-9 * z.norm() * up.norm().max(1e-300) {
+        if z.norm().is_nan()
+            || z.norm() <= 1e-9
+            || z.cross(&up).norm() < 1e-9 * z.norm() * up.norm().max(1e-300)
+        {
             return Err(Error::invalid(
                 "camera pose",
                 "eye equals target, or up is parallel to the view direction",

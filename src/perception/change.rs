@@ -37,8 +37,16 @@ pub struct Change {
 impl ChangeTest {
     /// Checks the `[change]` section.
     pub fn validate(&self, o: &str) -> Result<()> {
-        if !(self.min_delta_m.is_finite() && self.min_delta_m >= 0.0 && self.max_delta_m > self.min_delta_m && self.max_delta_m.is_finite()) {
-            return Err(crate::config::bad(o, "change.min_delta_m", "need 0 <= min_delta_m < max_delta_m"));
+        if !(self.min_delta_m.is_finite()
+            && self.min_delta_m >= 0.0
+            && self.max_delta_m > self.min_delta_m
+            && self.max_delta_m.is_finite())
+        {
+            return Err(crate::config::bad(
+                o,
+                "change.min_delta_m",
+                "need 0 <= min_delta_m < max_delta_m",
+            ));
         }
         Ok(())
     }

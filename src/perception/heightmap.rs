@@ -93,7 +93,7 @@ impl Heightmap {
         let col = ((x - self.workspace.x[0]) / self.resolution).floor();
         let row = ((y - self.workspace.y[0]) / self.resolution).floor();
         (col >= 0.0 && row >= 0.0 && (col as usize) < self.cols && (row as usize) < self.rows)
-            .then(|| (row as usize, col as usize))
+            .then_some((row as usize, col as usize))
     }
 
     /// Heights with empty pixels set to `fill` (e.g. 0 for a net's input).

@@ -6,6 +6,7 @@ pub mod change;
 pub mod cloud;
 pub mod heightmap;
 pub mod images;
+pub mod params;
 pub mod raster;
 
 use std::time::Instant;

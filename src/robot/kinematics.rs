@@ -46,8 +46,16 @@ impl IkOptions {
                 ("damping", self.damping),
             ],
         )?;
-        if self.iterations == 0 || self.iterations > 100_000 || self.restarts > 1000 || !crate::config::nonneg(self.posture_gain) {
-            return Err(crate::config::bad(o, "robot.ik.iterations", "need 1..=100000 iterations, <= 1000 restarts, posture_gain >= 0"));
+        if self.iterations == 0
+            || self.iterations > 100_000
+            || self.restarts > 1000
+            || !crate::config::nonneg(self.posture_gain)
+        {
+            return Err(crate::config::bad(
+                o,
+                "robot.ik.iterations",
+                "need 1..=100000 iterations, <= 1000 restarts, posture_gain >= 0",
+            ));
         }
         Ok(())
     }
@@ -65,6 +73,9 @@ impl Default for IkOptions {
         }
     }
 }
+
+/// One arm joint in the world: axis, position, kind.
+type JointAxis = (Vector3<f64>, Vector3<f64>, JointKind);
 
 /// Kinematics of a robot mounted at `base`.
 #[derive(Clone, Debug)]
@@ -138,7 +149,7 @@ impl Kinematics {
     }
 
     /// Tool frame and, per arm joint, its world axis and position.
-    fn chain(&self, q: &[f64]) -> (Isometry3<f64>, Vec<(Vector3<f64>, Vector3<f64>, JointKind)>) {
+    fn chain(&self, q: &[f64]) -> (Isometry3<f64>, Vec<JointAxis>) {
         let m = &self.model;
         let mut path = Vec::new();
         let mut at = m.tool_link;

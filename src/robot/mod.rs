@@ -2,6 +2,7 @@
 
 pub mod kinematics;
 pub mod model;
+pub mod params;
 pub mod reach;
 
 pub use kinematics::{IkOptions, Kinematics};

@@ -265,9 +265,9 @@ pub fn revolve(profile: &[[f64; 2]], segments: usize) -> Mesh {
             m.vertices.push([0.0, 0.0, p[1]]);
             index[i].iter_mut().for_each(|x| *x = id);
         } else {
-            for s in 0..segments {
+            for (s, slot) in index[i].iter_mut().enumerate() {
                 let a = std::f64::consts::TAU * s as f64 / segments as f64;
-                index[i][s] = m.vertices.len() as u32;
+                *slot = m.vertices.len() as u32;
                 m.vertices.push([p[0] * a.cos(), p[0] * a.sin(), p[1]]);
             }
         }

@@ -2,6 +2,7 @@
 
 pub mod mesh;
 pub mod objects;
+pub mod params;
 pub mod robot;
 pub mod scene;
 pub mod world;

@@ -360,8 +360,11 @@ fn principal_axes(i: Matrix3<f64>) -> (Rotation3<f64>, [f64; 3]) {
     )
 }
 
+/// Convex hulls (points) of decomposed meshes, by mesh and HACD parameters.
+type HullCache = Mutex<HashMap<String, Vec<Vec<[f64; 3]>>>>;
+
 fn decompose_cached(key: &str, mesh: &Mesh, hacd: &HacdConfig) -> Result<Vec<Vec<[f64; 3]>>> {
-    static CACHE: OnceLock<Mutex<HashMap<String, Vec<Vec<[f64; 3]>>>>> = OnceLock::new();
+    static CACHE: OnceLock<HullCache> = OnceLock::new();
     let cache_key = format!("{key}|{hacd:?}");
     let cache = CACHE.get_or_init(Default::default);
     if let Some(h) = cache.lock().expect("hacd cache").get(&cache_key) {

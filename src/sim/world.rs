@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
 use super::objects::{Collision, ObjectModel};
-use super::robot::{BodyJoint, BodyShape, MotorCommand, RobotBody, RobotState};
+use super::robot::RobotState;
 use crate::config::SimConfig;
 use crate::error::{Error, Result};
 use crate::ffi::{bullet as ffi, common::Pose};
@@ -17,7 +17,7 @@ pub struct ObjectId(pub usize);
 
 /// Force limit of a joint coupling (a gripper's finger linkage), N: well above the fingers'
 /// grip force, so the linkage holds while they squeeze.
-const COUPLING_FORCE_N: f64 = 500.0;
+pub(super) const COUPLING_FORCE_N: f64 = 500.0;
 /// Half extents of the table box, m. Its top (z = 0) extends well beyond the workspace.
 pub const TABLE_HALF_EXTENTS: [f64; 3] = [1.0, 1.0, 0.05];
 /// Centre of the table box in the world, m: under the workspace, top at z = 0.
@@ -107,19 +107,19 @@ impl Snapshot {
 
 /// A Bullet world with the table and the objects on it. See the module docs.
 pub struct World {
-    cfg: SimConfig,
-    native: cxx::UniquePtr<ffi::World>,
+    pub(super) cfg: SimConfig,
+    pub(super) native: cxx::UniquePtr<ffi::World>,
     objects: Vec<Option<Object>>,
     removed: Vec<Removal>,
     tick: u64,
-    robot: Option<RobotState>,
+    pub(super) robot: Option<RobotState>,
 }
 
 // SAFETY: the native world is owned exclusively by this value and never shared; Bullet
 // keeps no thread-local state, so moving the whole world to another thread is sound.
 unsafe impl Send for World {}
 
-fn to_pose(iso: &Isometry3<f64>) -> Pose {
+pub(super) fn to_pose(iso: &Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
     let q = iso.rotation.quaternion();
     Pose {
@@ -128,7 +128,7 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
     }
 }
 
-fn from_pose(p: &Pose) -> Isometry3<f64> {
+pub(super) fn from_pose(p: &Pose) -> Isometry3<f64> {
     let q = UnitQuaternion::from_quaternion(Quaternion::new(
         p.rotation[3],
         p.rotation[0],
@@ -554,219 +554,6 @@ impl World {
         self.tick = snap.tick;
         self.removed = snap.removed.clone();
         Ok(())
-    }
-
-    /// Adds the robot (one per world) with multibody joint values `q` (one per link).
-    pub fn add_robot(&mut self, body: Arc<RobotBody>, q: &[f64]) -> Result<()> {
-        if self.robot.is_some() {
-            return Err(Error::invalid("robot", "the world already has one"));
-        }
-        if q.len() != body.links.len() {
-            return Err(Error::invalid(
-                "robot joint values",
-                format!("{} for {} links", q.len(), body.links.len()),
-            ));
-        }
-        if let Some((half, centre)) = body.pedestal {
-            let m = ffi::Material {
-                mass: 0.0,
-                inertia: [0.0; 3],
-                friction: self.cfg.friction,
-                rolling_friction: 0.0,
-                spinning_friction: 0.0,
-                restitution: 0.0,
-                margin: self.cfg.collision_margin_m,
-                ccd_radius: 0.0,
-            };
-            let pose = Pose {
-                position: centre,
-                rotation: [0.0, 0.0, 0.0, 1.0],
-            };
-            self.native
-                .pin_mut()
-                .add_static_box(half, &pose, &m)
-                .map_err(Error::bullet)?;
-        }
-        let mut shapes = Vec::new();
-        let mut hull = Vec::new();
-        let push_shapes = |list: &[(Isometry3<f64>, BodyShape)],
-                           shapes: &mut Vec<ffi::ShapeSpec>,
-                           hull: &mut Vec<f64>| {
-            for (at, s) in list {
-                let (kind, dims, start, count) = match s {
-                    BodyShape::Box { half } => (ffi::ShapeKind::Box, *half, 0, 0),
-                    BodyShape::Sphere { radius } => {
-                        (ffi::ShapeKind::Sphere, [*radius, 0.0, 0.0], 0, 0)
-                    }
-                    BodyShape::Cylinder {
-                        radius,
-                        half_length,
-                    } => (ffi::ShapeKind::CylinderZ, [*radius, *half_length, 0.0], 0, 0),
-                    BodyShape::Capsule {
-                        radius,
-                        half_length,
-                    } => (ffi::ShapeKind::CapsuleZ, [*radius, *half_length, 0.0], 0, 0),
-                    BodyShape::Hull { points } => {
-                        let start = (hull.len() / 3) as u32;
-                        hull.extend(points.iter().flatten());
-                        (ffi::ShapeKind::ConvexHull, [0.0; 3], start, points.len() as u32)
-                    }
-                };
-                shapes.push(ffi::ShapeSpec {
-                    kind,
-                    dims,
-                    pose: to_pose(at),
-                    hull_start: start,
-                    hull_count: count,
-                });
-            }
-        };
-        push_shapes(&body.base_shapes, &mut shapes, &mut hull);
-        let base_shapes = shapes.len() as u32;
-        let mut links = Vec::with_capacity(body.links.len());
-        for l in &body.links {
-            let start = shapes.len() as u32;
-            push_shapes(&l.shapes, &mut shapes, &mut hull);
-            let q = l.rot_parent_to_this.quaternion();
-            links.push(ffi::LinkSpec {
-                parent: l.parent.map_or(-1, |p| p as i32),
-                joint: match l.joint {
-                    BodyJoint::Fixed => ffi::JointType::Fixed,
-                    BodyJoint::Revolute => ffi::JointType::Revolute,
-                    BodyJoint::Prismatic => ffi::JointType::Prismatic,
-                },
-                axis: l.axis.into(),
-                rot_parent_to_this: [q.i, q.j, q.k, q.w],
-                parent_com_to_pivot: l.parent_com_to_pivot.into(),
-                pivot_to_com: l.pivot_to_com.into(),
-                mass: l.mass,
-                inertia: l.inertia,
-                shape_start: start,
-                shape_count: shapes.len() as u32 - start,
-                max_force: l.max_force,
-                friction: l.friction,
-            });
-        }
-        self.native
-            .pin_mut()
-            .add_robot(
-                &to_pose(&body.base),
-                base_shapes,
-                &links,
-                &shapes,
-                &hull,
-                self.cfg.friction,
-                self.cfg.collision_margin_m,
-            )
-            .map_err(Error::bullet)?;
-        for &(a, b) in &body.couplings {
-            self.native
-                .pin_mut()
-                .couple_robot_joints(a as u32, b as u32, COUPLING_FORCE_N)
-                .map_err(Error::bullet)?;
-        }
-        self.native
-            .pin_mut()
-            .set_robot_joint_state(q, &vec![0.0; q.len()])
-            .map_err(Error::bullet)?;
-        let n = q.len();
-        let command = MotorCommand {
-            position: q.to_vec(),
-            velocity: vec![0.0; n],
-            kp: vec![0.0; n],
-            kd: vec![0.0; n],
-            max_force: vec![0.0; n],
-        };
-        self.robot = Some(RobotState {
-            body,
-            q: q.to_vec(),
-            qd: vec![0.0; n],
-            command,
-        });
-        Ok(())
-    }
-
-    /// Whether a robot is in the world.
-    pub fn has_robot(&self) -> bool {
-        self.robot.is_some()
-    }
-
-    /// The robot's description, if any.
-    pub fn robot_body(&self) -> Option<&Arc<RobotBody>> {
-        self.robot.as_ref().map(|r| &r.body)
-    }
-
-    /// Joint positions and velocities of every multibody link (fixed links 0).
-    pub fn robot_joints(&self) -> Result<(Vec<f64>, Vec<f64>)> {
-        let n = self.robot.as_ref().map_or(0, |r| r.command.position.len());
-        let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
-        self.robot_joints_into(&mut q, &mut qd)?;
-        Ok((q, qd))
-    }
-
-    /// Joint positions and velocities into caller buffers (no allocation on the Rust side).
-    pub fn robot_joints_into(&self, q: &mut [f64], qd: &mut [f64]) -> Result<()> {
-        self.native
-            .robot_joint_state(q, qd)
-            .map_err(Error::bullet)
-    }
-
-    /// Sets the motor targets of every link (applied from the next step).
-    pub fn set_robot_motors(&mut self, c: &MotorCommand) -> Result<()> {
-        self.native
-            .pin_mut()
-            .set_robot_motors(&c.position, &c.velocity, &c.kp, &c.kd, &c.max_force)
-            .map_err(Error::bullet)?;
-        if let Some(r) = &mut self.robot {
-            r.command.copy_from(c);
-        }
-        Ok(())
-    }
-
-    /// Teleports the robot's joints (for resets), zero velocity.
-    pub fn set_robot_joints(&mut self, q: &[f64]) -> Result<()> {
-        self.native
-            .pin_mut()
-            .set_robot_joint_state(q, &vec![0.0; q.len()])
-            .map_err(Error::bullet)
-    }
-
-    /// World poses of every link's centre-of-mass frame (the frame its shapes are given in).
-    pub fn robot_com_poses(&self) -> Result<Vec<Isometry3<f64>>> {
-        let v = self.native.robot_link_poses().map_err(Error::bullet)?;
-        Ok(v.chunks_exact(7)
-            .map(|p| {
-                from_pose(&Pose {
-                    position: [p[0], p[1], p[2]],
-                    rotation: [p[3], p[4], p[5], p[6]],
-                })
-            })
-            .collect())
-    }
-
-    /// World poses of every link's URDF frame.
-    pub fn robot_link_poses(&self) -> Result<Vec<Isometry3<f64>>> {
-        let body = self
-            .robot
-            .as_ref()
-            .ok_or_else(|| Error::invalid("robot", "none in the world"))?
-            .body
-            .clone();
-        let v = self.native.robot_link_poses().map_err(Error::bullet)?;
-        Ok(v.chunks_exact(7)
-            .zip(&body.links)
-            .map(|(p, l)| {
-                from_pose(&Pose {
-                    position: [p[0], p[1], p[2]],
-                    rotation: [p[3], p[4], p[5], p[6]],
-                }) * l.com_to_link
-            })
-            .collect())
-    }
-
-    /// Robot–table contact points deeper than `depth` (m).
-    pub fn robot_table_contacts(&self, depth: f64) -> u32 {
-        self.native.robot_table_contacts(depth)
     }
 
     /// FNV-1a hash of the raw bits of every live object's pose (id order), with the tick.

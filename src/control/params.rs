@@ -1,0 +1,109 @@
+//! The control loop and the primitives: the config's `[control]`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{all_positive, bad, nonneg};
+use crate::error::Result;
+
+/// The control loop and the push/grasp primitives (DESIGN.md "The control loop", "Conventions").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Ticks from a decision request to its action. Default 250 (250 ms at 1 kHz).
+    pub latency_ticks: u64,
+    /// Tool speed on straight lines, m/s. Default 0.25.
+    pub line_speed_m_s: f64,
+    /// Tool acceleration on straight lines, m/s². Default 1.5.
+    pub line_accel_m_s2: f64,
+    /// Push length, m. Default 0.10.
+    pub push_length_m: f64,
+    /// Approach and retreat height above a push start, m. Default 0.10.
+    pub push_approach_m: f64,
+    /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
+    pub push_clearance_m: f64,
+    /// Pre-grasp offset along the approach axis, m. Default 0.10.
+    pub pregrasp_m: f64,
+    /// Lift after closing, m. Default 0.15.
+    pub lift_m: f64,
+    /// Tool height the arm rises to before moving across the table (to the bin, or onto a
+    /// pre-grasp), m. Default 0.30.
+    pub transfer_height_m: f64,
+    /// Fraction of the planned joint speed used while carrying an object. Default 0.35.
+    pub carry_speed_scale: f64,
+    /// Ticks to let the fingers close. Default 500.
+    pub close_ticks: u64,
+    /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
+    /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).
+    pub grasp_gap_threshold_m: f64,
+    /// Where held objects are released: tool position, m. Default [-0.12, -0.25, 0.25] (beside the
+    /// workspace, near the base, outside the camera's crop).
+    pub bin: [f64; 3],
+    /// Bodies whose centre comes within this box (x, y half sizes about `bin`) below 0.3 m are
+    /// removed as binned, m. Default [0.14, 0.14]: wide enough that a released can cannot roll
+    /// out before it is caught (it stays clear of the workspace and the pedestal).
+    pub bin_half: [f64; 2],
+    /// Expected width of VPG's top-down grasps and the scripted ones, m. Default 0.06.
+    pub topdown_grasp_width_m: f64,
+    /// How the decision task runs: "inline" (default), "worker" (overlapped with the servo
+    /// task's L ticks of holding; the same trajectory) or "real_time" (ticks paced to the wall
+    /// clock).
+    pub decision_mode: crate::control::DecisionMode,
+}
+
+impl Default for ControlConfig {
+    fn default() -> Self {
+        Self {
+            latency_ticks: 250,
+            line_speed_m_s: 0.25,
+            line_accel_m_s2: 1.5,
+            push_length_m: 0.10,
+            push_approach_m: 0.10,
+            push_clearance_m: 0.005,
+            pregrasp_m: 0.10,
+            lift_m: 0.15,
+            transfer_height_m: 0.30,
+            carry_speed_scale: 0.35,
+            close_ticks: 500,
+            grasp_gap_threshold_m: 0.003,
+            bin: [-0.12, -0.25, 0.25],
+            bin_half: [0.14, 0.14],
+            topdown_grasp_width_m: 0.06,
+            decision_mode: crate::control::DecisionMode::Inline,
+        }
+    }
+}
+
+impl ControlConfig {
+    pub(crate) fn validate(&self, o: &str) -> Result<()> {
+        let c = self;
+        all_positive(
+            o,
+            "control",
+            &[
+                ("line_speed_m_s", c.line_speed_m_s),
+                ("line_accel_m_s2", c.line_accel_m_s2),
+                ("push_length_m", c.push_length_m),
+                ("push_approach_m", c.push_approach_m),
+                ("pregrasp_m", c.pregrasp_m),
+                ("lift_m", c.lift_m),
+                ("transfer_height_m", c.transfer_height_m),
+                ("grasp_gap_threshold_m", c.grasp_gap_threshold_m),
+                ("topdown_grasp_width_m", c.topdown_grasp_width_m),
+            ],
+        )?;
+        if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
+            return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
+        }
+        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
+            return Err(bad(
+                o,
+                "control.close_ticks",
+                "close_ticks must be > 0 and push_clearance_m >= 0",
+            ));
+        }
+        if c.latency_ticks > 1_000_000 {
+            return Err(bad(o, "control.latency_ticks", "must be <= 1000000"));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,63 @@
+//! The Q-networks' architecture and optimiser: the config's `[policy]`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{all_positive, bad, nonneg};
+use crate::error::Result;
+
+/// The Q-networks' architecture.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyConfig {
+    /// Trunk: "light" (default, sized for 2 CPU cores) or "densenet121" (the paper's).
+    pub trunk: crate::policy::trunk::TrunkKind,
+    /// Base width of the light trunk (its output has 2× this many channels). Default 32.
+    pub light_width: i64,
+    /// Push rotations. Default 16 (22.5° steps).
+    pub rotations: i64,
+    /// Rotate the "inputs" (default, the paper's) or the trunk "features" (faster).
+    pub rotate: crate::policy::push_net::RotateMode,
+    /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
+    pub imagenet_weights: Option<std::path::PathBuf>,
+    /// SGD learning rate. Default 1e-4 (VPG's).
+    pub learning_rate: f64,
+    /// SGD momentum. Default 0.9 (VPG's).
+    pub momentum: f64,
+    /// SGD weight decay. Default 2e-5 (VPG's).
+    pub weight_decay: f64,
+}
+
+impl Default for PolicyConfig {
+    fn default() -> Self {
+        Self {
+            trunk: crate::policy::trunk::TrunkKind::Light,
+            light_width: 32,
+            rotations: 16,
+            rotate: crate::policy::push_net::RotateMode::Inputs,
+            imagenet_weights: None,
+            learning_rate: 1e-4,
+            momentum: 0.9,
+            weight_decay: 2e-5,
+        }
+    }
+}
+
+impl PolicyConfig {
+    pub(crate) fn validate(&self, o: &str) -> Result<()> {
+        if !(1..=64).contains(&self.rotations) {
+            return Err(bad(o, "policy.rotations", "must be in 1..=64"));
+        }
+        if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
+            return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));
+        }
+        all_positive(o, "policy", &[("learning_rate", self.learning_rate)])?;
+        if !(nonneg(self.momentum) && self.momentum < 1.0 && nonneg(self.weight_decay)) {
+            return Err(bad(
+                o,
+                "policy.momentum",
+                "momentum must be in [0, 1) and weight_decay >= 0",
+            ));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,106 @@
+//! The arm and its mounting: the config's `[robot]`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{all_positive, bad};
+use crate::error::Result;
+
+/// The arm and how it is mounted (see docs/decisions.md "Robot").
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// URDF; default (none) = the project's iiwa 14 + Robotiq pinch model.
+    pub urdf: Option<std::path::PathBuf>,
+    /// Base position, m. Default [-0.5, -0.40, 0.32]: beside the workspace on a pedestal.
+    pub base: [f64; 3],
+    /// Base yaw about +z, degrees. Default -90 (the arm's forward, base −x, faces +y).
+    pub base_yaw_deg: f64,
+    /// Put a static pedestal under an elevated base. Default true.
+    pub pedestal: bool,
+    /// Parked posture (out of the camera's view), rad. Default [0, 0.35, 0, -0.3, 0, 0.5, 0].
+    pub home: Vec<f64>,
+    /// IK start and null-space rest posture, rad: tool pointing down, elbow up, wrist away
+    /// from its singularity (joint 6 ≈ −1 rad). Default [0, -0.5, 0, 1.6, 0, -1.04, 0].
+    pub rest: Vec<f64>,
+    /// Joint acceleration limit of the guard, rad/s² (the datasheet gives none). Default 10;
+    /// planned joint moves use `speed_scale` of it.
+    pub accel_limit: f64,
+    /// Fraction of the speed limits that planned moves use. Default 0.6.
+    pub speed_scale: f64,
+    /// Motor position gain (Bullet's joint-motor kp). Default 0.3.
+    pub kp: f64,
+    /// Motor velocity gain (kd). Default 1.0.
+    pub kd: f64,
+    /// Finger-pad friction. Default 1.0.
+    pub finger_friction: f64,
+    /// Finger motor position gain. Default 0.5.
+    pub finger_kp: f64,
+    /// Finger motor velocity gain. Default 0.5.
+    pub finger_kd: f64,
+    /// Inverse-kinematics tolerances and effort (planned moves; the line and filter checks
+    /// derive theirs from it).
+    pub ik: crate::robot::IkOptions,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        Self {
+            urdf: None,
+            base: [-0.5, -0.40, 0.32],
+            base_yaw_deg: -90.0,
+            pedestal: true,
+            home: vec![0.0, 0.35, 0.0, -0.3, 0.0, 0.5, 0.0],
+            rest: vec![0.0, -0.5, 0.0, 1.6, 0.0, -1.04, 0.0],
+            accel_limit: 10.0,
+            speed_scale: 0.6,
+            kp: 0.3,
+            kd: 1.0,
+            finger_friction: 1.0,
+            finger_kp: 0.5,
+            finger_kd: 0.5,
+            ik: crate::robot::IkOptions::default(),
+        }
+    }
+}
+
+impl RobotConfig {
+    pub(crate) fn validate(&self, o: &str) -> Result<()> {
+        let r = self;
+        if r.home.len() != r.rest.len() {
+            return Err(bad(
+                o,
+                "robot.home",
+                "home and rest need one value per arm joint",
+            ));
+        }
+        if r.base
+            .iter()
+            .chain(r.home.iter())
+            .chain(r.rest.iter())
+            .any(|v| !v.is_finite())
+            || !r.base_yaw_deg.is_finite()
+        {
+            return Err(bad(
+                o,
+                "robot.base",
+                "base, base_yaw_deg, home and rest must be finite",
+            ));
+        }
+        all_positive(
+            o,
+            "robot",
+            &[
+                ("accel_limit", r.accel_limit),
+                ("kp", r.kp),
+                ("kd", r.kd),
+                ("finger_kp", r.finger_kp),
+                ("finger_kd", r.finger_kd),
+                ("finger_friction", r.finger_friction),
+            ],
+        )?;
+        if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
+            return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));
+        }
+        r.ik.validate(o)
+    }
+}
