@@ -8,6 +8,7 @@
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
 #include <BulletDynamics/Featherstone/btMultiBodyDynamicsWorld.h>
 #include <HACD/hacdHACD.h>
+#include <LinearMath/btConvexHullComputer.h>
 
 #include <cmath>
 #include <stdexcept>
@@ -99,6 +100,8 @@ uint32_t World::add_body(std::unique_ptr<btCollisionShape> shape,
   }
   body->shapes = std::move(children);
   body->shapes.push_back(std::move(shape));
+  // The id, for contact queries (robot link colliders keep Bullet's -1).
+  body->rigid->setUserIndex(static_cast<int>(bodies_.size()));
   world_->addRigidBody(body->rigid.get());
   bodies_.push_back(std::move(body));
   return static_cast<uint32_t>(bodies_.size() - 1);
@@ -147,10 +150,19 @@ uint32_t World::add_convex_parts(rust::Slice<const double> points,
     if (!std::isfinite(v)) throw std::invalid_argument("convex part has a non-finite point");
   }
   auto make_hull = [&](size_t start, size_t count) {
+    // Bullet collides a hull inflated by its margin: shrink the hull by the margin first, so
+    // that hull + margin is the given surface (a touching pair of blocks then touches).
+    btConvexHullComputer shrunk;
+    const double got = shrunk.compute(&points[start * 3], 3 * sizeof(double), static_cast<int>(count),
+                                      m.margin, 0.25);
     auto hull = std::make_unique<btConvexHullShape>();
-    for (size_t i = 0; i < count; ++i) {
-      const double* p = &points[(start + i) * 3];
-      hull->addPoint(btVector3(p[0], p[1], p[2]), false);
+    if (got >= 0.0 && shrunk.vertices.size() >= 4) {
+      for (int i = 0; i < shrunk.vertices.size(); ++i) hull->addPoint(shrunk.vertices[i], false);
+    } else {
+      for (size_t i = 0; i < count; ++i) {
+        const double* p = &points[(start + i) * 3];
+        hull->addPoint(btVector3(p[0], p[1], p[2]), false);
+      }
     }
     // The margin first: the cached local AABB is computed with the current margin
     // (Bullet's default is 4 cm).
@@ -526,6 +538,48 @@ uint32_t World::robot_table_contacts(double depth) const {
     }
   }
   return count;
+}
+
+rust::Vec<double> World::penetrations(double min_depth) {
+  world_->performDiscreteCollisionDetection();
+  rust::Vec<double> out;
+  const int nm = dispatcher_->getNumManifolds();
+  for (int i = 0; i < nm; ++i) {
+    const btPersistentManifold* m = dispatcher_->getManifoldByIndexInternal(i);
+    const int a = m->getBody0()->getUserIndex();
+    const int b = m->getBody1()->getUserIndex();
+    if (a < 0 || b < 0 || m->getNumContacts() == 0) continue;
+    int deepest = 0;
+    for (int k = 1; k < m->getNumContacts(); ++k) {
+      if (m->getContactPoint(k).getDistance() < m->getContactPoint(deepest).getDistance()) deepest = k;
+    }
+    const btManifoldPoint& p = m->getContactPoint(deepest);
+    if (-p.getDistance() <= min_depth) continue;
+    const btVector3& n = p.m_normalWorldOnB;
+    for (double v : {static_cast<double>(a), static_cast<double>(b), -p.getDistance(), n.x(), n.y(), n.z()}) {
+      out.push_back(v);
+    }
+  }
+  return out;
+}
+
+double convex_hull_volume(rust::Slice<const double> points) {
+  if (points.size() % 3 != 0 || points.size() < 12) throw std::invalid_argument("a hull needs at least 4 xyz points");
+  btConvexHullComputer hull;
+  hull.compute(points.data(), 3 * sizeof(double), static_cast<int>(points.size() / 3), 0.0, 0.0);
+  double volume = 0.0;
+  for (int f = 0; f < hull.faces.size(); ++f) {
+    const btConvexHullComputer::Edge* first = &hull.edges[hull.faces[f]];
+    const btVector3& p0 = hull.vertices[first->getSourceVertex()];
+    const btConvexHullComputer::Edge* e = first->getNextEdgeOfFace();
+    while (e->getTargetVertex() != first->getSourceVertex()) {
+      const btVector3& p1 = hull.vertices[e->getSourceVertex()];
+      const btVector3& p2 = hull.vertices[e->getTargetVertex()];
+      volume += p0.dot(p1.cross(p2)) / 6.0;
+      e = e->getNextEdgeOfFace();
+    }
+  }
+  return std::abs(volume);
 }
 
 std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt) {

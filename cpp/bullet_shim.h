@@ -69,9 +69,12 @@ class World {
   double body_support(uint32_t id, std::array<double, 3> dir) const;
 
   /// Steps `n` fixed steps; after each, checks every dynamic body for a non-finite
-  /// state or a speed above `max_speed`. Returns -1 when all are sane, else
-  /// (step index << 32 | body id) of the first offender, and stops there.
+  /// state or a speed above `max_speed`, and stops at the first offender.
   StepResult step(uint32_t n, double max_speed);
+  /// Runs collision detection alone (no dynamics) and lists, per pair of rigid bodies in
+  /// contact deeper than `min_depth`, six values: id a, id b, the depth (m, > 0) and the
+  /// contact normal on b pointing toward a (world frame). Robot links are left out.
+  rust::Vec<double> penetrations(double min_depth);
   /// Closest-hit fraction along each ray from[i] -> to[i] (xyz triples), or -1 for a miss.
   rust::Vec<double> ray_cast(rust::Slice<const double> from, rust::Slice<const double> to) const;
   /// Builds the robot (one per world). Shapes are in each link's centre-of-mass frame;
@@ -112,6 +115,9 @@ class World {
 };
 
 std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt);
+
+/// Volume of the convex hull of xyz points (Bullet's btConvexHullComputer), m³.
+double convex_hull_volume(rust::Slice<const double> points);
 
 /// Approximate convex decomposition of a closed triangle mesh with Bullet's HACD.
 HullSet hacd_decompose(rust::Slice<const double> vertices, rust::Slice<const uint32_t> triangles,

@@ -33,6 +33,16 @@ pub enum SceneSpec {
     Arrangement(Arc<Arrangement>),
 }
 
+/// What a reset built.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Reset {
+    /// Objects in the workspace: the trial's N.
+    pub objects: usize,
+    /// Objects placed or dropped that fell off the table or came to rest outside the workspace
+    /// while the scene settled.
+    pub lost: usize,
+}
+
 /// Removes every object whose centre is outside the workspace's x/y bounds, recording `reason`.
 fn remove_outside(
     world: &mut World,
@@ -169,17 +179,16 @@ impl Env {
         &self.lp
     }
 
-    /// Builds a fresh scene (the arm parked); returns the objects in the workspace.
-    pub fn reset(&mut self, spec: &SceneSpec) -> Result<usize> {
+    /// Builds a fresh scene (the arm parked); returns the objects in the workspace and those
+    /// lost while it settled.
+    pub fn reset(&mut self, spec: &SceneSpec) -> Result<Reset> {
         let mut world = World::new(&self.cfg.sim)?;
-        match spec {
+        let report = match spec {
             SceneSpec::Random { set, n } => {
-                scene::random_clutter(&mut world, *set, *n, &self.seeds, &self.cfg)?;
+                scene::random_clutter(&mut world, *set, *n, &self.seeds, &self.cfg)?
             }
-            SceneSpec::Arrangement(a) => {
-                scene::place_and_settle(&mut world, a, &self.cfg)?;
-            }
-        }
+            SceneSpec::Arrangement(a) => scene::place_and_settle(&mut world, a, &self.cfg)?,
+        };
         // Objects that landed outside the workspace are not part of the trial.
         remove_outside(
             &mut world,
@@ -190,7 +199,11 @@ impl Env {
         self.lp = Self::control_loop(plant, self.kin.clone(), &self.cfg);
         self.last_heights = None;
         self.reset_tick = self.lp.ctl.robot.world.tick();
-        Ok(self.objects_left())
+        let objects = self.objects_left();
+        Ok(Reset {
+            objects,
+            lost: report.objects.saturating_sub(objects),
+        })
     }
 
     /// Objects whose centre is inside the workspace.

@@ -138,3 +138,66 @@ fn bad_suites_and_case_directories_are_named() {
     let specs = Suite::Adversarial.trials(1, Path::new("."), &cfg).unwrap();
     assert!(specs.len() >= 8);
 }
+
+#[test]
+fn the_protocol_refuses_empty_scenes_and_impossible_counts() {
+    let cfg = Config::default();
+    let tmp = tempfile::tempdir().unwrap();
+    // Every object listed outside the workspace: nothing to clear is an error, not a completion.
+    let cases = tmp.path().join("empty");
+    std::fs::create_dir_all(&cases).unwrap();
+    std::fs::write(
+        cases.join("parked.json"),
+        r#"{"format":"pushgrasp-scene","version":1,"objects":[{"kind":"cube","color":[0.8,0.3,0.2],"position":[-0.1,-0.5,0.02],"orientation":[0,0,0,1]}]}"#,
+    )
+    .unwrap();
+    let none = |_: usize, _: usize| {};
+    let e = run_eval(
+        &cfg,
+        &opts(&cases, tmp.path().join("out"), 1, (1, 1)),
+        &none,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("no object is in the workspace"), "{e}");
+    for objects in [0, 100_000] {
+        let o = EvalOptions {
+            suite: Suite::Random {
+                shapes: pushgrasp::sim::ShapeSet::Test,
+                objects,
+            },
+            ..opts(&cases, tmp.path().join("count"), 1, (1, 1))
+        };
+        let e = run_eval(&cfg, &o, &none).unwrap_err().to_string();
+        assert!(
+            e.contains("--objects") && e.contains("scene.max_objects"),
+            "{e}"
+        );
+    }
+}
+
+#[test]
+fn a_diverged_trial_is_recorded_and_the_run_goes_on() {
+    // A speed limit every falling object exceeds: each trial's simulation "diverges" while its
+    // scene is dropped.
+    let mut cfg = Config::default();
+    cfg.sim.max_speed_m_s = 0.05;
+    let tmp = tempfile::tempdir().unwrap();
+    let o = EvalOptions {
+        suite: Suite::Random {
+            shapes: pushgrasp::sim::ShapeSet::Train,
+            objects: 2,
+        },
+        ..opts(tmp.path(), tmp.path().join("out"), 1, (1, 1))
+    };
+    let r = run_eval(&cfg, &o, &|_, _| {}).unwrap();
+    assert_eq!(r.metrics.n_trials, 2);
+    assert_eq!(r.metrics.diverged, 2);
+    assert_eq!(r.metrics.completion, 0.0);
+    let t: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("out/trials/trial_00000.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(t["ended"], "diverged");
+    assert!(t["diverged"].as_str().unwrap().contains("tick"), "{t}");
+}

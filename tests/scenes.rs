@@ -210,3 +210,132 @@ fn user_meshes_load_scaled_and_concave_ones_are_decomposed() {
         .to_string();
     assert!(e.contains("broken.obj"), "{e}");
 }
+
+// --- Placement that keeps an arrangement ------------------------------------------------------
+
+fn data(path: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(path)
+}
+
+/// Loads a VPG-format file against VPG's meshes and settles it; (arrangement, report, world).
+fn settle_vpg(
+    file: &Path,
+    cfg: &Config,
+) -> pushgrasp::Result<(scene::Arrangement, scene::SceneReport, World)> {
+    let a = scene::load_arrangement(file, &data("vpg-blocks"), cfg)?;
+    let mut world = World::new(&cfg.sim)?;
+    let r = scene::place_and_settle(&mut world, &a, cfg)?;
+    Ok((a, r, world))
+}
+
+#[test]
+fn touching_vpg_blocks_settle_where_they_are_listed() {
+    let cfg = Config::default();
+    let mut files: Vec<_> = std::fs::read_dir(data("vpg-arrangements"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "txt"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 8, "{files:?}");
+    for f in &files {
+        let (a, r, world) = settle_vpg(f, &cfg).unwrap();
+        let name = f.file_name().unwrap().to_string_lossy();
+        assert!(r.settled, "{name}: {r:?}");
+        assert_eq!(r.objects_in_workspace, a.placements.len(), "{name}: {r:?}");
+        assert_eq!(
+            world.len(),
+            a.placements.len(),
+            "{name}: an object was lost"
+        );
+        assert!(
+            r.max_displacement_mm <= 3.0 && r.max_rotation_deg <= 3.0,
+            "{name}: moved {:.2} mm / {:.2}°",
+            r.max_displacement_mm,
+            r.max_rotation_deg
+        );
+        assert!(
+            r.corrections.iter().all(|c| c.depth_mm < 1.0),
+            "{name}: {:?}",
+            r.corrections
+        );
+    }
+}
+
+#[test]
+fn objects_listed_inside_the_table_or_each_other_come_out_without_flying() {
+    let cfg = Config::default();
+    let dir = tempfile::tempdir().unwrap();
+    // A cube 20 mm inside the table, two cubes at the same place, a tall block 20 mm deep.
+    let path = write(
+        dir.path(),
+        "deep.txt",
+        "4.obj 0.3 0.5 0.7 -0.5 0.0 0.005 0 0 0\n\
+         4.obj 0.3 0.5 0.7 -0.4 0.1 0.026 0 0 0\n\
+         4.obj 0.9 0.5 0.1 -0.4 0.1 0.026 0 0 0\n\
+         6.obj 0.9 0.5 0.1 -0.6 -0.1 0.03 0 0 0\n",
+    );
+    let (a, r, world) = settle_vpg(&path, &cfg).unwrap();
+    assert_eq!(world.len(), 4, "{r:?}");
+    assert_eq!(r.objects_in_workspace, 4);
+    assert!(r.max_displacement_mm < 3.0, "{r:?}");
+    let origins: Vec<&str> = r.corrections.iter().map(|c| c.origin.as_str()).collect();
+    for line in ["line 1", "line 4"] {
+        assert!(origins.contains(&line), "{line} not reported: {origins:?}");
+    }
+    let first = r.corrections.iter().find(|c| c.origin == "line 1").unwrap();
+    assert!(
+        (first.depth_mm - 20.0).abs() < 1.0 && first.against == "table",
+        "{first:?}"
+    );
+    // The cube that was inside the table rests on it, where it was listed.
+    let (id, _) = world.objects().next().unwrap();
+    let p = world.pose(id).unwrap();
+    assert!((p.translation.z - 0.025).abs() < 0.002, "{p:?}");
+    assert!(
+        (p.translation.vector - a.placements[0].pose.translation.vector)
+            .xy()
+            .norm()
+            < 0.003
+    );
+    // Strict: an error naming the objects.
+    let strict = Config {
+        scene: pushgrasp::config::SceneConfig {
+            strict: true,
+            ..Default::default()
+        },
+        ..Config::default()
+    };
+    let e = match settle_vpg(&path, &strict) {
+        Ok(_) => panic!("--strict accepted overlapping objects"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("line 1") && e.contains("line 4") && e.contains("table"),
+        "{e}"
+    );
+}
+
+#[test]
+fn convex_meshes_get_one_hull_and_concave_ones_hacd() {
+    let cfg = Config::default();
+    let dir = data("vpg-blocks");
+    for (name, convex) in [
+        ("0.obj", true),
+        ("1.obj", false),
+        ("4.obj", true),
+        ("8.obj", true),
+    ] {
+        let m =
+            pushgrasp::sim::ObjectModel::from_obj(&dir.join(name), 1.0, None, 600.0, &cfg.sim.hacd)
+                .unwrap();
+        let want = if convex {
+            Decomposition::None
+        } else {
+            Decomposition::Hacd
+        };
+        assert_eq!(m.decomposition, want, "{name}");
+    }
+}

@@ -31,6 +31,10 @@ pub struct SceneSource {
     /// Directory that mesh names in an arrangement resolve against.
     #[arg(long, value_name = "DIR", default_value = ".")]
     mesh_dir: PathBuf,
+    /// Refuse an arrangement whose objects start more than 2 mm (`scene.strict_overlap_m`)
+    /// inside the table or each other, instead of moving them out and reporting it.
+    #[arg(long)]
+    strict: bool,
 }
 
 impl SceneSource {
@@ -41,6 +45,7 @@ impl SceneSource {
         world: &mut World,
     ) -> Result<(String, scene::SceneReport)> {
         apply_seed(cfg, self.seed);
+        cfg.scene.strict |= self.strict;
         match (&self.case, self.set) {
             (Some(case), _) => {
                 let arrangement = scene::load_arrangement(case, &self.mesh_dir, cfg)?;
@@ -119,6 +124,27 @@ impl Report for SceneOutput {
             ),
             ("state hash", r.state_hash.clone()),
         ]);
+        if !r.corrections.is_empty() || r.max_displacement_mm > 0.0 {
+            rows(&[(
+                "moved while settling",
+                format!(
+                    "≤ {:.1} mm, ≤ {:.1}°",
+                    r.max_displacement_mm, r.max_rotation_deg
+                ),
+            )]);
+        }
+        for c in &r.corrections {
+            println!(
+                "  corrected: {} {} started {:.1} mm into {}, moved ({:.1}, {:.1}, {:.1}) mm",
+                c.origin,
+                c.name,
+                c.depth_mm,
+                c.against,
+                c.moved_mm[0],
+                c.moved_mm[1],
+                c.moved_mm[2]
+            );
+        }
         if let Some(p) = &self.out {
             rows(&[("written", p.display().to_string())]);
         }

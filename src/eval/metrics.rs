@@ -17,6 +17,8 @@ pub enum TrialEnd {
     ActionCap,
     /// The workspace is empty and nothing was picked (everything left it).
     LostAll,
+    /// The simulation diverged (the record's `diverged` says where); incomplete.
+    Diverged,
 }
 
 /// One action of a trial.
@@ -56,12 +58,18 @@ pub struct TrialResult {
     pub grasp_successes: usize,
     /// Objects picked up (carried to the bin).
     pub picked: usize,
-    /// Objects pushed or dropped out of the workspace, or off the table.
+    /// Objects pushed or dropped out of the workspace, or off the table, by actions.
     pub lost: usize,
+    /// Objects of the scene lost while it settled, before the first action (not in `objects`).
+    #[serde(default)]
+    pub lost_before_first_action: usize,
     /// Every object was picked up.
     pub completed: bool,
     /// Why it ended.
     pub ended: TrialEnd,
+    /// Where the simulation diverged, when it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub diverged: Option<String>,
     pub sim_seconds: f64,
     pub steps: Vec<StepRecord>,
 }
@@ -82,6 +90,15 @@ pub struct Metrics {
     pub grasp_to_push: Option<f64>,
     /// Mean simulated seconds per trial.
     pub sim_seconds_mean: f64,
+    /// Objects lost by actions, over all trials.
+    #[serde(default)]
+    pub lost: usize,
+    /// Objects lost while the scenes settled, over all trials.
+    #[serde(default)]
+    pub lost_before_first_action: usize,
+    /// Trials whose simulation diverged.
+    #[serde(default)]
+    pub diverged: usize,
 }
 
 /// The metrics of DESIGN.md "Parameters" over `trials`.
@@ -121,6 +138,12 @@ pub fn metrics(trials: &[TrialResult]) -> Metrics {
         } else {
             (trials.iter().map(|t| t.sim_seconds).sum::<f64>() / n as f64 * 1e3).round() / 1e3
         },
+        lost: trials.iter().map(|t| t.lost).sum(),
+        lost_before_first_action: trials.iter().map(|t| t.lost_before_first_action).sum(),
+        diverged: trials
+            .iter()
+            .filter(|t| t.ended == TrialEnd::Diverged)
+            .count(),
     }
 }
 
@@ -145,12 +168,14 @@ mod tests {
             grasp_successes: ok,
             picked: ok,
             lost: 0,
+            lost_before_first_action: 0,
             completed,
             ended: if completed {
                 TrialEnd::Cleared
             } else {
                 TrialEnd::FailedGrasps
             },
+            diverged: None,
             sim_seconds: 10.0,
             steps: vec![],
         }

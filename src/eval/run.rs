@@ -57,6 +57,8 @@ pub struct TrialSummary {
     pub pushes: usize,
     pub picked: usize,
     pub lost: usize,
+    #[serde(default)]
+    pub lost_before_first_action: usize,
     pub completed: bool,
     pub ended: TrialEnd,
     pub sim_seconds: f64,
@@ -74,6 +76,7 @@ impl From<&TrialResult> for TrialSummary {
             pushes: t.pushes,
             picked: t.picked,
             lost: t.lost,
+            lost_before_first_action: t.lost_before_first_action,
             completed: t.completed,
             ended: t.ended,
             sim_seconds: t.sim_seconds,
@@ -100,44 +103,87 @@ fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
     }
 }
 
-/// Runs one trial.
+/// Runs one trial. A diverged simulation is recorded in the trial (`ended: diverged`, where
+/// in `diverged`), not an error; a scene with no object in the workspace at the first
+/// observation is an error.
 pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
     let mut policy = make_policy(policy, &seeds)?;
     let mut env = Env::new(cfg, seeds)?;
-    let objects = env.reset(&spec.scene)?;
-    let cap = action_cap(objects);
     let mut r = TrialResult {
         index: spec.index,
         scene: spec.label.clone(),
-        objects,
+        objects: 0,
         actions: 0,
         pushes: 0,
         grasps: 0,
         grasp_successes: 0,
         picked: 0,
         lost: 0,
+        lost_before_first_action: 0,
         completed: false,
         ended: TrialEnd::ActionCap,
+        diverged: None,
         sim_seconds: 0.0,
         steps: Vec::new(),
     };
+    match play(&mut env, policy.as_mut(), spec, &mut r) {
+        Ok(end) => r.ended = end,
+        Err(Error::SimDiverged { tick, body, what }) => {
+            let at = format!(
+                "tick {tick} after {} actions: body {body} ({what})",
+                r.actions
+            );
+            tracing::warn!(trial = spec.index, %at, "simulation diverged; trial recorded as such");
+            r.ended = TrialEnd::Diverged;
+            r.diverged = Some(at);
+        }
+        Err(e) => return Err(e),
+    }
+    r.completed = r.ended != TrialEnd::Diverged
+        && r.picked == r.objects
+        && r.lost == 0
+        && env.objects_left() == 0;
+    r.sim_seconds = (env.sim_seconds() * 1e6).round() / 1e6;
+    Ok(r)
+}
+
+/// The trial's reset and actions, recorded into `r`; returns why it ended.
+fn play(
+    env: &mut Env,
+    policy: &mut dyn Policy,
+    spec: &TrialSpec,
+    r: &mut TrialResult,
+) -> Result<TrialEnd> {
+    let reset = env.reset(&spec.scene)?;
+    r.objects = reset.objects;
+    r.lost_before_first_action = reset.lost;
+    if r.objects == 0 {
+        return Err(Error::invalid(
+            format!("trial {} ({})", spec.index, spec.label),
+            format!(
+                "no object is in the workspace at the first observation ({} lost while the scene settled)",
+                reset.lost
+            ),
+        ));
+    }
+    let cap = action_cap(r.objects);
     let mut fails = 0;
-    r.ended = loop {
+    loop {
         if env.objects_left() == 0 {
-            break if r.picked > 0 || objects == 0 {
+            return Ok(if r.picked > 0 {
                 TrialEnd::Cleared
             } else {
                 TrialEnd::LostAll
-            };
+            });
         }
         if fails > MAX_CONSECUTIVE_FAILURES {
-            break TrialEnd::FailedGrasps;
+            return Ok(TrialEnd::FailedGrasps);
         }
         if r.actions >= cap {
-            break TrialEnd::ActionCap;
+            return Ok(TrialEnd::ActionCap);
         }
-        let decided = env.decide(policy.as_mut())?;
+        let decided = env.decide(policy)?;
         // The controller starts at tick 0 at every reset.
         let (requested_tick, latency_ticks) = (decided.requested_tick, decided.latency_ticks());
         let (obs, d) = decided.decision;
@@ -172,10 +218,7 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
             gone: out.gone,
             objects_left: out.objects_left,
         });
-    };
-    r.completed = r.picked == objects && r.lost == 0 && env.objects_left() == 0;
-    r.sim_seconds = (env.sim_seconds() * 1e6).round() / 1e6;
-    Ok(r)
+    }
 }
 
 fn trial_path(out: &Path, index: usize) -> PathBuf {
@@ -329,18 +372,21 @@ pub fn table(reports: &[&EvalReport]) -> String {
         v.map(|x| format!("{:.1} %", x * 100.0))
             .unwrap_or_else(|| "–".into())
     };
-    let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions |\n|---|---|---|---|---|---|---|\n");
+    let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions | Lost | Lost before first action | Diverged |\n|---|---|---|---|---|---|---|---|---|---|\n");
     for r in reports {
         let m = &r.metrics;
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.policy,
             r.suite,
             pct(Some(m.completion)),
             pct(m.action_efficiency),
             pct(m.grasp_success),
             m.n_trials,
-            m.actions
+            m.actions,
+            m.lost,
+            m.lost_before_first_action,
+            m.diverged
         );
     }
     s

@@ -77,6 +77,9 @@ impl Suite {
 
     /// The trials: `per` of each scene (arrangements are loaded and checked here).
     pub fn trials(&self, per: usize, mesh_dir: &Path, cfg: &Config) -> Result<Vec<TrialSpec>> {
+        if let Suite::Random { objects, .. } | Suite::Ycb { objects } = self {
+            crate::sim::scene::check_count(*objects, cfg)?;
+        }
         let mut out = Vec::new();
         let mut push = |label: String, scene: SceneSpec| {
             let index = out.len();

@@ -202,6 +202,11 @@ pub(crate) mod ffi {
             -> Result<()>;
         fn robot_link_poses(self: &World) -> Result<Vec<f64>>;
         fn robot_table_contacts(self: &World, depth: f64) -> u32;
+        /// Collision detection alone; per pair of rigid bodies deeper than `min_depth`:
+        /// id a, id b, depth (m), normal on b toward a (xyz).
+        fn penetrations(self: Pin<&mut World>, min_depth: f64) -> Result<Vec<f64>>;
+        /// Volume of the convex hull of xyz points, m³.
+        fn convex_hull_volume(points: &[f64]) -> Result<f64>;
         fn ray_cast(self: &World, from: &[f64], to: &[f64]) -> Result<Vec<f64>>;
 
         fn hacd_decompose(

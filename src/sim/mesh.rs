@@ -122,6 +122,19 @@ impl Mesh {
         }
     }
 
+    /// The volume of the vertices' convex hull (Bullet's hull computer), m³.
+    pub fn hull_volume(&self) -> Result<f64> {
+        crate::ffi::bullet::convex_hull_volume(self.vertices.as_flattened()).map_err(Error::bullet)
+    }
+
+    /// Whether the mesh is convex: its volume is within `rel` (e.g. 0.01) of its convex hull's.
+    /// (Robust to the sliver triangles and rounded vertices of exported meshes, which defeat a
+    /// face-plane test.)
+    pub fn is_convex_by_volume(&self, rel: f64) -> Result<bool> {
+        let v = self.mass_props().volume.abs();
+        Ok(v > 0.0 && self.hull_volume()? <= v * (1.0 + rel))
+    }
+
     /// Whether every vertex lies on the inner side of every face plane (within `tol`, m).
     pub fn is_convex(&self, tol: f64) -> bool {
         for t in &self.triangles {

@@ -219,7 +219,9 @@ impl ObjectModel {
             }
         };
         let key = format!("{}@{}", path.display(), scale);
-        let convex = mesh.is_convex(1e-6 * mesh.radius().max(1e-3));
+        // One hull when the mesh is convex (its volume within 1 % of its hull's); HACD only
+        // for concave meshes (docs/decisions.md "Objects").
+        let convex = mesh.is_convex_by_volume(CONVEX_VOLUME_TOLERANCE)?;
         let hulls = if convex {
             vec![mesh.vertices.clone()]
         } else {
@@ -359,6 +361,9 @@ fn principal_axes(i: Matrix3<f64>) -> (Rotation3<f64>, [f64; 3]) {
         moments.map(|x| x.max(1e-12)),
     )
 }
+
+/// A mesh whose volume is within this fraction of its convex hull's is convex.
+pub const CONVEX_VOLUME_TOLERANCE: f64 = 0.01;
 
 /// Convex hulls (points) of decomposed meshes, by mesh and HACD parameters.
 type HullCache = Mutex<HashMap<String, Vec<Vec<[f64; 3]>>>>;

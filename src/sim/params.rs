@@ -120,6 +120,14 @@ pub struct SceneConfig {
     pub drop_gap_m: f64,
     /// Time simulated after each drop before the next, s. Default 0.1.
     pub drop_interval_s: f64,
+    /// Arrangements: an object listed more than `strict_overlap_m` inside the table or another
+    /// object is an error (`--strict`) instead of a reported correction. Default false.
+    pub strict: bool,
+    /// The overlap `strict` refuses, m. Default 0.002.
+    pub strict_overlap_m: f64,
+    /// Most objects a random scene may hold. Default 120: 5 cm blocks cover the 0.45 × 0.45 m
+    /// workspace about once at 80, and drops pile beyond.
+    pub max_objects: usize,
 }
 
 impl Default for SceneConfig {
@@ -128,6 +136,9 @@ impl Default for SceneConfig {
             drop_inset_m: 0.08,
             drop_gap_m: 0.01,
             drop_interval_s: 0.1,
+            strict: false,
+            strict_overlap_m: 0.002,
+            max_objects: 120,
         }
     }
 }
@@ -195,6 +206,12 @@ impl SceneConfig {
         }
         if !nonneg(self.drop_gap_m) {
             return Err(bad(o, "scene.drop_gap_m", "must be >= 0"));
+        }
+        if self.max_objects == 0 || self.max_objects > 10_000 {
+            return Err(bad(o, "scene.max_objects", "must be in 1..=10000"));
+        }
+        if !nonneg(self.strict_overlap_m) {
+            return Err(bad(o, "scene.strict_overlap_m", "must be >= 0"));
         }
         Ok(())
     }

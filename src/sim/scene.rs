@@ -81,6 +81,23 @@ pub struct Placement {
     /// Pose of the object's origin, world frame.
     pub pose: Isometry3<f64>,
     pub color: [f32; 3],
+    /// Where the file lists it ("line 3", "objects[2]"), for reports and errors.
+    pub origin: String,
+}
+
+/// A listed object that started inside the table or another object and was moved out
+/// before the dynamics started (without gaining velocity).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Correction {
+    /// Where the file lists it.
+    pub origin: String,
+    pub name: String,
+    /// The deepest overlap it started with, mm.
+    pub depth_mm: f64,
+    /// What it overlapped first: "table" or the other object's origin.
+    pub against: String,
+    /// How far it was moved, mm (world x, y, z).
+    pub moved_mm: [f64; 3],
 }
 
 /// A loaded arrangement: what to place and how many listed objects were skipped.
@@ -110,6 +127,13 @@ pub struct SceneReport {
     pub sim_seconds: f64,
     /// Hash of the raw bits of every final pose, hexadecimal.
     pub state_hash: String,
+    /// Arrangements: the largest horizontal move of any object from its listed position
+    /// during the settle (corrections included), mm; 0 for random clutter.
+    pub max_displacement_mm: f64,
+    /// Arrangements: the largest rotation of any object from its listed orientation, degrees.
+    pub max_rotation_deg: f64,
+    /// Arrangements: objects moved out of an overlap before the dynamics started.
+    pub corrections: Vec<Correction>,
 }
 
 fn pose_of(position: [f64; 3], q: [f64; 4]) -> Isometry3<f64> {
@@ -142,6 +166,20 @@ pub fn model(name: &str, cfg: &Config) -> Result<Arc<ObjectModel>> {
     })
 }
 
+/// Refuses an object count of 0 or more than `scene.max_objects` (what the table holds).
+pub fn check_count(n: usize, cfg: &Config) -> Result<()> {
+    if n == 0 || n > cfg.scene.max_objects {
+        return Err(Error::invalid(
+            "--objects",
+            format!(
+                "{n}: a scene holds 1 to {} objects (scene.max_objects)",
+                cfg.scene.max_objects
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// One planned drop of the random-clutter generator (its height is chosen at drop time).
 #[derive(Clone, Debug)]
 pub struct Drop {
@@ -156,6 +194,7 @@ pub struct Drop {
 /// stream). YCB objects are drawn without replacement; the cracker box only stands; the
 /// plate comes last, so it lands on top of the others.
 pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Result<Vec<Drop>> {
+    check_count(n, cfg)?;
     let mut rng = seeds.stream("scene");
     let names = set.names();
     let chosen: Vec<&str> = match set {
@@ -242,25 +281,143 @@ pub fn random_clutter(
     report(world, cfg, n, 0, settle, start_tick)
 }
 
-/// Adds an arrangement's objects as written, then settles.
+/// Overlaps shallower than this are contact, not an error in the file, m.
+const OVERLAP_TOLERANCE_M: f64 = 0.0002;
+/// Separation passes before giving up on an arrangement that cannot be pulled apart.
+const SEPARATION_PASSES: usize = 200;
+
+/// Moves every object of `ids` out of the table and out of each other by position alone
+/// (each overlapping pair split half and half, the table immovable), until nothing overlaps
+/// deeper than [`OVERLAP_TOLERANCE_M`]. Returns, per object of `ids`, the deepest overlap it
+/// started with (and with what: `None` = the table), and how far it moved.
+fn separate(
+    world: &mut World,
+    ids: &[super::ObjectId],
+) -> Result<Vec<Option<(f64, Option<usize>, Vector3<f64>)>>> {
+    let mut out: Vec<Option<(f64, Option<usize>, Vector3<f64>)>> = vec![None; ids.len()];
+    let index = |id: Option<super::ObjectId>| id.and_then(|id| ids.iter().position(|i| *i == id));
+    for pass in 0..SEPARATION_PASSES {
+        let overlaps = world.penetrations(OVERLAP_TOLERANCE_M)?;
+        if overlaps.is_empty() {
+            return Ok(out);
+        }
+        let mut delta = vec![Vector3::zeros(); ids.len()];
+        for p in &overlaps {
+            let (ia, ib) = (index(p.a), index(p.b));
+            let push = p.normal * (p.depth + 1e-5);
+            let mut note = |i: usize, other: Option<usize>| {
+                let e = out[i].get_or_insert((0.0, other, Vector3::zeros()));
+                if pass == 0 && p.depth > e.0 {
+                    (e.0, e.1) = (p.depth, other);
+                }
+            };
+            match (ia, ib) {
+                (Some(i), None) => {
+                    delta[i] += push;
+                    note(i, None);
+                }
+                (None, Some(j)) => {
+                    delta[j] -= push;
+                    note(j, None);
+                }
+                (Some(i), Some(j)) => {
+                    delta[i] += push / 2.0;
+                    delta[j] -= push / 2.0;
+                    note(i, Some(j));
+                    note(j, Some(i));
+                }
+                (None, None) => {}
+            }
+        }
+        for (i, d) in delta.iter().enumerate() {
+            if d.norm() > 0.0 {
+                world.translate(ids[i], *d)?;
+                if let Some(e) = out[i].as_mut() {
+                    e.2 += d;
+                }
+            }
+        }
+    }
+    Err(Error::invalid(
+        "arrangement",
+        format!("objects still overlap after {SEPARATION_PASSES} separation passes"),
+    ))
+}
+
+/// Adds an arrangement's objects at their listed poses, moves any that start inside the table
+/// or inside another object out of it (position only: nothing gains velocity; each move is
+/// reported, and with `scene.strict` an overlap deeper than `scene.strict_overlap_m` is an
+/// error), then settles.
 pub fn place_and_settle(
     world: &mut World,
     arrangement: &Arrangement,
     cfg: &Config,
 ) -> Result<SceneReport> {
     let start_tick = world.tick();
+    let mut ids = Vec::with_capacity(arrangement.placements.len());
     for p in &arrangement.placements {
-        world.add(p.model.clone(), &p.pose, p.color)?;
+        ids.push(world.add(p.model.clone(), &p.pose, p.color)?);
+    }
+    let moved = separate(world, &ids)?;
+    let mut corrections = Vec::new();
+    for (i, m) in moved.iter().enumerate() {
+        let Some((depth, other, d)) = m else {
+            continue;
+        };
+        let p = &arrangement.placements[i];
+        let against = other.map_or("table".to_string(), |j| {
+            format!(
+                "{} ({})",
+                arrangement.placements[j].origin, arrangement.placements[j].model.name
+            )
+        });
+        let c = Correction {
+            origin: p.origin.clone(),
+            name: p.model.name.clone(),
+            depth_mm: depth * 1e3,
+            against,
+            moved_mm: [d.x * 1e3, d.y * 1e3, d.z * 1e3],
+        };
+        tracing::info!(origin = %c.origin, object = %c.name, depth_mm = c.depth_mm, against = %c.against, "moved out of an overlap before the settle");
+        corrections.push(c);
+    }
+    if cfg.scene.strict {
+        let deep: Vec<String> = corrections
+            .iter()
+            .filter(|c| c.depth_mm > cfg.scene.strict_overlap_m * 1e3)
+            .map(|c| {
+                format!(
+                    "{} {} ({:.1} mm into {})",
+                    c.origin, c.name, c.depth_mm, c.against
+                )
+            })
+            .collect();
+        if !deep.is_empty() {
+            return Err(Error::invalid(
+                "arrangement (--strict)",
+                format!("objects start overlapping: {}", deep.join("; ")),
+            ));
+        }
     }
     let settle = world.settle()?;
-    report(
+    let mut r = report(
         world,
         cfg,
         arrangement.placements.len(),
         arrangement.skipped,
         settle,
         start_tick,
-    )
+    )?;
+    for (p, id) in arrangement.placements.iter().zip(&ids) {
+        // An object that fell off the table is counted in `fallen`.
+        let Ok(now) = world.pose(*id) else { continue };
+        let d = now.translation.vector - p.pose.translation.vector;
+        r.max_displacement_mm = r.max_displacement_mm.max(d.xy().norm() * 1e3);
+        let angle = now.rotation.angle_to(&p.pose.rotation).to_degrees();
+        r.max_rotation_deg = r.max_rotation_deg.max(angle);
+    }
+    r.corrections = corrections;
+    Ok(r)
 }
 
 fn report(
@@ -293,6 +450,9 @@ fn report(
         // tick × dt, rounded to the microsecond for display.
         sim_seconds: ((world.tick() - start_tick) as f64 * cfg.sim.dt_s * 1e6).round() / 1e6,
         state_hash: format!("{:016x}", world.state_hash()?),
+        max_displacement_mm: 0.0,
+        max_rotation_deg: 0.0,
+        corrections: Vec::new(),
     })
 }
 
@@ -408,9 +568,42 @@ fn load_json(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<A
             model,
             pose: pose_of(o.position, q),
             color: o.color,
+            origin: format!("objects[{i}]"),
         });
     }
     Ok(arrangement)
+}
+
+/// The frame V-REP gives an imported mesh, in the mesh's own axes (docs/decisions.md
+/// "Scenes"): VPG's poses place that frame, not the OBJ's. V-REP aligns an imported shape with
+/// its bounding box and takes, when exactly two of the box's extents agree (within 5 %), the
+/// third — the odd — axis as the frame's z, by a cyclic turn of the axes. Read this way, every
+/// block of VPG's shared cases rests on the table (within 1.1 mm) without overlapping its
+/// neighbours; read with the OBJ's axes, the blocks whose odd axis is not z (meshes 0, 1, 2)
+/// start 4–24 mm inside the table.
+pub fn vrep_frame(mesh: &super::mesh::Mesh) -> Rotation3<f64> {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for v in &mesh.vertices {
+        for k in 0..3 {
+            lo[k] = lo[k].min(v[k]);
+            hi[k] = hi[k].max(v[k]);
+        }
+    }
+    let e: Vec<f64> = (0..3).map(|k| hi[k] - lo[k]).collect();
+    let same = |a: usize, b: usize| (e[a] - e[b]).abs() <= 0.05 * e[a].max(e[b]);
+    let odd = match (same(0, 1), same(1, 2), same(0, 2)) {
+        (false, true, false) => 0,
+        (false, false, true) => 1,
+        _ => 2,
+    };
+    // Rows: the frame's axes in mesh coordinates (v_frame = P · v_mesh), so a listed rotation
+    // R places the mesh at R · P.
+    let p = match odd {
+        0 => nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 0.0, 0.0),
+        1 => nalgebra::Matrix3::new(0.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0),
+        _ => nalgebra::Matrix3::identity(),
+    };
+    Rotation3::from_matrix_unchecked(p)
 }
 
 fn load_vpg(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Arrangement> {
@@ -481,11 +674,14 @@ fn load_vpg(path: &Path, text: &str, mesh_dir: &Path, cfg: &Config) -> Result<Ar
         }
         let pose = Isometry3::from_parts(
             Translation3::new(position[0], position[1], position[2]),
-            UnitQuaternion::from_rotation_matrix(&r),
+            UnitQuaternion::from_rotation_matrix(&(r * vrep_frame(&model.mesh))),
         );
-        arrangement
-            .placements
-            .push(Placement { model, pose, color });
+        arrangement.placements.push(Placement {
+            model,
+            pose,
+            color,
+            origin: format!("line {line}"),
+        });
     }
     if arrangement.placements.is_empty() && arrangement.skipped == 0 {
         return Err(Error::SceneFile {

@@ -74,6 +74,19 @@ pub struct Removal {
     pub reason: RemovalReason,
 }
 
+/// Two bodies that overlap (found by collision detection alone, before dynamics).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Penetration {
+    /// The first body: an object, or `None` for the table (or another static body).
+    pub a: Option<ObjectId>,
+    /// The second body.
+    pub b: Option<ObjectId>,
+    /// Overlap depth, m (> 0).
+    pub depth: f64,
+    /// Contact normal on `b`, pointing toward `a` (world frame, unit).
+    pub normal: Vector3<f64>,
+}
+
 /// The outcome of a settle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
 pub struct Settle {
@@ -321,6 +334,47 @@ impl World {
         s.angular_velocity = angular.into();
         s.activation = 1;
         s.deactivation_time = 0.0;
+        self.native
+            .pin_mut()
+            .set_body_state(native, &s)
+            .map_err(Error::bullet)
+    }
+
+    /// Every pair of bodies overlapping deeper than `min_depth` (m) now, by collision detection
+    /// alone (no dynamics step; the robot's links are left out).
+    pub fn penetrations(&mut self, min_depth: f64) -> Result<Vec<Penetration>> {
+        let raw = self
+            .native
+            .pin_mut()
+            .penetrations(min_depth)
+            .map_err(Error::bullet)?;
+        let object_of = |native: f64| {
+            self.objects
+                .iter()
+                .position(|o| o.as_ref().is_some_and(|o| f64::from(o.native) == native))
+                .map(ObjectId)
+        };
+        Ok(raw
+            .chunks_exact(6)
+            .map(|c| Penetration {
+                a: object_of(c[0]),
+                b: object_of(c[1]),
+                depth: c[2],
+                normal: Vector3::new(c[3], c[4], c[5]),
+            })
+            .collect())
+    }
+
+    /// Moves an object by `delta` (m, world frame) and puts it at rest: a position correction
+    /// that gives it no velocity.
+    pub fn translate(&mut self, id: ObjectId, delta: Vector3<f64>) -> Result<()> {
+        let native = self.object(id)?.native;
+        let mut s = self.native.body_state(native).map_err(Error::bullet)?;
+        for (p, d) in s.pose.position.iter_mut().zip(delta.iter()) {
+            *p += d;
+        }
+        s.linear_velocity = [0.0; 3];
+        s.angular_velocity = [0.0; 3];
         self.native
             .pin_mut()
             .set_body_state(native, &s)
