@@ -286,6 +286,10 @@ const OVERLAP_TOLERANCE_M: f64 = 0.0002;
 /// Separation passes before giving up on an arrangement that cannot be pulled apart.
 const SEPARATION_PASSES: usize = 200;
 
+/// One object's overlap at placement: its deepest depth (m), with what (`None` = the table,
+/// else the index of the other object), and the correction it received (m).
+type Overlap = (f64, Option<usize>, Vector3<f64>);
+
 /// Moves every object of `ids` out of the table and out of each other by position alone
 /// (each overlapping pair split half and half, the table immovable), until nothing overlaps
 /// deeper than [`OVERLAP_TOLERANCE_M`]. Returns, per object of `ids`, the deepest overlap it
@@ -293,8 +297,8 @@ const SEPARATION_PASSES: usize = 200;
 fn separate(
     world: &mut World,
     ids: &[super::ObjectId],
-) -> Result<Vec<Option<(f64, Option<usize>, Vector3<f64>)>>> {
-    let mut out: Vec<Option<(f64, Option<usize>, Vector3<f64>)>> = vec![None; ids.len()];
+) -> Result<Vec<Option<Overlap>>> {
+    let mut out: Vec<Option<Overlap>> = vec![None; ids.len()];
     let index = |id: Option<super::ObjectId>| id.and_then(|id| ids.iter().position(|i| *i == id));
     for pass in 0..SEPARATION_PASSES {
         let overlaps = world.penetrations(OVERLAP_TOLERANCE_M)?;
