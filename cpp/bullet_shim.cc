@@ -42,7 +42,7 @@ bool finite(const btVector3& v) {
 
 }  // namespace
 
-World::World(double gravity_z, int32_t solver_iterations, double dt) : dt_(dt) {
+World::World(double gravity_z, int32_t solver_iterations, double dt, double contact_erp) : dt_(dt) {
   if (!(dt > 0.0) || !std::isfinite(dt)) throw std::invalid_argument("dt must be positive");
   config_ = std::make_unique<btDefaultCollisionConfiguration>();
   dispatcher_ = std::make_unique<btCollisionDispatcher>(config_.get());
@@ -52,6 +52,11 @@ World::World(double gravity_z, int32_t solver_iterations, double dt) : dt_(dt) {
                                                       solver_.get(), config_.get());
   world_->setGravity(btVector3(0, 0, gravity_z));
   world_->getSolverInfo().m_numIterations = solver_iterations;
+  // Contact error reduction: the multibody solver turns penetration into velocity
+  // (erp · depth / dt); the arm's stiff motors press into objects, so this bounds how fast
+  // they are pushed back out.
+  if (!(contact_erp > 0.0 && contact_erp <= 1.0)) throw std::invalid_argument("contact erp must be in (0, 1]");
+  world_->getSolverInfo().m_erp2 = contact_erp;
   // Deterministic, fixed-order solving: no randomised constraint order.
   world_->getSolverInfo().m_solverMode &= ~SOLVER_RANDMIZE_ORDER;
 }
@@ -582,8 +587,9 @@ double convex_hull_volume(rust::Slice<const double> points) {
   return std::abs(volume);
 }
 
-std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt) {
-  return std::make_unique<World>(gravity_z, solver_iterations, dt);
+std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt,
+                                 double contact_erp) {
+  return std::make_unique<World>(gravity_z, solver_iterations, dt, contact_erp);
 }
 
 HullSet hacd_decompose(rust::Slice<const double> vertices, rust::Slice<const uint32_t> triangles,

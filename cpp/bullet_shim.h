@@ -49,7 +49,7 @@ struct Robot {
 /// A Bullet multibody dynamics world with a fixed step.
 class World {
  public:
-  World(double gravity_z, int32_t solver_iterations, double dt);
+  World(double gravity_z, int32_t solver_iterations, double dt, double contact_erp);
   ~World();
 
   uint32_t add_static_box(std::array<double, 3> half_extents, const Pose& pose,
@@ -114,7 +114,8 @@ class World {
   std::unique_ptr<Robot> robot_;
 };
 
-std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt);
+std::unique_ptr<World> new_world(double gravity_z, int32_t solver_iterations, double dt,
+                                 double contact_erp);
 
 /// Volume of the convex hull of xyz points (Bullet's btConvexHullComputer), m³.
 double convex_hull_volume(rust::Slice<const double> points);

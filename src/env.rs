@@ -111,13 +111,9 @@ impl Perceive<'_> {
             })
             .collect();
         let seeds = self.seeds.child("grasp_sampling", index);
-        let (_, candidates, _) = grasp::generate_views(
-            &vs,
-            &self.cfg.workspace,
-            Some(self.kin),
-            self.search,
-            &seeds,
-        )?;
+        // Reachability is checked when a candidate is chosen (`executable_choice`).
+        let (_, candidates, _) =
+            grasp::generate_views(&vs, &self.cfg.workspace, None, self.search, &seeds)?;
         Ok(Observation {
             heightmap: obs.heightmap,
             candidates,
@@ -143,9 +139,73 @@ impl DecisionTask<SimPlant> for PolicyTask<'_> {
     }
 
     fn decide(&mut self, items: Self::Frame) -> Result<Self::Decision> {
-        let obs = self.perceive.observation(&items, self.index)?;
-        let d = self.policy.decide(&obs);
+        let mut obs = self.perceive.observation(&items, self.index)?;
+        let ranked = self.policy.ranked(&obs);
+        let d = executable_choice(&mut obs, ranked, self.perceive.kin, self.perceive.search);
         Ok((obs, d))
+    }
+}
+
+/// Grasp candidates checked for reachability per decision, at most (each check is a few IK
+/// solves; the ranked list can hold thousands).
+pub const MAX_REACH_CHECKS: usize = 64;
+
+/// The first of `ranked` the arm can execute: a grasp candidate is checked (pre-grasp, approach
+/// line, lift) and replaced in `obs` by its executable form; an unreachable one gives way to the
+/// next. Pushes are taken as they are (the push primitive picks its reachable closing sign).
+/// When no candidate is executable and the list holds no push, the best cluster push.
+fn executable_choice(
+    obs: &mut Observation,
+    ranked: Vec<Decision>,
+    kin: &Kinematics,
+    search: &GraspSearch,
+) -> Decision {
+    let natural = kin.fk(&kin.rest).rotation * nalgebra::Vector3::y();
+    let mut checks = 0;
+    // Hands next to one found unreachable (1 cm, 15°) are skipped unchecked: the budget then
+    // covers the whole ranked list's variety rather than one cluster of near-copies.
+    let mut failed: Vec<nalgebra::Isometry3<f64>> = Vec::new();
+    let near = |a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>| {
+        (a.translation.vector - b.translation.vector).norm() < 0.01
+            && a.rotation.angle_to(&b.rotation) < 15f64.to_radians()
+    };
+    for d in ranked {
+        let Action::Grasp { candidate } = d.action else {
+            tracing::debug!(candidates = obs.candidates.len(), checks, "push chosen");
+            return d;
+        };
+        if checks >= MAX_REACH_CHECKS {
+            continue;
+        }
+        let Some(g) = obs.candidates.get(candidate) else {
+            continue;
+        };
+        if failed
+            .iter()
+            .any(|f| near(f, &g.pose) || near(f, &g.flipped().pose))
+        {
+            continue;
+        }
+        checks += 1;
+        if let Some(form) = grasp::sampler::executable(kin, g, &natural, search) {
+            tracing::debug!(candidate, checks, antipodal = form.antipodal, quality = form.quality, width = form.width, approach = ?form.approach(), centre = ?form.pose.translation.vector, contacts = ?form.contacts, "grasp chosen");
+            obs.candidates[candidate] = form;
+            return d;
+        }
+        failed.push(g.pose);
+    }
+    tracing::debug!(
+        candidates = obs.candidates.len(),
+        checks,
+        "no executable grasp among the ranked"
+    );
+    let (pixel, rotation) = crate::policy::baselines::cluster_pushes(obs)
+        .first()
+        .copied()
+        .unwrap_or(((obs.heightmap.rows / 2, obs.heightmap.cols / 2), 0));
+    Decision {
+        action: Action::Push { pixel, rotation },
+        score: 0.0,
     }
 }
 
@@ -349,6 +409,12 @@ impl Env {
         let binned_before = self.lp.ctl.robot.binned.len();
         let removed_before = self.lp.ctl.robot.world.removals().len();
         let out = self.lp.execute(&program)?;
+        if tracing::enabled!(tracing::Level::TRACE) {
+            for (id, o) in self.lp.ctl.robot.world.objects() {
+                let c = self.lp.ctl.robot.world.centre_of_mass(id)?;
+                tracing::trace!(object = %o.model.name, x = c.x, y = c.y, z = c.z, "after the step");
+            }
+        }
         // Anything now outside the workspace is gone (pushed or dropped out).
         let w = &mut self.lp.ctl.robot.world;
         remove_outside(w, &self.cfg.workspace, RemovalReason::LeftTheWorkspace)?;

@@ -53,7 +53,8 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
         );
     }
     assert_eq!(a.metrics.completion, 1.0);
-    assert_eq!(a.metrics.grasp_success, Some(1.0));
+    // Non-antipodal hands are offered too now: a first grasp may fail before one holds.
+    assert!(a.metrics.grasp_success.unwrap() >= 0.5, "{:?}", a.metrics);
     // Same run again, with two workers: byte-identical results.
     run_eval(&cfg, &opts(&cases, tmp.path().join("b"), 2, (1, 1)), &none).unwrap();
     assert_eq!(
@@ -200,4 +201,40 @@ fn a_diverged_trial_is_recorded_and_the_run_goes_on() {
     .unwrap();
     assert_eq!(t["ended"], "diverged");
     assert!(t["diverged"].as_str().unwrap().contains("tick"), "{t}");
+}
+
+#[test]
+fn a_lone_object_of_every_catalogue_shape_reaches_the_bin() {
+    // Each catalogue object alone at the workspace centre (listed at the table's height: the
+    // placement moves it out of the table without velocity), one trial each.
+    let cfg = Config::default();
+    let tmp = tempfile::tempdir().unwrap();
+    let cases = tmp.path().join("lone");
+    std::fs::create_dir_all(&cases).unwrap();
+    for kind in pushgrasp::sim::objects::catalogue_names() {
+        let text = format!(
+            r#"{{"format":"pushgrasp-scene","version":1,"objects":[{{"kind":"{kind}","color":[0.8,0.3,0.2],"position":[-0.5,0.05,0.0],"orientation":[0,0,0,1]}}]}}"#
+        );
+        std::fs::write(cases.join(format!("{kind}.json")), text).unwrap();
+    }
+    let o = EvalOptions {
+        trials: 1,
+        ..opts(&cases, tmp.path().join("out"), 2, (1, 1))
+    };
+    let r = run_eval(&cfg, &o, &|_, _| {}).unwrap();
+    // Known to resist (docs/results.md): a standing cone and a flat half-cylinder show the two
+    // cameras no opposing faces, and the pinches across their curved or sloped sides slip.
+    const KNOWN: [&str; 2] = ["cone.json", "half_cylinder.json"];
+    let failed: Vec<String> = r
+        .trials
+        .iter()
+        .filter(|t| !t.completed && !KNOWN.contains(&t.scene.as_str()))
+        .map(|t| {
+            format!(
+                "{} ({:?}, {} grasps, {} lost)",
+                t.scene, t.ended, t.grasps, t.lost
+            )
+        })
+        .collect();
+    assert!(failed.is_empty(), "not binned: {failed:?}");
 }

@@ -85,8 +85,12 @@ fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
     assert!(g.contacts.0 >= s.min_contacts && g.contacts.1 >= s.min_contacts);
 }
 
+/// The search with antipodal hands alone (these tests check the antipodal geometry).
 fn search() -> GraspSearch {
-    GraspSearch::default()
+    GraspSearch {
+        antipodal_only: true,
+        ..GraspSearch::default()
+    }
 }
 
 #[test]
@@ -122,7 +126,7 @@ fn lone_box_and_cylinder_get_collision_free_antipodal_grasps() {
         for g in &kept {
             check_candidate(g, &voxel.points, &s);
             let f = g.features(cfg.workspace.centre());
-            assert_eq!(f.len(), 13);
+            assert_eq!(f.len(), 15);
             assert!(f.iter().all(|v| v.is_finite()));
         }
         if is_box {

@@ -72,6 +72,7 @@ struct GraspsOutput {
     after_filters: usize,
     removed_workspace: usize,
     removed_approach: usize,
+    removed_table: usize,
     removed_reach: usize,
     normals_ms: f64,
     search_ms: f64,
@@ -89,12 +90,13 @@ impl Report for GraspsOutput {
         );
         println!("  points {} → voxel {}", self.points, self.points_voxel);
         println!(
-            "  hands {} → antipodal {} → after filters {} (workspace −{}, approach −{}, reach −{})",
+            "  hands {} (antipodal {}) → after filters {} (workspace −{}, approach −{}, table −{}, reach −{})",
             self.candidates,
             self.antipodal,
             self.after_filters,
             self.removed_workspace,
             self.removed_approach,
+            self.removed_table,
             self.removed_reach
         );
         println!(
@@ -223,6 +225,7 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
         after_filters: rep.after_filters,
         removed_workspace: rep.removed_workspace,
         removed_approach: rep.removed_approach,
+        removed_table: rep.removed_table,
         removed_reach: rep.removed_reach,
         normals_ms,
         search_ms,

@@ -28,7 +28,7 @@ pub struct ControlConfig {
     /// Tool height the arm rises to before moving across the table (to the bin, or onto a
     /// pre-grasp), m. Default 0.30.
     pub transfer_height_m: f64,
-    /// Fraction of the planned joint speed used while carrying an object. Default 0.35.
+    /// Fraction of the planned joint speed used while carrying an object. Default 0.2.
     pub carry_speed_scale: f64,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
@@ -62,7 +62,7 @@ impl Default for ControlConfig {
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
-            carry_speed_scale: 0.35,
+            carry_speed_scale: 0.2,
             close_ticks: 500,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],

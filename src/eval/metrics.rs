@@ -99,6 +99,12 @@ pub struct Metrics {
     /// Trials whose simulation diverged.
     #[serde(default)]
     pub diverged: usize,
+    /// Grasps the gripper reported held after the lift, over all trials.
+    #[serde(default)]
+    pub grasps_held: usize,
+    /// Of those, the grasps whose step carried an object to the bin.
+    #[serde(default)]
+    pub held_reached_bin: usize,
 }
 
 /// The metrics of DESIGN.md "Parameters" over `trials`.
@@ -144,7 +150,18 @@ pub fn metrics(trials: &[TrialResult]) -> Metrics {
             .iter()
             .filter(|t| t.ended == TrialEnd::Diverged)
             .count(),
+        grasps_held: held(trials, false),
+        held_reached_bin: held(trials, true),
     }
+}
+
+/// Held grasps over all trials (`binned`: only those whose step binned an object).
+fn held(trials: &[TrialResult], binned: bool) -> usize {
+    trials
+        .iter()
+        .flat_map(|t| &t.steps)
+        .filter(|s| s.grasped == Some(true) && (!binned || !s.binned.is_empty()))
+        .count()
 }
 
 #[cfg(test)]

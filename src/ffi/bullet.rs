@@ -136,7 +136,12 @@ pub(crate) mod ffi {
         type Pose = crate::ffi::common::Pose;
         type World;
 
-        fn new_world(gravity_z: f64, solver_iterations: i32, dt: f64) -> Result<UniquePtr<World>>;
+        fn new_world(
+            gravity_z: f64,
+            solver_iterations: i32,
+            dt: f64,
+            contact_erp: f64,
+        ) -> Result<UniquePtr<World>>;
         fn add_static_box(
             self: Pin<&mut World>,
             half_extents: [f64; 3],

@@ -30,7 +30,7 @@ pub fn observation_views(
 }
 
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
-pub const FEATURE_LEN: usize = 13;
+pub const FEATURE_LEN: usize = 15;
 
 /// Hand geometry for the search, m (default: the Robotiq pinch hand).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -100,11 +100,17 @@ pub struct GraspCandidate {
     pub closing_points: usize,
     /// Contacts inside the cone on each side (−closing, +closing).
     pub contacts: (usize, usize),
+    /// Closing-region points on each side whose normals lie within 45° of ∓closing (what a
+    /// grip with friction ≈ 1 could hold on to, antipodal or not).
+    pub wide_contacts: (usize, usize),
     /// Offset of the hand's centre line from the grasp centre along the closing axis, m
     /// (the fingers' inner faces are at this ± (outer diameter / 2 − finger width)).
     pub hand_offset: f64,
     /// Whether the contacts' mean normal axis agrees with the closing axis (see `GraspSearch`).
     pub aligned: bool,
+    /// Whether it passes the antipodal test (enough contacts in the cone on both sides, and
+    /// aligned).
+    pub antipodal: bool,
 }
 
 fn ser_pose<S: serde::Serializer>(p: &Isometry3<f64>, s: S) -> Result<S::Ok, S::Error> {
@@ -137,6 +143,7 @@ impl GraspCandidate {
             pose: Isometry3::from_parts(self.pose.translation, flip * self.pose.rotation),
             hand_offset: -self.hand_offset,
             contacts: (self.contacts.1, self.contacts.0),
+            wide_contacts: (self.wide_contacts.1, self.wide_contacts.0),
             ..self.clone()
         }
     }
@@ -150,9 +157,10 @@ impl GraspCandidate {
         self.pose.rotation * Vector3::y()
     }
 
-    /// The grasp net's 13 features (DESIGN.md "Conventions"): centre relative to the workspace
-    /// centre (3), approach (3), closing axis (3), width, antipodal quality, closing-region points
-    /// / 100, centre height above the table.
+    /// The grasp net's 15 features: DESIGN.md's 13 (centre relative to the workspace centre (3),
+    /// approach (3), closing axis (3), width, antipodal quality, closing-region points / 100,
+    /// centre height above the table), then the contacts in the cone and within 45° on the
+    /// weaker side / 10 (the observation offers non-antipodal hands too; docs/decisions.md).
     pub fn features(&self, workspace_centre: [f64; 3]) -> [f32; FEATURE_LEN] {
         let t = self.pose.translation.vector;
         let a = self.approach();
@@ -171,6 +179,8 @@ impl GraspCandidate {
             self.quality as f32,
             self.closing_points as f32 / 100.0,
             t.z as f32,
+            self.contacts.0.min(self.contacts.1) as f32 / 10.0,
+            self.wide_contacts.0.min(self.wide_contacts.1) as f32 / 10.0,
         ]
     }
 }

@@ -50,6 +50,11 @@ pub struct GraspSearch {
     pub axis_tolerance: f64,
     /// Step of the deepening search, m. Default 0.005.
     pub deepen_step: f64,
+    /// Fingers may reach this far below the table top (pads press into it), m. Default 0.01.
+    pub table_tolerance: f64,
+    /// Offer only antipodal hands. Default false: the paper hands the grasp net every
+    /// collision-free hand that passes the workspace and approach filters.
+    pub antipodal_only: bool,
     /// Pre-grasp offset along the approach, m (for the filters; set from `control.pregrasp_m`).
     #[serde(skip)]
     pub pregrasp: f64,
@@ -122,6 +127,8 @@ impl Default for GraspSearch {
             max_contact_curvature: 0.05,
             axis_tolerance: 10f64.to_radians(),
             deepen_step: 0.005,
+            antipodal_only: false,
+            table_tolerance: 0.01,
             pregrasp: 0.10,
             lift: 0.15,
             threads: 2,
@@ -145,6 +152,8 @@ pub struct SearchReport {
     /// Removed by each filter.
     pub removed_workspace: usize,
     pub removed_approach: usize,
+    /// Hands whose fingers would reach into the table.
+    pub removed_table: usize,
     pub removed_reach: usize,
     /// Kept after all filters.
     pub after_filters: usize,
@@ -320,8 +329,10 @@ impl Searcher<'_> {
                 }
             }
             let aligned = best.aligned(self.s.axis_tolerance);
+            let antipodal = best.antipodal(min) && aligned;
             let mut g = best.candidate;
             g.aligned = aligned;
+            g.antipodal = antipodal;
             out.push(g);
         }
     }
@@ -465,8 +476,10 @@ impl Searcher<'_> {
                 quality: (left + right) as f64 / count as f64,
                 closing_points: count,
                 contacts: (left, right),
+                wide_contacts: (wl, wr),
                 hand_offset: c - (ymin + ymax) / 2.0,
                 aligned: false,
+                antipodal: false,
             },
             contact_axis,
             sides: (rot * nl, rot * nr),
@@ -628,14 +641,14 @@ pub fn generate_views(
     });
     let hands: Vec<GraspCandidate> = per_sample.into_iter().flatten().collect();
     rep.candidates = hands.len();
-    let antipodal: Vec<GraspCandidate> = hands
+    rep.antipodal = hands.iter().filter(|g| g.antipodal).count();
+    // The paper's rule: every collision-free hand goes on to the filters (its antipodal quality
+    // is one of its features); `antipodal_only` keeps the antipodal ones alone.
+    let offered: Vec<GraspCandidate> = hands
         .iter()
-        .filter(|g| {
-            g.contacts.0 >= search.min_contacts && g.contacts.1 >= search.min_contacts && g.aligned
-        })
+        .filter(|g| g.antipodal || !search.antipodal_only)
         .cloned()
         .collect();
-    rep.antipodal = antipodal.len();
     rep.search_ms = ms(ts);
     // Filters.
     let tf = Instant::now();
@@ -647,15 +660,17 @@ pub fn generate_views(
             && p.z >= 0.0
             && p.z <= ws.z[1] + search.pregrasp
     };
-    let mut kept = Vec::with_capacity(antipodal.len());
-    for g in antipodal {
+    let mut kept = Vec::with_capacity(offered.len());
+    for g in offered {
         let pre = g.pose.translation.vector - g.approach() * search.pregrasp;
         if !in_ws(&g.pose.translation.vector) || !in_ws(&pre) {
             rep.removed_workspace += 1;
         } else if g.approach().z > 0.0 {
             rep.removed_approach += 1;
-        } else {
+        } else if let Some(g) = clear_of_table(g, search) {
             kept.push(g);
+        } else {
+            rep.removed_table += 1;
         }
     }
     if let Some(kin) = kin {
@@ -674,12 +689,47 @@ pub fn generate_views(
     Ok((hands, kept, rep))
 }
 
+/// The lowest point of the fingers (world z, m) when the hand closes on `g`, opened to the
+/// grasp's width + 2 cm as the grasp primitive opens it: the cloud has no table, so this is
+/// the hand's collision check against the table.
+pub fn finger_bottom(g: &GraspCandidate, hand: &HandGeometry) -> f64 {
+    let r = g.pose.rotation.to_rotation_matrix();
+    let m = r.matrix();
+    let (a_z, c_z, b_z) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
+    let tip_z = g.pose.translation.z + a_z * hand.centre_from_tip;
+    // Along the approach the fingers run back from the tip (up, for a downward approach).
+    let back = (-a_z).min(0.0) * hand.depth;
+    let half_open = g.width / 2.0 + 0.01 + hand.finger_width;
+    tip_z + back - c_z.abs() * half_open - b_z.abs() * hand.height / 2.0
+}
+
+/// The hand backed off along its approach until its fingers are no deeper than
+/// `table_tolerance` below the table (the deepening search, blind to the table, often pushes
+/// the fingertips under it), or `None` when that takes more than half the finger depth (the
+/// fingers would no longer reach the object).
+fn clear_of_table(mut g: GraspCandidate, search: &GraspSearch) -> Option<GraspCandidate> {
+    let below = -search.table_tolerance - finger_bottom(&g, &search.hand);
+    if below <= 0.0 {
+        return Some(g);
+    }
+    let down = -g.approach().z;
+    if down < 0.2 {
+        return None;
+    }
+    let back = below / down;
+    if back > search.hand.depth / 2.0 {
+        return None;
+    }
+    g.pose.translation.vector -= g.approach() * back;
+    Some(g)
+}
+
 /// The grasp as the arm can execute it, or `None`: of its two symmetric forms, the one whose
 /// closing axis is nearer `natural` (the arm's at rest, so the wrist does not turn half a turn)
 /// first. Executable means the pre-grasp has an IK solution, the approach line from it reaches
 /// the grasp without an IK branch jump, and one of the lift heights the primitive tries is
 /// reachable by a line from there.
-fn executable(
+pub fn executable(
     kin: &Kinematics,
     g: &GraspCandidate,
     natural: &Vector3<f64>,

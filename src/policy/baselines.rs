@@ -1,6 +1,7 @@
 //! Non-learning policies: `geometric` (the best antipodal candidate, else a push from the edge
 //! of the densest cluster toward free space) and a seeded `random` floor.
 
+use rand::seq::SliceRandom;
 use rand::Rng;
 
 use super::observation::{Action, Decision, Observation, Policy};
@@ -46,18 +47,40 @@ impl Policy for Geometric {
     }
 
     fn decide(&mut self, obs: &Observation) -> Decision {
-        let best = obs
+        self.ranked(obs).remove(0)
+    }
+
+    /// Antipodal candidates by quality, then the other hands by the weaker side's contacts
+    /// within 45° (a hand with contacts on one side only holds nothing) and quality, then the
+    /// push.
+    fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
+        let mut grasps: Vec<(usize, &crate::grasp::GraspCandidate)> = obs
             .candidates
             .iter()
             .enumerate()
             .filter(|(_, g)| !self.grasp_known_unreachable(&g.pose))
-            .max_by(|a, b| a.1.quality.total_cmp(&b.1.quality).then(b.0.cmp(&a.0)));
-        if let Some((i, g)) = best {
-            return Decision {
+            .collect();
+        // Stable on ties: the earlier candidate first.
+        let weaker = |g: &crate::grasp::GraspCandidate| {
+            if g.antipodal {
+                usize::MAX
+            } else {
+                g.wide_contacts.0.min(g.wide_contacts.1)
+            }
+        };
+        grasps.sort_by(|a, b| {
+            weaker(b.1)
+                .cmp(&weaker(a.1))
+                .then(b.1.quality.total_cmp(&a.1.quality))
+                .then(a.0.cmp(&b.0))
+        });
+        let mut out: Vec<Decision> = grasps
+            .into_iter()
+            .map(|(i, g)| Decision {
                 action: Action::Grasp { candidate: i },
                 score: g.quality,
-            };
-        }
+            })
+            .collect();
         let pushes = cluster_pushes(obs);
         let (pixel, rotation) = pushes
             .iter()
@@ -65,10 +88,11 @@ impl Policy for Geometric {
             .or(pushes.first())
             .copied()
             .unwrap_or(((obs.heightmap.rows / 2, obs.heightmap.cols / 2), 0));
-        Decision {
+        out.push(Decision {
             action: Action::Push { pixel, rotation },
             score: 0.0,
-        }
+        });
+        out
     }
 
     fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::outcome::StepOutcome) {
@@ -209,6 +233,26 @@ impl Policy for RandomPolicy {
         "random"
     }
 
+    /// A random candidate, then the others in a random order, then a random push; or the push
+    /// alone.
+    fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
+        let first = self.decide(obs);
+        let Action::Grasp { candidate } = first.action else {
+            return vec![first];
+        };
+        let mut rest: Vec<usize> = (0..obs.candidates.len())
+            .filter(|&i| i != candidate)
+            .collect();
+        rest.shuffle(&mut self.rng);
+        let mut out = vec![first];
+        out.extend(rest.into_iter().map(|i| Decision {
+            action: Action::Grasp { candidate: i },
+            score: obs.candidates[i].quality,
+        }));
+        out.push(self.random_push(obs));
+        out
+    }
+
     fn decide(&mut self, obs: &Observation) -> Decision {
         if !obs.candidates.is_empty() && self.rng.gen_bool(0.5) {
             let i = self.rng.gen_range(0..obs.candidates.len());
@@ -217,6 +261,12 @@ impl Policy for RandomPolicy {
                 score: obs.candidates[i].quality,
             };
         }
+        self.random_push(obs)
+    }
+}
+
+impl RandomPolicy {
+    fn random_push(&mut self, obs: &Observation) -> Decision {
         let h = &obs.heightmap;
         let occupied: Vec<usize> = (0..h.heights.len())
             .filter(|&i| h.heights[i] > OCCUPIED)

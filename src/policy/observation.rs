@@ -10,7 +10,8 @@ use crate::perception::heightmap::Heightmap;
 pub struct Observation {
     /// Colour and depth heightmaps of the workspace.
     pub heightmap: Heightmap,
-    /// Reachable antipodal grasp candidates.
+    /// Grasp candidates: every collision-free hand that passed the workspace and approach
+    /// filters (antipodal or not; reachability is checked when one is chosen).
     pub candidates: Vec<GraspCandidate>,
     /// Push rotations (16 in the paper).
     pub rotations: usize,
@@ -47,6 +48,12 @@ pub trait Policy: Send {
     fn name(&self) -> &str;
     /// Chooses an action.
     fn decide(&mut self, obs: &Observation) -> Decision;
+    /// Its choices in order of preference, best first: when the arm cannot execute a chosen
+    /// grasp candidate, the environment takes the next (never executing it blindly). Default:
+    /// the one decision.
+    fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
+        vec![self.decide(obs)]
+    }
     /// Learns what the action chosen on `obs` did (learning policies train on it; the
     /// baselines remember what the arm could not reach). Default: nothing.
     fn outcome(&mut self, _obs: &Observation, _action: &Action, _out: &StepOutcome) {}

@@ -31,7 +31,8 @@ pub struct RobotConfig {
     pub kp: f64,
     /// Motor velocity gain (kd). Default 1.0.
     pub kd: f64,
-    /// Finger-pad friction. Default 1.0.
+    /// Finger-pad friction (Bullet multiplies it with the object's: 3.0 × 0.6 = 1.8, rubber pads;
+    /// docs/decisions.md "Robot"). Default 3.0.
     pub finger_friction: f64,
     /// Finger motor position gain. Default 0.5.
     pub finger_kp: f64,
@@ -55,7 +56,7 @@ impl Default for RobotConfig {
             speed_scale: 0.6,
             kp: 0.3,
             kd: 1.0,
-            finger_friction: 1.0,
+            finger_friction: 3.0,
             finger_kp: 0.5,
             finger_kd: 0.5,
             ik: crate::robot::IkOptions::default(),

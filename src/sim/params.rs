@@ -16,6 +16,10 @@ pub struct SimConfig {
     pub gravity_z: f64,
     /// Constraint-solver iterations per step. Default 20.
     pub solver_iterations: i32,
+    /// Contact error reduction (Bullet's `erp2`): a penetration of d is undone at
+    /// erp · d / dt per second. Default 0.05 (Bullet's 0.2 flung objects the arm pressed
+    /// into at up to 4 m/s; docs/decisions.md "Simulation").
+    pub contact_erp: f64,
     /// Collision margin of object shapes, m. Default 0.0005: Bullet adds it outside convex
     /// hulls, so it inflates them (a 24 mm plate becomes 25 mm); boxes keep it inside.
     pub collision_margin_m: f64,
@@ -43,6 +47,7 @@ impl Default for SimConfig {
             dt_s: 0.001,
             gravity_z: -9.81,
             solver_iterations: 20,
+            contact_erp: 0.05,
             collision_margin_m: 0.0005,
             friction: 0.6,
             rolling_friction: 0.003,
@@ -151,6 +156,9 @@ impl SimConfig {
         }
         if !s.gravity_z.is_finite() {
             return Err(bad(o, "sim.gravity_z", "must be finite"));
+        }
+        if !(s.contact_erp > 0.0 && s.contact_erp <= 1.0) {
+            return Err(bad(o, "sim.contact_erp", "must be in (0, 1]"));
         }
         if s.solver_iterations < 1 || s.solver_iterations > 1000 {
             return Err(bad(o, "sim.solver_iterations", "must be in 1..=1000"));

@@ -294,10 +294,7 @@ type Overlap = (f64, Option<usize>, Vector3<f64>);
 /// (each overlapping pair split half and half, the table immovable), until nothing overlaps
 /// deeper than [`OVERLAP_TOLERANCE_M`]. Returns, per object of `ids`, the deepest overlap it
 /// started with (and with what: `None` = the table), and how far it moved.
-fn separate(
-    world: &mut World,
-    ids: &[super::ObjectId],
-) -> Result<Vec<Option<Overlap>>> {
+fn separate(world: &mut World, ids: &[super::ObjectId]) -> Result<Vec<Option<Overlap>>> {
     let mut out: Vec<Option<Overlap>> = vec![None; ids.len()];
     let index = |id: Option<super::ObjectId>| id.and_then(|id| ids.iter().position(|i| *i == id));
     for pass in 0..SEPARATION_PASSES {

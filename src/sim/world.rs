@@ -182,6 +182,7 @@ impl World {
             self.cfg.gravity_z,
             self.cfg.solver_iterations,
             self.cfg.dt_s,
+            self.cfg.contact_erp,
         )
         .map_err(Error::bullet)?;
         let table = ffi::Material {
