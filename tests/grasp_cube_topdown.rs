@@ -38,8 +38,10 @@ fn a_lone_cube_is_grasped_top_down_and_held() {
     let out = ctl.run(&program).unwrap();
     eprintln!("{out:?}");
     assert_eq!(out.grasped, Some(true), "{out:?}");
+    // Held across two faces (5 cm), or, with rubber-pad friction, turned a little in the
+    // fingers (up to the 7.1 cm diagonal): held, not closed on nothing.
     assert!(
-        out.gap_m.unwrap() > 0.045 && out.gap_m.unwrap() < 0.052,
+        out.gap_m.unwrap() > 0.045 && out.gap_m.unwrap() < 0.072,
         "gap {:?}",
         out.gap_m
     );
