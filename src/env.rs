@@ -59,6 +59,8 @@ fn remove_outside(
         })
         .collect();
     for id in outside {
+        let c = world.centre_of_mass(id)?;
+        tracing::debug!(x = c.x, y = c.y, z = c.z, %reason, "outside the workspace");
         world.remove(id, reason)?;
     }
     Ok(())
