@@ -22,7 +22,7 @@ pub struct EvalArgs {
     /// Objects per scene for random and ycb.
     #[arg(long, default_value_t = 10)]
     objects: usize,
-    /// Shape set for random: train or test.
+    /// Shape set for random: train (5 blocks), test (10 shapes) or ycb (the same as --suite ycb).
     #[arg(long, value_enum, default_value = "test")]
     shapes: SetArg,
     /// Trials (per arrangement for adversarial and cases:DIR, per N for fewer).
@@ -144,10 +144,15 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
         b.set_message(format!("{} on {}", opts.policy, opts.suite.name()));
         b
     });
+    // Off a terminal the bar is not drawn: a log line per finished trial instead.
+    let terminal = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let progress = |done: usize, total: usize| {
         if let Some(b) = &bar {
             b.set_length(total as u64);
             b.set_position(done as u64);
+            if !terminal {
+                tracing::info!(done, total, elapsed_s = started.elapsed().as_secs(), "trial finished");
+            }
         }
     };
     let r = eval::run_eval(cfg, &opts, &progress)?;
