@@ -667,10 +667,10 @@ pub fn generate_views(
             rep.removed_workspace += 1;
         } else if g.approach().z > 0.0 {
             rep.removed_approach += 1;
-        } else if let Some(g) = clear_of_table(g, search) {
-            kept.push(g);
-        } else {
+        } else if finger_bottom(&g, &search.hand) < -search.table_tolerance {
             rep.removed_table += 1;
+        } else {
+            kept.push(g);
         }
     }
     if let Some(kin) = kin {
@@ -701,27 +701,6 @@ pub fn finger_bottom(g: &GraspCandidate, hand: &HandGeometry) -> f64 {
     let back = (-a_z).min(0.0) * hand.depth;
     let half_open = g.width / 2.0 + 0.01 + hand.finger_width;
     tip_z + back - c_z.abs() * half_open - b_z.abs() * hand.height / 2.0
-}
-
-/// The hand backed off along its approach until its fingers are no deeper than
-/// `table_tolerance` below the table (the deepening search, blind to the table, often pushes
-/// the fingertips under it), or `None` when that takes more than half the finger depth (the
-/// fingers would no longer reach the object).
-fn clear_of_table(mut g: GraspCandidate, search: &GraspSearch) -> Option<GraspCandidate> {
-    let below = -search.table_tolerance - finger_bottom(&g, &search.hand);
-    if below <= 0.0 {
-        return Some(g);
-    }
-    let down = -g.approach().z;
-    if down < 0.2 {
-        return None;
-    }
-    let back = below / down;
-    if back > search.hand.depth / 2.0 {
-        return None;
-    }
-    g.pose.translation.vector -= g.approach() * back;
-    Some(g)
 }
 
 /// The grasp as the arm can execute it, or `None`: of its two symmetric forms, the one whose
