@@ -314,3 +314,42 @@ fn empty_nan_and_normal_less_clouds_are_handled() {
     .to_string();
     assert!(e.contains("NaN"), "{e}");
 }
+
+#[test]
+fn a_rendered_cloud_round_trips_into_grasps_with_its_viewpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_pushgrasp");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(bin).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8(out.stdout).unwrap();
+        serde_json::from_str::<serde_json::Value>(text.lines().last().unwrap()).unwrap()
+    };
+    let out = dir.path().to_str().unwrap();
+    run(&[
+        "render",
+        "--set",
+        "train",
+        "--objects",
+        "3",
+        "--seed",
+        "2",
+        "--out",
+        out,
+        "--json",
+    ]);
+    let cams: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("cameras.json")).unwrap())
+            .unwrap();
+    assert_eq!(cams.as_array().unwrap().len(), 2);
+    assert!(cams[0]["fx"].as_f64().unwrap() > 0.0);
+    assert_eq!(cams[0]["pose"]["position"][2], 0.6);
+    // No --viewpoint: the PCD's VIEWPOINT (the camera's position) orients the normals.
+    let pcd = dir.path().join("cloud.pcd");
+    let g = run(&["grasps", "--cloud", pcd.to_str().unwrap(), "--json"]);
+    assert!(g["candidates"].as_u64().unwrap() > 0, "{g}");
+}

@@ -151,7 +151,12 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
             b.set_length(total as u64);
             b.set_position(done as u64);
             if !terminal {
-                tracing::info!(done, total, elapsed_s = started.elapsed().as_secs(), "trial finished");
+                tracing::info!(
+                    done,
+                    total,
+                    elapsed_s = started.elapsed().as_secs(),
+                    "trial finished"
+                );
             }
         }
     };

@@ -26,7 +26,8 @@ pub struct GraspsArgs {
     /// A world-frame PCD (x y z, optionally normal_x/y/z); needs --viewpoint unless it has normals.
     #[arg(long, value_name = "FILE.pcd", conflicts_with_all = ["set", "case"])]
     cloud: Option<PathBuf>,
-    /// Where the cloud was seen from (normals are flipped toward it), X,Y,Z.
+    /// Where the cloud was seen from (normals are flipped toward it), X,Y,Z (default: the
+    /// PCD's VIEWPOINT, which `render` writes).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_xyz, allow_hyphen_values = true)]
     viewpoint: Option<[f64; 3]>,
     #[command(flatten)]
@@ -122,13 +123,15 @@ type Views = (
 fn views(cfg: &mut Config, a: &GraspsArgs) -> Result<Views> {
     if let Some(path) = &a.cloud {
         let (cloud, normals) = Cloud::read_pcd_with_normals(path)?;
-        if normals.is_none() && a.viewpoint.is_none() {
+        // The file's VIEWPOINT (render writes its camera's) unless --viewpoint overrides it.
+        let viewpoint = a.viewpoint.or(Cloud::pcd_viewpoint(path)?);
+        if normals.is_none() && viewpoint.is_none() {
             bail!(
-                "{}: the cloud has no normals; give --viewpoint X,Y,Z to estimate them",
+                "{}: the cloud has no normals and no VIEWPOINT; give --viewpoint X,Y,Z to estimate them",
                 path.display()
             );
         }
-        let vp = a.viewpoint.unwrap_or([0.0; 3]).map(|v| v as f32);
+        let vp = viewpoint.unwrap_or([0.0; 3]).map(|v| v as f32);
         let hm = Heightmap::from_clouds(
             &[&cloud],
             &cfg.workspace,

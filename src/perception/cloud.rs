@@ -200,6 +200,16 @@ impl Cloud {
 
     /// Writes the valid points (and colours) as a binary PCD file.
     pub fn write_pcd(&self, path: &Path) -> Result<()> {
+        self.write_pcd_seen_from(path, None)
+    }
+
+    /// As [`Cloud::write_pcd`], with the pose of the camera that saw it as the PCD's VIEWPOINT
+    /// (so that `grasps --cloud` can orient normals toward it).
+    pub fn write_pcd_seen_from(
+        &self,
+        path: &Path,
+        camera: Option<&nalgebra::Isometry3<f64>>,
+    ) -> Result<()> {
         use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
         let dense = self.filter(|_| true);
         let coloured = !dense.colors.is_empty();
@@ -218,7 +228,18 @@ impl Cloud {
         let mut writer: DynWriter<_> = WriterInit {
             width: dense.points.len() as u64,
             height: 1,
-            viewpoint: Default::default(),
+            viewpoint: camera.map_or_else(Default::default, |c| {
+                let (t, q) = (c.translation.vector, c.rotation.quaternion());
+                pcd_rs::ViewPoint {
+                    tx: t.x,
+                    ty: t.y,
+                    tz: t.z,
+                    qw: q.w,
+                    qx: q.i,
+                    qy: q.j,
+                    qz: q.k,
+                }
+            }),
             data_kind: DataKind::Binary,
             schema: Some(Schema::from_iter(schema)),
         }
@@ -239,6 +260,17 @@ impl Cloud {
             writer.push(&DynRecord(fields)).map_err(err)?;
         }
         writer.finish().map_err(err)
+    }
+
+    /// The position of a PCD file's VIEWPOINT, when it is not the default (the origin).
+    pub fn pcd_viewpoint(path: &Path) -> Result<Option<[f64; 3]>> {
+        let reader = pcd_rs::DynReader::open(path).map_err(|e| Error::Pcd {
+            path: path.into(),
+            reason: format!("reading PCD: {e}"),
+        })?;
+        let v = &reader.meta().viewpoint;
+        let p = [v.tx, v.ty, v.tz];
+        Ok((p.iter().any(|c| *c != 0.0) && p.iter().all(|c| c.is_finite())).then_some(p))
     }
 
     /// Reads a PCD file with x, y, z (F32 or F64) and optional rgb/rgba fields.
