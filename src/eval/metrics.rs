@@ -21,6 +21,34 @@ pub enum TrialEnd {
     Diverged,
 }
 
+/// A grasp candidate as executed (world frame).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ChosenGrasp {
+    /// Grasp centre, m.
+    pub position: [f64; 3],
+    /// Approach and closing directions (unit).
+    pub approach: [f64; 3],
+    pub closing: [f64; 3],
+    /// Object width between the contacts, m.
+    pub width: f64,
+    pub antipodal: bool,
+    pub quality: f64,
+}
+
+impl From<&crate::grasp::GraspCandidate> for ChosenGrasp {
+    fn from(g: &crate::grasp::GraspCandidate) -> Self {
+        let t = g.pose.translation.vector;
+        Self {
+            position: [t.x, t.y, t.z],
+            approach: g.approach().into(),
+            closing: g.closing().into(),
+            width: g.width,
+            antipodal: g.antipodal,
+            quality: g.quality,
+        }
+    }
+}
+
 /// One action of a trial.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepRecord {
@@ -32,6 +60,10 @@ pub struct StepRecord {
     /// Ticks from the decision's request to its application (L, more when late in real time).
     pub latency_ticks: u64,
     pub primitive: PrimitiveKind,
+    /// The executed grasp candidate (its index alone names nothing once the observation is
+    /// gone), so that the action can be drawn or replayed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grasp: Option<ChosenGrasp>,
     pub grasped: Option<bool>,
     pub changed: bool,
     pub outcome: OutcomeKind,

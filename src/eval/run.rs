@@ -203,12 +203,19 @@ fn play(
         }
         r.picked += out.binned.len();
         r.lost += out.gone.len();
+        let grasp = match d.action {
+            crate::policy::Action::Grasp { candidate } => {
+                obs.candidates.get(candidate).map(Into::into)
+            }
+            _ => None,
+        };
         r.steps.push(StepRecord {
             action: d.action,
             score: d.score,
             requested_tick,
             latency_ticks,
             primitive: out.primitive,
+            grasp,
             grasped: out.grasped,
             changed: out.changed,
             outcome: out.kind,
