@@ -29,6 +29,7 @@ fn opts(cases: &Path, out: PathBuf, workers: usize, shard: (usize, usize)) -> Ev
         shard,
         out,
         resume: false,
+        force: false,
         mesh_dir: ".".into(),
     }
 }
@@ -89,6 +90,20 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
         4,
         "progress counts the kept trials too"
     );
+    assert_eq!(results(&tmp.path().join("a")), results(&b));
+    // Another run into the same directory without --resume is refused, with --force replaces.
+    let again = opts(&cases, b.clone(), 1, (1, 1));
+    let e = run_eval(&cfg, &again, &none).unwrap_err().to_string();
+    assert!(e.contains("--resume") && e.contains("--force"), "{e}");
+    run_eval(
+        &cfg,
+        &EvalOptions {
+            force: true,
+            ..again
+        },
+        &none,
+    )
+    .unwrap();
     assert_eq!(results(&tmp.path().join("a")), results(&b));
     for f in [
         "results.md",

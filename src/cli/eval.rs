@@ -43,6 +43,9 @@ pub struct EvalArgs {
     /// Keep trials already recorded in --out and run only the rest.
     #[arg(long)]
     resume: bool,
+    /// Replace another run's records in --out (refused otherwise).
+    #[arg(long, conflicts_with = "resume")]
+    force: bool,
     /// Directory that mesh names in arrangement files resolve against.
     #[arg(long, value_name = "DIR", default_value = ".")]
     mesh_dir: PathBuf,
@@ -186,6 +189,7 @@ pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
         shard,
         out: a.out,
         resume: a.resume,
+        force: a.force,
         mesh_dir: a.mesh_dir,
     };
     run_and_print(&cfg, opts, a.json)
@@ -209,6 +213,8 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
         shard: (1, 1),
         out: a.out,
         resume: false,
+        // The demo's own directory: each demo replaces the last one's records.
+        force: true,
         mesh_dir: ".".into(),
     };
     run_and_print(&cfg, opts, a.json)

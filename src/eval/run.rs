@@ -29,6 +29,8 @@ pub struct EvalOptions {
     pub shard: (usize, usize),
     pub out: PathBuf,
     pub resume: bool,
+    /// Replace the records of another run in `out` (without it, that is an error).
+    pub force: bool,
     pub mesh_dir: PathBuf,
 }
 
@@ -263,7 +265,21 @@ pub fn run_eval(
     make_policy(&opts.policy, &Seeds::new(0))?;
     let specs = opts.suite.trials(opts.trials.max(1), &opts.mesh_dir, cfg)?;
     let mine: Vec<&TrialSpec> = specs.iter().filter(|s| s.index % n == i - 1).collect();
-    std::fs::create_dir_all(opts.out.join("trials")).map_err(|e| Error::io(&opts.out, e))?;
+    let trials_dir = opts.out.join("trials");
+    let recorded = std::fs::read_dir(&trials_dir).map_or(0, |d| d.count());
+    if recorded > 0 && !opts.resume && !opts.force {
+        return Err(Error::invalid(
+            "--out",
+            format!(
+                "{} holds {recorded} trial records of an earlier run: --resume to continue it, --force to replace it",
+                opts.out.display()
+            ),
+        ));
+    }
+    if opts.force && !opts.resume && recorded > 0 {
+        std::fs::remove_dir_all(&trials_dir).map_err(|e| Error::io(&trials_dir, e))?;
+    }
+    std::fs::create_dir_all(&trials_dir).map_err(|e| Error::io(&opts.out, e))?;
     let meta = RunMeta {
         policy: opts.policy.clone(),
         suite: opts.suite.name(),
@@ -379,11 +395,13 @@ pub fn table(reports: &[&EvalReport]) -> String {
         v.map(|x| format!("{:.1} %", x * 100.0))
             .unwrap_or_else(|| "–".into())
     };
-    let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions | Lost | Lost before first action | Diverged |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut s = String::from("| Model | Objects | Completion | AE | GS | Trials | Actions | Picked | Lost | Lost before first action | Diverged |\n|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in reports {
         let m = &r.metrics;
+        let picked: usize = r.trials.iter().map(|t| t.picked).sum();
+        let objects: usize = r.trials.iter().map(|t| t.objects).sum();
         s += &format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {picked}/{objects} | {} | {} | {} |\n",
             r.policy,
             r.suite,
             pct(Some(m.completion)),
