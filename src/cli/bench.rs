@@ -17,6 +17,46 @@ pub enum BenchCommand {
     Perception(BenchPerceptionArgs),
     /// Q-network latency: push map (all rotations), 200 grasp candidates, one train step.
     Nets(BenchNetsArgs),
+    /// The whole decision task (render → candidates → Q-networks → reachability) against the
+    /// control loop's latency budget.
+    Decision(BenchDecisionArgs),
+}
+
+#[derive(Args)]
+pub struct BenchDecisionArgs {
+    /// Objects in the scene (test set).
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Decisions timed; the median and 99th percentile are reported.
+    #[arg(long, default_value_t = 5)]
+    repeat: usize,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl Report for pushgrasp::bench::decision::DecisionReport {
+    fn print(&self) {
+        println!(
+            "bench decision: {} objects, {} candidates, trunk {}, {} threads, median of {}",
+            self.objects, self.candidates, self.trunk, self.threads, self.repeat
+        );
+        for (name, v) in [
+            ("render + clouds + heightmap", self.render_ms),
+            ("grasp candidates", self.candidates_ms),
+            ("Q-networks", self.nets_ms),
+            ("reachability of the ranked", self.reach_ms),
+        ] {
+            println!("  {name:<28} {v:>9.1} ms");
+        }
+        println!(
+            "  whole decision p50 {:.1} ms, p99 {:.1} ms (budget L = {:.0} ms)",
+            self.total_ms_p50, self.total_ms_p99, self.budget_ms
+        );
+    }
 }
 
 #[derive(Args)]
@@ -152,6 +192,10 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
             apply_seed(&mut cfg, a.seed);
             let threads = a.threads.unwrap_or(cfg.threads);
             pushgrasp::bench::perception::stages(&cfg, a.objects, a.repeat, threads)?.emit(a.json)
+        }
+        BenchCommand::Decision(a) => {
+            apply_seed(&mut cfg, a.seed);
+            pushgrasp::bench::decision::chain(&cfg, a.objects, a.repeat)?.emit(a.json)
         }
         BenchCommand::Nets(a) => {
             let spec = NetSpec {
