@@ -118,7 +118,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize) -> Result<DecisionRepo
             let p = tch::Tensor::of_slice(&pixels).view([n, 2]);
             let fmap = grasp.feature_map(&color, false)?;
             let s = grasp.scores(&fmap, &f, &p)?;
-            Ok(Vec::<f64>::try_from(&s).unwrap_or_default())
+            Ok(Vec::<f64>::from(&s))
         })?;
         net.push(ms(t2));
         let t3 = Instant::now();
