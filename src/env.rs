@@ -99,23 +99,14 @@ impl Perceive<'_> {
             self.cfg,
             &self.seeds.child("observation", index),
         )?;
-        let views = grasp::observation_views(
+        // Reachability is checked when a candidate is chosen (`executable_choice`).
+        let candidates = grasp::observation_candidates(
             &obs,
             &self.cfg.workspace,
             self.cfg.perception.table_clearance_m as f32,
-        );
-        let vs: Vec<grasp::View> = views
-            .iter()
-            .map(|(c, vp)| grasp::View {
-                cloud: c,
-                normals: None,
-                viewpoint: *vp,
-            })
-            .collect();
-        let seeds = self.seeds.child("grasp_sampling", index);
-        // Reachability is checked when a candidate is chosen (`executable_choice`).
-        let (_, candidates, _) =
-            grasp::generate_views(&vs, &self.cfg.workspace, None, self.search, &seeds)?;
+            self.search,
+            &self.seeds.child("grasp_sampling", index),
+        )?;
         Ok(Observation {
             heightmap: obs.heightmap,
             candidates,
@@ -156,7 +147,7 @@ pub const MAX_REACH_CHECKS: usize = 64;
 /// line, lift) and replaced in `obs` by its executable form; an unreachable one gives way to the
 /// next. Pushes are taken as they are (the push primitive picks its reachable closing sign).
 /// When no candidate is executable and the list holds no push, the best cluster push.
-fn executable_choice(
+pub fn executable_choice(
     obs: &mut Observation,
     ranked: Vec<Decision>,
     kin: &Kinematics,

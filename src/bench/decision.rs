@@ -15,7 +15,6 @@ use crate::perception::{self, raster};
 use crate::plant::{robot_setup, SimPlant};
 use crate::policy::{self, input, store::NetsKind, Architecture, NetSpec, Nets};
 use crate::rng::Seeds;
-use crate::sim::{scene, ShapeSet, World};
 
 /// What `bench decision` measured (wall clock, ms).
 #[derive(Clone, Debug, Serialize)]
@@ -40,14 +39,7 @@ pub struct DecisionReport {
 
 /// Times `repeat` decisions on an `objects`-object test-set scene.
 pub fn chain(cfg: &Config, objects: usize, repeat: usize) -> Result<DecisionReport> {
-    let mut world = World::new(&cfg.sim)?;
-    scene::random_clutter(
-        &mut world,
-        ShapeSet::Test,
-        objects,
-        &Seeds::new(cfg.seed),
-        cfg,
-    )?;
+    let world = super::settled_scene(cfg, objects)?;
     let (model, kin) = robot_setup(cfg)?;
     let world = SimPlant::new(world, &model, cfg, &cfg.robot.home)?.world;
     let cams = perception::cameras(&cfg.perception)?;
@@ -67,7 +59,6 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize) -> Result<DecisionRepo
         ));
     };
     let search = cfg.grasp_search();
-    let natural = kin.fk(&kin.rest).rotation * nalgebra::Vector3::y();
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
     let (mut render, mut cand, mut net, mut reach, mut total) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -79,21 +70,18 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize) -> Result<DecisionRepo
         let obs = perception::observe_items(&items, &cams, cfg, &seeds)?;
         render.push(ms(t0));
         let t1 = Instant::now();
-        let views = crate::grasp::observation_views(
-            &obs,
-            &cfg.workspace,
-            cfg.perception.table_clearance_m as f32,
-        );
-        let vs: Vec<crate::grasp::View> = views
-            .iter()
-            .map(|(c, vp)| crate::grasp::View {
-                cloud: c,
-                normals: None,
-                viewpoint: *vp,
-            })
-            .collect();
-        let (_, candidates, _) =
-            crate::grasp::generate_views(&vs, &cfg.workspace, None, &search, &seeds)?;
+        let mut obs = crate::policy::Observation {
+            candidates: crate::grasp::observation_candidates(
+                &obs,
+                &cfg.workspace,
+                cfg.perception.table_clearance_m as f32,
+                &search,
+                &seeds,
+            )?,
+            heightmap: obs.heightmap,
+            rotations: cfg.policy.rotations as usize,
+        };
+        let candidates = &obs.candidates;
         cand.push(ms(t1));
         let t2 = Instant::now();
         let hm = &obs.heightmap;
@@ -122,23 +110,20 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize) -> Result<DecisionRepo
         })?;
         net.push(ms(t2));
         let t3 = Instant::now();
-        // The ranked candidates' reachability, as the environment checks them.
-        let mut order: Vec<usize> = (0..candidates.len()).collect();
-        order.sort_by(|a, b| {
-            scores
-                .get(*b)
-                .unwrap_or(&0.0)
-                .total_cmp(scores.get(*a).unwrap_or(&0.0))
-        });
-        for i in order.into_iter().take(crate::env::MAX_REACH_CHECKS) {
-            if crate::grasp::sampler::executable(&kin, &candidates[i], &natural, &search).is_some()
-            {
-                break;
-            }
-        }
+        // The candidates ranked by the grasp net, checked as the environment checks them.
+        let mut ranked: Vec<policy::Decision> = scores
+            .iter()
+            .enumerate()
+            .map(|(i, q)| policy::Decision {
+                action: policy::Action::Grasp { candidate: i },
+                score: *q,
+            })
+            .collect();
+        ranked.sort_by(|a, b| b.score.total_cmp(&a.score));
+        offered = obs.candidates.len();
+        crate::env::executable_choice(&mut obs, ranked, &kin, &search);
         reach.push(ms(t3));
         total.push(ms(t0));
-        offered = candidates.len();
     }
     let med = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);

@@ -11,6 +11,19 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 
+/// A settled random scene of `objects` test-set objects (the config's seed), the benches' input.
+pub fn settled_scene(cfg: &crate::config::Config, objects: usize) -> Result<crate::sim::World> {
+    let mut world = crate::sim::World::new(&cfg.sim)?;
+    crate::sim::scene::random_clutter(
+        &mut world,
+        crate::sim::ShapeSet::Test,
+        objects,
+        &crate::rng::Seeds::new(cfg.seed),
+        cfg,
+    )?;
+    Ok(world)
+}
+
 /// The median wall time of `repeat` calls of `f`, ms.
 pub fn median_ms(repeat: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     if repeat == 0 {

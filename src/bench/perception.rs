@@ -6,8 +6,6 @@ use super::median_ms;
 use crate::config::Config;
 use crate::error::Result;
 use crate::perception::{self, cloud::Cloud, heightmap::Heightmap, raster};
-use crate::rng::Seeds;
-use crate::sim::{scene, ShapeSet, World};
 
 /// What `bench perception` measured (medians, ms).
 #[derive(Clone, Debug, Serialize)]
@@ -55,14 +53,7 @@ pub fn stages(
     repeat: usize,
     threads: usize,
 ) -> Result<PerceptionReport> {
-    let mut world = World::new(&cfg.sim)?;
-    scene::random_clutter(
-        &mut world,
-        ShapeSet::Test,
-        objects,
-        &Seeds::new(cfg.seed),
-        cfg,
-    )?;
+    let world = super::settled_scene(cfg, objects)?;
     let cams = perception::cameras(&cfg.perception)?;
     let cam = cams[0];
     let items = raster::world_items(&world)?;

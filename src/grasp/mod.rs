@@ -29,6 +29,27 @@ pub fn observation_views(
         .collect()
 }
 
+/// Every candidate an observation offers: each camera's cloud (cropped, table removed) searched
+/// with `search`, without the reachability filter (checked when a candidate is chosen).
+pub fn observation_candidates(
+    obs: &crate::perception::Observation,
+    ws: &crate::config::Workspace,
+    table_clearance: f32,
+    search: &GraspSearch,
+    seeds: &crate::rng::Seeds,
+) -> crate::error::Result<Vec<GraspCandidate>> {
+    let views = observation_views(obs, ws, table_clearance);
+    let vs: Vec<View> = views
+        .iter()
+        .map(|(c, vp)| View {
+            cloud: c,
+            normals: None,
+            viewpoint: *vp,
+        })
+        .collect();
+    Ok(generate_views(&vs, ws, None, search, seeds)?.1)
+}
+
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
 pub const FEATURE_LEN: usize = 15;
 
