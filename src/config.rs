@@ -40,6 +40,8 @@ pub struct Config {
     pub grasp: crate::grasp::GraspSearch,
     /// The push-change test between two depth heightmaps.
     pub change: crate::perception::change::ChangeTest,
+    /// Online Q-learning (`train`).
+    pub train: crate::learn::TrainConfig,
 }
 
 impl Default for Config {
@@ -57,6 +59,7 @@ impl Default for Config {
             gripper: crate::control::GripperModel::default(),
             grasp: crate::grasp::GraspSearch::default(),
             change: crate::perception::change::ChangeTest::default(),
+            train: crate::learn::TrainConfig::default(),
         }
     }
 }
@@ -138,6 +141,35 @@ impl Config {
         Self::from_toml(&text, &path.display().to_string())
     }
 
+    /// The first setting (dotted path) where `self` and `other` differ, if any.
+    pub fn first_difference(&self, other: &Config) -> Option<String> {
+        fn walk(a: &toml::Value, b: &toml::Value, at: &str) -> Option<String> {
+            match (a, b) {
+                (toml::Value::Table(x), toml::Value::Table(y)) => {
+                    let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+                    keys.sort();
+                    keys.dedup();
+                    keys.into_iter().find_map(|k| {
+                        let path = if at.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{at}.{k}")
+                        };
+                        match (x.get(k), y.get(k)) {
+                            (Some(p), Some(q)) => walk(p, q, &path),
+                            _ => Some(path),
+                        }
+                    })
+                }
+                _ if a == b => None,
+                _ => Some(format!("{at} ({a} vs {b})")),
+            }
+        }
+        let a = toml::Value::try_from(self).ok()?;
+        let b = toml::Value::try_from(other).ok()?;
+        walk(&a, &b, "")
+    }
+
     /// Parses and validates TOML text; `origin` names it in errors.
     pub fn from_toml(text: &str, origin: &str) -> Result<Self> {
         let cfg: Config = toml::from_str(text).map_err(|e| {
@@ -170,6 +202,7 @@ impl Config {
         self.robot.validate(o)?;
         self.gripper.validate(o)?;
         self.control.validate(o)?;
+        self.train.validate(o)?;
         Ok(())
     }
 }

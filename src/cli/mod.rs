@@ -7,6 +7,7 @@ mod eval;
 mod grasps;
 mod robot;
 mod scene;
+mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -49,6 +50,10 @@ enum Command {
     /// Run the fixed-rate control loop on the simulated plant: scripted pushes and grasps over
     /// seeded scenes, exactly T·hz ticks, with tick-cost percentiles.
     Control(control::ControlArgs),
+    /// Train the paper's nets by online Q-learning in the simulator (checkpoints; --resume).
+    Train(train::TrainArgs),
+    /// Draw the training curves of one or several runs into one PNG.
+    Plot(train::PlotArgs),
     /// Measure a stage of the system.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -86,6 +91,8 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Merge(a) => eval::merge(a),
         Command::Demo(a) => eval::demo(cfg, a),
         Command::Control(a) => control::control(cfg, a),
+        Command::Train(a) => train::train(cli.config.is_some().then_some(cfg), a),
+        Command::Plot(a) => train::plot(a),
         Command::Bench(c) => bench::bench(cfg, c),
     }
 }

@@ -21,6 +21,18 @@ pub enum TrialEnd {
     Diverged,
 }
 
+impl std::fmt::Display for TrialEnd {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            TrialEnd::Cleared => "cleared",
+            TrialEnd::FailedGrasps => "failed grasps",
+            TrialEnd::ActionCap => "action cap",
+            TrialEnd::LostAll => "lost all",
+            TrialEnd::Diverged => "diverged",
+        })
+    }
+}
+
 /// A grasp candidate as executed (world frame).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ChosenGrasp {

@@ -94,13 +94,30 @@ pub fn action_cap(n: usize) -> usize {
     (5 * n).max(10)
 }
 
-fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
+/// The policy a name gives: `geometric`, `random`, or `model:PATH` (a saved model, greedy).
+pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Policy>> {
+    if let Some(path) = name.strip_prefix("model:") {
+        let (nets, meta) = crate::policy::Nets::load_model(Path::new(path), cfg)?;
+        if meta.spec.architecture != crate::policy::Architecture::Paper {
+            return Err(Error::invalid(
+                format!("model {path}"),
+                "VPG models are not evaluated by this build yet",
+            ));
+        }
+        return Ok(Box::new(crate::policy::learned::QPolicy::new(
+            nets,
+            cfg.workspace.centre(),
+            0.0,
+            seeds.stream("model_policy"),
+            name,
+        )));
+    }
     match name {
         "geometric" => Ok(Box::new(Geometric::default())),
         "random" => Ok(Box::new(RandomPolicy::new(seeds.stream("random_policy")))),
         other => Err(Error::invalid(
             "policy",
-            format!("unknown policy '{other}': use geometric or random"),
+            format!("unknown policy '{other}': use geometric, random or model:PATH"),
         )),
     }
 }
@@ -110,7 +127,8 @@ fn make_policy(name: &str, seeds: &Seeds) -> Result<Box<dyn Policy>> {
 /// observation is an error.
 pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
-    let mut policy = make_policy(policy, &seeds)?;
+    crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
+    let mut policy = make_policy(policy, &seeds, cfg)?;
     let mut env = Env::new(cfg, seeds)?;
     let mut r = TrialResult {
         index: spec.index,
@@ -262,7 +280,7 @@ pub fn run_eval(
             format!("{i}/{n}: need 1 <= i <= n"),
         ));
     }
-    make_policy(&opts.policy, &Seeds::new(0))?;
+    make_policy(&opts.policy, &Seeds::new(0), cfg)?;
     let specs = opts.suite.trials(opts.trials.max(1), &opts.mesh_dir, cfg)?;
     let mine: Vec<&TrialSpec> = specs.iter().filter(|s| s.index % n == i - 1).collect();
     let trials_dir = opts.out.join("trials");

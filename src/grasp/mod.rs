@@ -53,6 +53,26 @@ pub fn observation_candidates(
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
 pub const FEATURE_LEN: usize = 15;
 
+/// The features' names, in order (saved with a trained model: a model loads only where the
+/// layout is the same).
+pub const FEATURE_NAMES: [&str; FEATURE_LEN] = [
+    "centre_x",
+    "centre_y",
+    "centre_z",
+    "approach_x",
+    "approach_y",
+    "approach_z",
+    "closing_x",
+    "closing_y",
+    "closing_z",
+    "width",
+    "quality",
+    "closing_points_per_100",
+    "centre_height",
+    "cone_contacts_weaker_per_10",
+    "wide_contacts_weaker_per_10",
+];
+
 /// Hand geometry for the search, m (default: the Robotiq pinch hand).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

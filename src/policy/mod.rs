@@ -2,6 +2,7 @@
 
 pub mod grasp_net;
 pub mod input;
+pub mod learned;
 pub mod params;
 pub mod push_net;
 pub mod store;

@@ -108,6 +108,19 @@ impl RotatedFcn {
     /// Q maps [R, H, W] for normalised colour [1, 3, H, W] and depth [1, 3, H, W] inputs
     /// (see `policy::input`). H = W is required.
     pub fn forward_t(&self, color: &Tensor, depth: &Tensor, train: bool) -> Result<Tensor> {
+        let all: Vec<i64> = (0..self.rotations).collect();
+        self.forward_rotations(color, depth, &all, train)
+    }
+
+    /// Q maps [len(ks), H, W] of the rotations `ks` only (training evaluates the executed
+    /// rotation alone, as VPG does; in eval mode each map equals its slice of `forward_t`).
+    pub fn forward_rotations(
+        &self,
+        color: &Tensor,
+        depth: &Tensor,
+        ks: &[i64],
+        train: bool,
+    ) -> Result<Tensor> {
         let size = color.size();
         if size.len() != 4
             || size[0] != 1
@@ -124,14 +137,21 @@ impl RotatedFcn {
                 ),
             ));
         }
+        if ks.is_empty() || ks.iter().any(|k| !(0..self.rotations).contains(k)) {
+            return Err(Error::invalid(
+                "push rotations",
+                format!("{ks:?}: need at least one, each in 0..{}", self.rotations),
+            ));
+        }
         let side = size[2];
         let padded = padded_side(side);
         let (lo, hi) = ((padded - side) / 2, padded - side - (padded - side) / 2);
         let pad = |x: &Tensor| x.constant_pad_nd(&[lo, hi, lo, hi]);
         let (c, d) = (pad(color), pad(depth));
-        let r = self.rotations;
-        let to_k = rotation_thetas(r, 1.0);
-        let back = rotation_thetas(r, -1.0);
+        let r = ks.len() as i64;
+        let pick = |t: Tensor| t.index_select(0, &Tensor::of_slice(ks));
+        let to_k = pick(rotation_thetas(self.rotations, 1.0));
+        let back = pick(rotation_thetas(self.rotations, -1.0));
         let features = match self.rotate {
             RotateMode::Inputs => {
                 let c = rotate(&c.expand(&[r, 3, padded, padded], false), &to_k);

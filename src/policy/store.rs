@@ -51,6 +51,84 @@ pub struct NetsMeta {
     pub parameters: i64,
     /// Every variable's shape, by name.
     pub variables: BTreeMap<String, Vec<i64>>,
+    /// What the nets expect of the observation (compared on load, with `spec`).
+    #[serde(default)]
+    pub observation: Option<ObservationSpec>,
+    /// How the nets were trained (recorded, never compared).
+    #[serde(default)]
+    pub training: Option<TrainingMeta>,
+}
+
+/// The observation a saved model was trained on: a model loads only where these agree.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationSpec {
+    pub heightmap_rows: usize,
+    pub heightmap_cols: usize,
+    /// m per pixel.
+    pub heightmap_resolution: f64,
+    /// The grasp candidates' feature vector, in order.
+    pub grasp_features: Vec<String>,
+}
+
+impl ObservationSpec {
+    /// The observation of a configuration.
+    pub fn of(cfg: &crate::config::Config) -> Result<Self> {
+        let res = cfg.perception.heightmap_resolution_m;
+        let (rows, cols) = crate::perception::heightmap::Heightmap::shape(&cfg.workspace, res)?;
+        Ok(Self {
+            heightmap_rows: rows,
+            heightmap_cols: cols,
+            heightmap_resolution: res,
+            grasp_features: crate::grasp::FEATURE_NAMES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+        })
+    }
+
+    /// The first field that differs from `other` (named), if any.
+    pub fn mismatch(&self, other: &Self) -> Option<String> {
+        if self.heightmap_rows != other.heightmap_rows
+            || self.heightmap_cols != other.heightmap_cols
+        {
+            return Some(format!(
+                "observation.heightmap size: {} × {} here, {} × {} in the model",
+                other.heightmap_rows,
+                other.heightmap_cols,
+                self.heightmap_rows,
+                self.heightmap_cols
+            ));
+        }
+        if (self.heightmap_resolution - other.heightmap_resolution).abs() > 1e-9 {
+            return Some(format!(
+                "observation.heightmap_resolution: {} here, {} in the model",
+                other.heightmap_resolution, self.heightmap_resolution
+            ));
+        }
+        if self.grasp_features != other.grasp_features {
+            return Some(format!(
+                "observation.grasp_features: {:?} here, {:?} in the model",
+                other.grasp_features, self.grasp_features
+            ));
+        }
+        None
+    }
+}
+
+/// How a model was trained.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TrainingMeta {
+    /// "ours", "ours-push-reward" or "vpg".
+    pub method: String,
+    /// Reward of a push that changed the scene.
+    pub push_reward: f64,
+    pub gamma: f64,
+    /// Actions trained on.
+    pub actions: u64,
+    pub seed: u64,
+    /// Source commit of the build that trained it.
+    pub commit: String,
 }
 
 /// The nets themselves.
@@ -138,6 +216,15 @@ impl Nets {
     }
 
     fn meta(&self, config_hash: &str) -> NetsMeta {
+        self.meta_with(config_hash, None, None)
+    }
+
+    fn meta_with(
+        &self,
+        config_hash: &str,
+        observation: Option<ObservationSpec>,
+        training: Option<TrainingMeta>,
+    ) -> NetsMeta {
         NetsMeta {
             format: "pushgrasp-nets".into(),
             version: 1,
@@ -152,6 +239,8 @@ impl Nets {
                 .into_iter()
                 .map(|(n, t)| (n, t.size()))
                 .collect(),
+            observation,
+            training,
         }
     }
 
@@ -172,6 +261,47 @@ impl Nets {
             .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
         let mp = Self::meta_path(path);
         std::fs::write(&mp, meta + "\n").map_err(|e| Error::io(mp, e))
+    }
+
+    /// Writes the weights and metadata with the observation of `cfg` and how they were trained.
+    pub fn save_with(
+        &self,
+        path: &Path,
+        config_hash: &str,
+        cfg: &crate::config::Config,
+        training: Option<&TrainingMeta>,
+    ) -> Result<()> {
+        let tmp = path.with_extension("ot.tmp");
+        self.vs.save(&tmp).map_err(|e| Error::Native {
+            lib: "libtorch",
+            message: format!("saving {}: {e}", tmp.display()),
+        })?;
+        let meta = self.meta_with(
+            config_hash,
+            Some(ObservationSpec::of(cfg)?),
+            training.cloned(),
+        );
+        let text = serde_json::to_string_pretty(&meta)
+            .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
+        let mp = Self::meta_path(path);
+        let mtmp = mp.with_extension("json.tmp");
+        std::fs::write(&mtmp, text + "\n").map_err(|e| Error::io(&mtmp, e))?;
+        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+        std::fs::rename(&mtmp, &mp).map_err(|e| Error::io(&mp, e))
+    }
+
+    /// Loads a saved model for a configuration: the architecture from its metadata, checked
+    /// against the configuration's observation (a model of another heightmap or feature
+    /// layout is an error naming the field; other settings may differ).
+    pub fn load_model(path: &Path, cfg: &crate::config::Config) -> Result<(Self, NetsMeta)> {
+        let meta = Self::read_meta(path)?;
+        if let Some(o) = &meta.observation {
+            if let Some(m) = o.mismatch(&ObservationSpec::of(cfg)?) {
+                return Err(Error::invalid(format!("model {}", path.display()), m));
+            }
+        }
+        let nets = Self::load(path, meta.spec)?;
+        Ok((nets, meta))
     }
 
     /// Reads the metadata of a weights file.
@@ -301,6 +431,22 @@ impl TargetNet {
         vs.copy(&nets.vs)?;
         vs.freeze();
         Ok(Self { vs, push })
+    }
+
+    /// Writes the target's weights (libtorch's format).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        self.vs.save(path).map_err(|e| Error::Native {
+            lib: "libtorch",
+            message: format!("saving {}: {e}", path.display()),
+        })
+    }
+
+    /// Reads weights written by [`TargetNet::save`].
+    pub fn load(&mut self, path: &Path) -> Result<()> {
+        self.vs.load(path).map_err(|e| Error::Native {
+            lib: "libtorch",
+            message: format!("loading {}: {e}", path.display()),
+        })
     }
 
     /// Hard update: θ⁻ ← θ.

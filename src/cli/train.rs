@@ -1,0 +1,201 @@
+//! `train` (online Q-learning with checkpoints that resume) and `plot` (training curves of
+//! one or several runs).
+
+use anyhow::Result;
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+use super::{apply_seed, rows, Report};
+use pushgrasp::config::Config;
+use pushgrasp::learn::trainer::{read_log, LogLine, INTERRUPTED};
+use pushgrasp::learn::{Method, TrainOptions, TrainSummary, Trainer};
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Learning rule: ours (no push reward), ours-push-reward (VPG's 0.5 for a push that changed
+    /// the scene), vpg (not built yet).
+    #[arg(long, value_enum, default_value = "ours")]
+    method: Method,
+    /// Run directory: run.json, log.jsonl, replay/, checkpoints/, curves.png, final.ot.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The run's total actions (with --resume: continue up to this many).
+    #[arg(long, default_value_t = 3000)]
+    actions: u64,
+    /// Master seed (overrides the config's `seed`; a resumed run must use the same).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Objects per training scene (overrides `train.objects`).
+    #[arg(long)]
+    objects: Option<usize>,
+    /// Write a checkpoint every K actions (and at the end, and on Ctrl-C).
+    #[arg(long, value_name = "K", default_value_t = 25)]
+    checkpoint_every: u64,
+    /// Continue the run in --out from its last checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Args)]
+pub struct PlotArgs {
+    /// Training run directories (each with a log.jsonl).
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// The PNG to write (actions per cleared scene go to <stem>-scenes.png beside it).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl Report for TrainSummary {
+    fn print(&self) {
+        let pct = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.1} %", 100.0 * x));
+        if self.already_done {
+            println!("{}: the run already has its {} actions; nothing to do (a larger --actions continues it)", self.out.display(), self.actions);
+        }
+        println!("train {} → {}", self.method, self.out.display());
+        rows(&[
+            ("actions", self.actions.to_string()),
+            (
+                "scenes (cleared)",
+                format!("{} ({})", self.scenes, self.cleared_scenes),
+            ),
+            (
+                "grasp success",
+                format!("{} (last 200 actions)", pct(self.grasp_success)),
+            ),
+            ("epsilon", format!("{:.3}", self.epsilon)),
+            (
+                "updates push / grasp",
+                format!("{} / {}", self.push_updates, self.grasp_updates),
+            ),
+            (
+                "replay",
+                format!(
+                    "{:.1} MB ({} per action)",
+                    self.replay_bytes as f64 / 1e6,
+                    self.replay_bytes_per_action
+                        .map_or("–".into(), |b| format!("{:.0} kB", b / 1e3))
+                ),
+            ),
+            ("wall", format!("{:.0} s", self.wall_s)),
+        ]);
+    }
+}
+
+pub fn train(cfg: Option<Config>, a: TrainArgs) -> Result<()> {
+    // A resumed run uses its own configuration unless one is given (then it must match).
+    let mut cfg = match cfg {
+        Some(c) => c,
+        None if a.resume => pushgrasp::learn::trainer::run_config(&a.out)?,
+        None => Config::default(),
+    };
+    apply_seed(&mut cfg, a.seed);
+    if let Some(n) = a.objects {
+        cfg.train.objects = n;
+    }
+    cfg.validate()?;
+    let _ = ctrlc::set_handler(|| {
+        if INTERRUPTED.swap(true, Ordering::SeqCst) {
+            eprintln!("second interrupt: stopping without a checkpoint");
+            std::process::exit(130);
+        }
+        eprintln!("interrupted: writing a checkpoint, then stopping (Ctrl-C again to stop now)");
+    });
+    let mut t = Trainer::open(
+        &cfg,
+        TrainOptions {
+            method: a.method,
+            out: a.out.clone(),
+            actions: a.actions,
+            checkpoint_every: a.checkpoint_every,
+            resume: a.resume,
+        },
+    )?;
+    let start = t.summary().actions;
+    let terminal = std::io::stderr().is_terminal();
+    let bar = terminal.then(|| {
+        let b = ProgressBar::new(a.actions);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} actions  {msg}  (eta {eta})",
+            )
+            .expect("template")
+            .progress_chars("=> "),
+        );
+        b.set_position(start);
+        b
+    });
+    let mut progress = |l: &LogLine, s: &TrainSummary| {
+        let gs = s
+            .grasp_success
+            .map_or("–".into(), |g| format!("{:.0} %", 100.0 * g));
+        let msg = format!(
+            "GS {gs}  ε {:.2}  scenes {} ({} cleared)",
+            s.epsilon, s.scenes, s.cleared_scenes
+        );
+        match &bar {
+            Some(b) => {
+                b.set_position(l.action + 1);
+                b.set_message(msg);
+            }
+            None if (l.action + 1).is_multiple_of(10) || l.action + 1 == a.actions => {
+                eprintln!(
+                    "train: {}/{} actions  {msg}  wall {:.0} s",
+                    l.action + 1,
+                    a.actions,
+                    s.wall_s
+                )
+            }
+            None => {}
+        }
+    };
+    let s = t.run(&mut progress)?;
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    if INTERRUPTED.load(Ordering::SeqCst) {
+        eprintln!("stopped at {} actions; continue with --resume", s.actions);
+    }
+    s.emit(a.json)
+}
+
+#[derive(serde::Serialize)]
+struct PlotOutput {
+    out: PathBuf,
+    runs: Vec<(String, usize)>,
+}
+
+impl Report for PlotOutput {
+    fn print(&self) {
+        for (r, n) in &self.runs {
+            println!("  {r}: {n} actions");
+        }
+        println!("wrote {}", self.out.display());
+    }
+}
+
+pub fn plot(a: PlotArgs) -> Result<()> {
+    let mut runs = Vec::new();
+    for r in &a.runs {
+        let name = r
+            .file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_else(|| r.display().to_string());
+        runs.push((name, read_log(r)?));
+    }
+    pushgrasp::learn::curves::overlay(&runs, &a.out)?;
+    PlotOutput {
+        out: a.out,
+        runs: runs.into_iter().map(|(n, l)| (n, l.len())).collect(),
+    }
+    .emit(a.json)
+}

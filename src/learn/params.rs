@@ -1,0 +1,92 @@
+//! The trainer's settings: the config's `[train]`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{all_positive, bad};
+use crate::error::Result;
+
+/// Online Q-learning (paper III-A; VPG's schedule where the paper is silent).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Objects per training scene (training shapes). Default 10 (the paper's).
+    pub objects: usize,
+    /// Discount γ. Default 0.5 (the paper's).
+    pub gamma: f64,
+    /// ε at the first action. Default 0.5 (VPG's).
+    pub epsilon_start: f64,
+    /// ε is multiplied by this after every action. Default 0.999 (reaches the floor after
+    /// about 1600 actions, within the 3000-action budget; VPG's 0.9998 takes about 8000).
+    pub epsilon_decay: f64,
+    /// ε never goes below this. Default 0.1 (VPG's).
+    pub epsilon_floor: f64,
+    /// Copy the push net into its target θ⁻ every this many push updates. Default 50.
+    pub target_update_every: u64,
+    /// A scene is replaced after this many actions in a row with neither a scene change nor
+    /// a held grasp. Default 10.
+    pub stall_actions: usize,
+    /// A scene is replaced after this many actions. Default 50 (5 per object of 10).
+    pub scene_actions: usize,
+    /// VPG's prioritised re-training on one past sample after each online update. Default true.
+    pub replay: bool,
+    /// The replay memory's size cap, MB. Default 4096.
+    pub replay_cap_mb: f64,
+    /// Keep a copy of the nets every this many actions (`RUN/snapshots/`, for validation).
+    /// Default 250.
+    pub snapshot_every: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            objects: 10,
+            gamma: 0.5,
+            epsilon_start: 0.5,
+            epsilon_decay: 0.999,
+            epsilon_floor: 0.1,
+            target_update_every: 50,
+            stall_actions: 10,
+            scene_actions: 50,
+            replay: true,
+            replay_cap_mb: 4096.0,
+            snapshot_every: 250,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// ε after `actions` actions.
+    pub fn epsilon(&self, actions: u64) -> f64 {
+        (self.epsilon_start * self.epsilon_decay.powf(actions as f64)).max(self.epsilon_floor)
+    }
+
+    pub(crate) fn validate(&self, o: &str) -> Result<()> {
+        all_positive(o, "train", &[("replay_cap_mb", self.replay_cap_mb)])?;
+        if self.objects == 0 || self.objects > 120 {
+            return Err(bad(o, "train.objects", "must be in 1..=120"));
+        }
+        if !(0.0..1.0).contains(&self.gamma) {
+            return Err(bad(o, "train.gamma", "must be in [0, 1)"));
+        }
+        for (f, v) in [
+            ("epsilon_start", self.epsilon_start),
+            ("epsilon_floor", self.epsilon_floor),
+            ("epsilon_decay", self.epsilon_decay),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(bad(o, &format!("train.{f}"), "must be in [0, 1]"));
+            }
+        }
+        for (f, v) in [
+            ("target_update_every", self.target_update_every),
+            ("stall_actions", self.stall_actions as u64),
+            ("scene_actions", self.scene_actions as u64),
+            ("snapshot_every", self.snapshot_every),
+        ] {
+            if v == 0 {
+                return Err(bad(o, &format!("train.{f}"), "must be >= 1"));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,215 @@
+//! One plot helper for every picture the project draws: a title, axes with their units, a
+//! legend, and colours that stay apart (the Okabe–Ito palette, readable by colour-blind
+//! readers). Text is drawn with DejaVu Sans, embedded in the binary from
+//! `assets/fonts/DejaVuSans.ttf` (its licence beside it), so plots need no system fonts.
+
+use plotters::prelude::*;
+use plotters::style::{register_font, FontStyle};
+use std::path::Path;
+use std::sync::Once;
+
+use crate::error::{Error, Result};
+
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// The font family the plots use.
+pub const FAMILY: &str = "sans-serif";
+
+/// Registers the embedded font (once per process).
+pub fn init_font() -> Result<()> {
+    let mut failed = false;
+    REGISTER.call_once(|| {
+        failed = register_font(FAMILY, FontStyle::Normal, FONT).is_err();
+    });
+    if failed {
+        return Err(Error::invalid(
+            "plot font",
+            "the embedded DejaVu Sans did not load",
+        ));
+    }
+    Ok(())
+}
+
+/// The palette (Okabe–Ito), in the order series take it.
+pub const PALETTE: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),   // blue
+    RGBColor(213, 94, 0),    // vermillion
+    RGBColor(0, 158, 115),   // bluish green
+    RGBColor(230, 159, 0),   // orange
+    RGBColor(204, 121, 167), // reddish purple
+    RGBColor(86, 180, 233),  // sky blue
+    RGBColor(120, 120, 120), // grey
+];
+
+/// One named line of a chart.
+#[derive(Clone, Debug)]
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A chart's text: title and the axes' labels (with units).
+#[derive(Clone, Debug)]
+pub struct Labels<'a> {
+    pub title: &'a str,
+    pub x: &'a str,
+    pub y: &'a str,
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Io {
+        path: path.into(),
+        error: std::io::Error::other(e.to_string()),
+    }
+}
+
+fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo < 1e-9 {
+        return (lo - 0.5, hi + 0.5);
+    }
+    (lo, hi)
+}
+
+/// A line chart of `series` (each in its palette colour, named in the legend). `y_range`
+/// fixes the y axis (e.g. 0–100 % for rates); otherwise it spans the data.
+pub fn lines(
+    path: &Path,
+    labels: &Labels,
+    series: &[Series],
+    y_range: Option<(f64, f64)>,
+    size: (u32, u32),
+) -> Result<()> {
+    init_font()?;
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let (x0, x1) = range(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
+    let (y0, y1) =
+        y_range.unwrap_or_else(|| range(series.iter().flat_map(|s| s.points.iter().map(|p| p.1))));
+    let mut chart = ChartBuilder::on(&root)
+        .caption(labels.title, (FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(44)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .label_style((FAMILY, 14))
+        .axis_desc_style((FAMILY, 16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for (k, s) in series.iter().enumerate() {
+        let c = PALETTE[k % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(s.points.iter().copied(), c.stroke_width(2)))
+            .map_err(|e| err(path, e))?
+            .label(s.name.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(3)));
+    }
+    if !series.is_empty() {
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font((FAMILY, 14))
+            .position(SeriesLabelPosition::UpperLeft)
+            .draw()
+            .map_err(|e| err(path, e))?;
+    }
+    root.present().map_err(|e| err(path, e))
+}
+
+/// One group of a bar chart: its label on the x axis and one value per bar name.
+#[derive(Clone, Debug)]
+pub struct Group {
+    pub label: String,
+    pub values: Vec<f64>,
+    /// An optional mark under the group (e.g. ✓ completed), drawn below its label.
+    pub mark: Option<String>,
+}
+
+/// A grouped bar chart: for each group one bar per `bars` name (palette colours, legend).
+pub fn grouped_bars(
+    path: &Path,
+    labels: &Labels,
+    bars: &[&str],
+    groups: &[Group],
+    size: (u32, u32),
+) -> Result<()> {
+    init_font()?;
+    let root = BitMapBackend::new(path, size).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let nb = bars.len().max(1) as f64;
+    let top = groups
+        .iter()
+        .flat_map(|g| g.values.iter().copied())
+        .fold(1.0f64, f64::max)
+        * 1.15;
+    let n = groups.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(labels.title, (FAMILY, 22))
+        .margin(12)
+        .x_label_area_size(56)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..n, 0.0..top)
+        .map_err(|e| err(path, e))?;
+    let names: Vec<String> = groups
+        .iter()
+        .map(|g| match &g.mark {
+            Some(m) => format!("{}\n{m}", g.label),
+            None => g.label.clone(),
+        })
+        .collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .x_desc(labels.x)
+        .y_desc(labels.y)
+        .x_labels(groups.len().clamp(1, 40))
+        .x_label_formatter(&|x| {
+            let k = x.floor() as usize;
+            if (x - k as f64 - 0.5).abs() < 0.26 {
+                names.get(k).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .label_style((FAMILY, 13))
+        .axis_desc_style((FAMILY, 16))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for (b, name) in bars.iter().enumerate() {
+        let c = PALETTE[b % PALETTE.len()];
+        let w = 0.8 / nb;
+        chart
+            .draw_series(groups.iter().enumerate().map(|(k, g)| {
+                let x = k as f64 + 0.1 + b as f64 * w;
+                let v = g.values.get(b).copied().unwrap_or(0.0);
+                Rectangle::new([(x, 0.0), (x + w * 0.92, v)], c.filled())
+            }))
+            .map_err(|e| err(path, e))?
+            .label(name.to_string())
+            .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 14, y + 6)], c.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FAMILY, 14))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))
+}

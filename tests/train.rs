@@ -1,0 +1,327 @@
+//! Training with the real simulator and nets: a short run writes its log, checkpoints and
+//! curves; a run stopped and resumed ends bitwise equal to an uninterrupted one; a run killed
+//! with SIGKILL resumes; the grasp scorer learns a ranking (and does not from shuffled
+//! labels); the push TD target follows the target copy, not the online net.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use pushgrasp::config::Config;
+use pushgrasp::env::Env;
+use pushgrasp::learn::sgd::Sgd;
+use pushgrasp::learn::trainer::{
+    future_value, grasp_step, read_log, spec_of, target_push_q, LogLine,
+};
+use pushgrasp::policy::learned::{candidate_tensors, evaluate};
+use pushgrasp::policy::{Nets, TargetNet};
+use pushgrasp::rng::Seeds;
+use pushgrasp::sim::ShapeSet;
+
+const BIN: &str = env!("CARGO_BIN_EXE_pushgrasp");
+
+/// One thread, exploration high enough that pushes are tried too.
+fn config_file(dir: &Path) -> PathBuf {
+    let p = dir.join("train.toml");
+    std::fs::write(&p, "threads = 1\n[train]\nepsilon_start = 0.8\n").unwrap();
+    p
+}
+
+fn train(cfg: &Path, out: &Path, actions: u64, resume: bool) -> serde_json::Value {
+    let mut args = vec![
+        "train".to_string(),
+        "--config".into(),
+        cfg.display().to_string(),
+        "--out".into(),
+        out.display().to_string(),
+        "--actions".into(),
+        actions.to_string(),
+        "--objects".into(),
+        "2".into(),
+        "--checkpoint-every".into(),
+        "1".into(),
+        "--json".into(),
+    ];
+    if resume {
+        args.push("--resume".into());
+    }
+    let o = Command::new(BIN)
+        .args(&args)
+        .output()
+        .expect("run pushgrasp");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8(o.stdout).unwrap();
+    serde_json::from_str(text.lines().last().expect("a JSON line")).unwrap()
+}
+
+/// A log without its wall-clock fields.
+fn timeless(log: &[LogLine]) -> Vec<serde_json::Value> {
+    log.iter()
+        .map(|l| {
+            let mut v = serde_json::to_value(l).unwrap();
+            for k in ["observe_ms", "nets_ms", "execute_ms", "train_ms"] {
+                v.as_object_mut().unwrap().remove(k);
+            }
+            v
+        })
+        .collect()
+}
+
+fn assert_same_weights(a: &Path, b: &Path) {
+    let spec = spec_of(&Config::default());
+    let (na, nb) = (Nets::load(a, spec).unwrap(), Nets::load(b, spec).unwrap());
+    let (va, vb) = (na.vs.variables(), nb.vs.variables());
+    assert_eq!(va.len(), vb.len());
+    for (name, t) in &va {
+        assert!(
+            t.equal(&vb[name]),
+            "{name} differs between {} and {}",
+            a.display(),
+            b.display()
+        );
+    }
+}
+
+#[test]
+fn a_short_run_writes_its_records_and_a_resumed_run_equals_an_uninterrupted_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path());
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let sa = train(&cfg, &a, 8, false);
+    assert_eq!(sa["actions"], 8);
+    for k in ["scenes", "grasp_success", "wall_s", "out"] {
+        assert!(sa.get(k).is_some(), "--json lacks {k}: {sa}");
+    }
+    for f in [
+        "log.jsonl",
+        "curves.png",
+        "final.ot",
+        "final.ot.meta.json",
+        "run.json",
+        "checkpoints/latest",
+        "replay/index.jsonl",
+    ] {
+        assert!(a.join(f).exists(), "{f} missing");
+    }
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(a.join("final.ot.meta.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["training"]["method"], "ours");
+    assert_eq!(meta["observation"]["heightmap_rows"], 224);
+    // The curve is a picture with something on it.
+    let img = image::open(a.join("curves.png")).unwrap().to_rgb8();
+    let non_white = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    assert!(
+        non_white > 5000,
+        "curves.png looks blank ({non_white} non-white pixels)"
+    );
+
+    // Stopped at 4, resumed to 8: the same log and bitwise the same weights.
+    train(&cfg, &b, 4, false);
+    let sb = train(&cfg, &b, 8, true);
+    assert_eq!(sb["actions"], 8);
+    let (la, lb) = (read_log(&a).unwrap(), read_log(&b).unwrap());
+    assert_eq!(timeless(&la), timeless(&lb));
+    assert_same_weights(&a.join("final.ot"), &b.join("final.ot"));
+    // Resuming a finished run with the same total does nothing and says so.
+    let again = train(&cfg, &b, 8, true);
+    assert_eq!(again["already_done"], true);
+    // A resume with another method is refused, naming the field; nothing is overwritten.
+    let o = Command::new(BIN)
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            b.to_str().unwrap(),
+            "--actions",
+            "9",
+            "--objects",
+            "2",
+            "--resume",
+            "--method",
+            "ours-push-reward",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("run.json") && e.contains("method"), "{e}");
+    // A new run into a used directory is refused.
+    let o = Command::new(BIN)
+        .args(["train", "--out", b.to_str().unwrap(), "--actions", "1"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
+    assert_eq!(read_log(&b).unwrap().len(), lb.len());
+}
+
+#[test]
+fn a_run_killed_with_sigkill_resumes_from_its_last_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path());
+    let out = dir.path().join("k");
+    let mut child = Command::new(BIN)
+        .args([
+            "train",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--actions",
+            "40",
+            "--objects",
+            "2",
+            "--checkpoint-every",
+            "1",
+        ])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill once a few actions are logged (mid-action, mid-checkpoint: whatever instant).
+    let t0 = std::time::Instant::now();
+    while read_log(&out).map_or(0, |l| l.len()) < 3 && t0.elapsed().as_secs() < 240 {
+        std::thread::sleep(std::time::Duration::from_millis(150));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let before = read_log(&out).unwrap().len();
+    assert!(
+        before >= 3,
+        "the run logged {before} actions before the kill"
+    );
+    let s = train(&cfg, &out, before as u64 + 2, true);
+    assert_eq!(s["actions"].as_u64().unwrap(), before as u64 + 2);
+    let log = read_log(&out).unwrap();
+    // Contiguous action numbers, none repeated: the log was cut back to the checkpoint.
+    for (k, l) in log.iter().enumerate() {
+        assert_eq!(l.action, k as u64, "log line {k}");
+    }
+}
+
+/// Candidates of a settled scene with a label the features determine (antipodal hands are
+/// "held"), split by index into halves; the scorer, trained on one half, should rank the
+/// other half's positives first.
+fn scorer_auc(shuffle: bool) -> f64 {
+    let cfg = Config {
+        threads: 1,
+        ..Default::default()
+    };
+    let mut env = Env::new(&cfg, Seeds::new(5)).unwrap();
+    env.reset(&pushgrasp::env::SceneSpec::Random {
+        set: ShapeSet::Train,
+        n: 6,
+    })
+    .unwrap();
+    let obs = env.observe().unwrap();
+    let n = obs.candidates.len();
+    assert!(n > 60, "only {n} candidates");
+    let mut labels: Vec<f32> = obs
+        .candidates
+        .iter()
+        .map(|g| g.antipodal as u8 as f32)
+        .collect();
+    let pos = labels.iter().filter(|l| **l > 0.5).count();
+    assert!(pos > 5 && pos < n - 5, "{pos} antipodal of {n}");
+    if shuffle {
+        use rand::seq::SliceRandom;
+        labels.shuffle(&mut Seeds::new(9).stream("shuffle"));
+    }
+    let centre = cfg.workspace.centre();
+    let nets = Nets::new(spec_of(&cfg), 1).unwrap();
+    let mut opt = Sgd::new("grasp.", 1e-3, 0.9, 2e-5);
+    let h = &obs.heightmap;
+    let feats: Vec<[f32; 15]> = obs.candidates.iter().map(|g| g.features(centre)).collect();
+    let (_, pixels) = candidate_tensors(&obs, centre);
+    let px: Vec<i64> = Vec::from(&pixels.flatten(0, -1));
+    let train_idx: Vec<usize> = (0..n).filter(|i| i % 2 == 0).collect();
+    for _epoch in 0..4 {
+        for &i in train_idx.iter().take(150) {
+            grasp_step(
+                &nets,
+                &mut opt,
+                h,
+                &feats[i],
+                (px[2 * i] as usize, px[2 * i + 1] as usize),
+                labels[i],
+            )
+            .unwrap();
+        }
+    }
+    let q = evaluate(&nets, &obs, centre).unwrap();
+    let test: Vec<usize> = (0..n).filter(|i| i % 2 == 1).collect();
+    let (p, ng): (Vec<usize>, Vec<usize>) = test.iter().partition(|&&i| labels[i] > 0.5);
+    let mut wins = 0.0;
+    for &a in &p {
+        for &b in &ng {
+            wins += if q.grasp[a] > q.grasp[b] {
+                1.0
+            } else if q.grasp[a] == q.grasp[b] {
+                0.5
+            } else {
+                0.0
+            };
+        }
+    }
+    wins / (p.len() * ng.len()).max(1) as f64
+}
+
+#[test]
+fn the_grasp_scorer_learns_a_ranking_and_not_from_shuffled_labels() {
+    let learned = scorer_auc(false);
+    let shuffled = scorer_auc(true);
+    eprintln!("grasp scorer AUC: trained {learned:.3}, shuffled labels {shuffled:.3}");
+    assert!(learned > 0.8, "AUC after training {learned:.3}");
+    assert!(
+        (shuffled - 0.5).abs() < 0.2,
+        "AUC with shuffled labels {shuffled:.3}"
+    );
+}
+
+#[test]
+fn the_push_target_follows_the_target_copy_not_the_online_net() {
+    let cfg = Config {
+        threads: 1,
+        ..Default::default()
+    };
+    let mut env = Env::new(&cfg, Seeds::new(3)).unwrap();
+    env.reset(&pushgrasp::env::SceneSpec::Random {
+        set: ShapeSet::Train,
+        n: 3,
+    })
+    .unwrap();
+    let mut obs = env.observe().unwrap();
+    obs.candidates.clear(); // pushes only: the value is the target's
+    let centre = cfg.workspace.centre();
+    let online = Nets::new(spec_of(&cfg), 1).unwrap();
+    let mut target = TargetNet::new(&online).unwrap();
+    let q = evaluate(&online, &obs, centre).unwrap();
+    let (pixel, k, best) = q.best_push().unwrap();
+    let v0 = future_value(&target, &q, &obs.heightmap).unwrap();
+    assert!(
+        (v0 - best).abs() < 1e-4,
+        "target = online copy: {v0} vs {best}"
+    );
+    // Change the target copy only: the value follows it.
+    let other = Nets::new(spec_of(&cfg), 2).unwrap();
+    target.hard_update(&other).unwrap();
+    let v1 = future_value(&target, &q, &obs.heightmap).unwrap();
+    assert!(
+        (v1 - v0).abs() > 1e-6,
+        "the target changed, the value did not"
+    );
+    assert_eq!(
+        v1,
+        target_push_q(&target, &obs.heightmap, pixel, k).unwrap()
+    );
+    // Change the online net only: the value is still the target's at the online argmax.
+    let online2 = Nets::new(spec_of(&cfg), 3).unwrap();
+    let q2 = evaluate(&online2, &obs, centre).unwrap();
+    let (p2, k2, best2) = q2.best_push().unwrap();
+    let v2 = future_value(&target, &q2, &obs.heightmap).unwrap();
+    assert_eq!(v2, target_push_q(&target, &obs.heightmap, p2, k2).unwrap());
+    assert!(
+        (v2 - best2).abs() > 1e-6,
+        "the value followed the online net"
+    );
+}
