@@ -3,6 +3,7 @@
 //! Robotiq 3-finger gripper. Data flows one way (see DESIGN.md "Architecture"):
 //! scene → `sim` → `perception` → `grasp` / `policy` → action → `control` → `sim`.
 
+pub mod assets;
 pub mod bench;
 pub mod config;
 pub mod control;

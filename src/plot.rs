@@ -163,12 +163,12 @@ pub fn grouped_bars(
         .margin(12)
         .x_label_area_size(56)
         .y_label_area_size(56)
-        .build_cartesian_2d(0.0..n, 0.0..top)
+        .build_cartesian_2d(-0.5..n - 0.5, 0.0..top)
         .map_err(|e| err(path, e))?;
     let names: Vec<String> = groups
         .iter()
         .map(|g| match &g.mark {
-            Some(m) => format!("{}\n{m}", g.label),
+            Some(m) => format!("{} {m}", g.label),
             None => g.label.clone(),
         })
         .collect();
@@ -179,13 +179,14 @@ pub fn grouped_bars(
         .y_desc(labels.y)
         .x_labels(groups.len().clamp(1, 40))
         .x_label_formatter(&|x| {
-            let k = x.floor() as usize;
-            if (x - k as f64 - 0.5).abs() < 0.26 {
-                names.get(k).cloned().unwrap_or_default()
+            let k = x.round();
+            if (x - k).abs() < 1e-6 && k >= 0.0 {
+                names.get(k as usize).cloned().unwrap_or_default()
             } else {
                 String::new()
             }
         })
+        .y_label_formatter(&|y| format!("{y:.0}"))
         .label_style((FAMILY, 13))
         .axis_desc_style((FAMILY, 16))
         .draw()
@@ -195,7 +196,7 @@ pub fn grouped_bars(
         let w = 0.8 / nb;
         chart
             .draw_series(groups.iter().enumerate().map(|(k, g)| {
-                let x = k as f64 + 0.1 + b as f64 * w;
+                let x = k as f64 - 0.4 + b as f64 * w;
                 let v = g.values.get(b).copied().unwrap_or(0.0);
                 Rectangle::new([(x, 0.0), (x + w * 0.92, v)], c.filled())
             }))

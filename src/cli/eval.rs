@@ -122,6 +122,37 @@ impl EvalOutput {
 
 impl Report for EvalOutput {
     fn print(&self) {
+        println!(
+            "{:>5}  {:<28} {:>7} {:>7} {:>6} {:>4} {:>11}  {:<24} {:>9}",
+            "trial",
+            "scene",
+            "objects",
+            "actions",
+            "picked",
+            "lost",
+            "grasps held",
+            "ended",
+            "sim, s"
+        );
+        for t in &self.trials {
+            println!(
+                "{:>5}  {:<28} {:>7} {:>7} {:>6} {:>4} {:>11}  {:<24} {:>9.1}",
+                t.index,
+                t.scene,
+                t.objects,
+                t.actions,
+                t.picked,
+                t.lost,
+                format!("{}/{}", t.grasp_successes, t.grasps),
+                if t.completed {
+                    "completed".to_string()
+                } else {
+                    format!("{} (incomplete)", t.ended)
+                },
+                t.sim_seconds
+            );
+        }
+        println!();
         print!("{}", self.table);
         println!(
             "records in {} ({:.1} s wall, {:.1} s simulated per trial)",
@@ -163,7 +194,29 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
             }
         }
     };
-    let r = eval::run_eval(cfg, &opts, &progress)?;
+    let step = |p: eval::run::StepProgress| {
+        let msg = format!(
+            "{} on {} — trial {}: {} actions, {}/{} objects left",
+            opts.policy,
+            opts.suite.name(),
+            p.trial,
+            p.actions,
+            p.objects_left,
+            p.objects
+        );
+        match &bar {
+            Some(b) if terminal => b.set_message(msg),
+            Some(_) if p.actions % 10 == 0 => tracing::info!(
+                trial = p.trial,
+                actions = p.actions,
+                objects_left = p.objects_left,
+                objects = p.objects,
+                "trial running"
+            ),
+            _ => {}
+        }
+    };
+    let r = eval::run::run_eval_with(cfg, &opts, &progress, &step)?;
     if let Some(b) = bar {
         b.finish_and_clear();
     }

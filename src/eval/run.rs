@@ -126,6 +126,25 @@ pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Po
 /// in `diverged`), not an error; a scene with no object in the workspace at the first
 /// observation is an error.
 pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
+    run_trial_with(policy, spec, cfg, &|_| {})
+}
+
+/// Where a running trial stands (after each action).
+#[derive(Clone, Copy, Debug)]
+pub struct StepProgress {
+    pub trial: usize,
+    pub actions: usize,
+    pub objects: usize,
+    pub objects_left: usize,
+}
+
+/// [`run_trial`], telling `step` after every action.
+pub fn run_trial_with(
+    policy: &str,
+    spec: &TrialSpec,
+    cfg: &Config,
+    step: &(dyn Fn(StepProgress) + Sync),
+) -> Result<TrialResult> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
     crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
     let mut policy = make_policy(policy, &seeds, cfg)?;
@@ -147,7 +166,7 @@ pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialRe
         sim_seconds: 0.0,
         steps: Vec::new(),
     };
-    match play(&mut env, policy.as_mut(), spec, &mut r) {
+    match play(&mut env, policy.as_mut(), spec, &mut r, step) {
         Ok(end) => r.ended = end,
         Err(Error::SimDiverged { tick, body, what }) => {
             let at = format!(
@@ -174,6 +193,7 @@ fn play(
     policy: &mut dyn Policy,
     spec: &TrialSpec,
     r: &mut TrialResult,
+    step: &(dyn Fn(StepProgress) + Sync),
 ) -> Result<TrialEnd> {
     let reset = env.reset(&spec.scene)?;
     r.objects = reset.objects;
@@ -223,6 +243,12 @@ fn play(
         }
         r.picked += out.binned.len();
         r.lost += out.gone.len();
+        step(StepProgress {
+            trial: spec.index,
+            actions: r.actions,
+            objects: r.objects,
+            objects_left: out.objects_left,
+        });
         let grasp = match d.action {
             crate::policy::Action::Grasp { candidate } => {
                 obs.candidates.get(candidate).map(Into::into)
@@ -272,6 +298,16 @@ pub fn run_eval(
     cfg: &Config,
     opts: &EvalOptions,
     progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<EvalReport> {
+    run_eval_with(cfg, opts, progress, &|_| {})
+}
+
+/// [`run_eval`], telling `step` after every action of every trial.
+pub fn run_eval_with(
+    cfg: &Config,
+    opts: &EvalOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    step: &(dyn Fn(StepProgress) + Sync),
 ) -> Result<EvalReport> {
     let (i, n) = opts.shard;
     if n == 0 || i == 0 || i > n {
@@ -336,7 +372,7 @@ pub fn run_eval(
                 let k = todo[j];
                 let spec = mine[k];
                 let t0 = Instant::now();
-                match run_trial(&opts.policy, spec, cfg) {
+                match run_trial_with(&opts.policy, spec, cfg, step) {
                     Ok(t) => {
                         if let Err(e) = write_json(&trial_path(&opts.out, spec.index), &t) {
                             *first_error.lock().expect("error") = Some(e);

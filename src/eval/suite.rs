@@ -33,8 +33,8 @@ pub struct TrialSpec {
 }
 
 /// The project's adversarial arrangements.
-pub fn adversarial_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/cases/adversarial")
+pub fn adversarial_dir() -> Result<PathBuf> {
+    crate::assets::path("cases/adversarial")
 }
 
 impl Suite {
@@ -124,7 +124,7 @@ impl Suite {
             Suite::Adversarial | Suite::Cases(_) => {
                 let dir = match self {
                     Suite::Cases(d) => d.clone(),
-                    _ => adversarial_dir(),
+                    _ => adversarial_dir()?,
                 };
                 let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
                     .map_err(|e| Error::io(&dir, e))?

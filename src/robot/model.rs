@@ -166,13 +166,14 @@ fn load_mesh(path: &Path, scale: [f64; 3]) -> Result<Vec<[f64; 3]>> {
 
 impl RobotModel {
     /// The project's iiwa 14 R820 with the Robotiq 3-finger in pinch mode.
-    pub fn default_path() -> PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/robots/iiwa14_robotiq_pinch.urdf")
+    /// (Found through [`crate::assets`].)
+    pub fn default_path() -> Result<PathBuf> {
+        crate::assets::path("robots/iiwa14_robotiq_pinch.urdf")
     }
 
     /// Loads the project's robot.
     pub fn default_robot() -> Result<Self> {
-        Self::load(&Self::default_path())
+        Self::load(&Self::default_path()?)
     }
 
     /// Loads a serial-arm URDF (optionally ending in a gripper with finger joints).
