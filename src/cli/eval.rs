@@ -206,7 +206,7 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
         );
         match &bar {
             Some(b) if terminal => b.set_message(msg),
-            Some(_) if p.actions % 10 == 0 => tracing::info!(
+            Some(_) if p.actions.is_multiple_of(10) => tracing::info!(
                 trial = p.trial,
                 actions = p.actions,
                 objects_left = p.objects_left,
