@@ -29,6 +29,7 @@ fn observe(world: &World, cfg: &Config) -> (Vec<(Cloud, [f32; 3])>, Cloud) {
 fn views(v: &[(Cloud, [f32; 3])]) -> Vec<View<'_>> {
     v.iter()
         .map(|(c, vp)| View {
+            curvature: None,
             cloud: c,
             normals: None,
             viewpoint: *vp,
@@ -348,8 +349,31 @@ fn a_rendered_cloud_round_trips_into_grasps_with_its_viewpoint() {
     assert_eq!(cams.as_array().unwrap().len(), 2);
     assert!(cams[0]["fx"].as_f64().unwrap() > 0.0);
     assert_eq!(cams[0]["pose"]["position"][2], 0.6);
-    // No --viewpoint: the PCD's VIEWPOINT (the camera's position) orients the normals.
-    let pcd = dir.path().join("cloud.pcd");
+    // One camera's cloud, no --viewpoint: the PCD's VIEWPOINT (the camera's position) orients
+    // the normals.
+    let pcd = dir.path().join("cloud_cam0.pcd");
     let g = run(&["grasps", "--cloud", pcd.to_str().unwrap(), "--json"]);
     assert!(g["candidates"].as_u64().unwrap() > 0, "{g}");
+    // The fused cloud with its normals reproduces the in-scene search within 10 %.
+    let fused = dir.path().join("cloud.pcd");
+    let f = run(&["grasps", "--cloud", fused.to_str().unwrap(), "--json"]);
+    let s = run(&[
+        "grasps",
+        "--set",
+        "train",
+        "--objects",
+        "3",
+        "--seed",
+        "2",
+        "--ik",
+        "false",
+        "--json",
+    ]);
+    for k in ["candidates", "antipodal"] {
+        let (a, b) = (f[k].as_f64().unwrap(), s[k].as_f64().unwrap());
+        assert!(
+            b > 0.0 && (a - b).abs() <= 0.1 * b,
+            "{k}: file {a}, scene {b}"
+        );
+    }
 }

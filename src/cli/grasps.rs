@@ -115,14 +115,14 @@ impl Report for GraspsOutput {
 type Views = (
     String,
     Vec<(Cloud, [f32; 3])>,
-    Option<Vec<[f32; 3]>>,
+    Option<pushgrasp::perception::cloud::Normals>,
     Heightmap,
     bool,
 );
 
 fn views(cfg: &mut Config, a: &GraspsArgs) -> Result<Views> {
     if let Some(path) = &a.cloud {
-        let (cloud, normals) = Cloud::read_pcd_with_normals(path)?;
+        let (cloud, normals) = Cloud::read_pcd_point_normals(path)?;
         // The file's VIEWPOINT (render writes its camera's) unless --viewpoint overrides it.
         let viewpoint = a.viewpoint.or(Cloud::pcd_viewpoint(path)?);
         if normals.is_none() && viewpoint.is_none() {
@@ -181,7 +181,11 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
             .iter()
             .map(|(c, vp)| grasp::View {
                 cloud: c,
-                normals: normals.as_deref(),
+                normals: normals.as_ref().map(|n| n.normals.as_slice()),
+                curvature: normals
+                    .as_ref()
+                    .filter(|n| !n.curvature.is_empty())
+                    .map(|n| n.curvature.as_slice()),
                 viewpoint: *vp,
             })
             .collect();
@@ -193,6 +197,15 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
             "grasp search"
         );
         runs.push(result);
+    }
+    if let (Some(path), Some(last)) = (&a.cloud, runs.last()) {
+        if last.1.is_empty() && !last.0.is_empty() {
+            tracing::warn!(
+                cloud = %path.display(),
+                hands = last.0.len(),
+                "no antipodal grasp in this cloud: one camera sees one side of each object (render's cloud.pcd fuses the cameras, with normals)"
+            );
+        }
     }
     let med =
         |f: fn(&SearchReport) -> f64| median(&runs.iter().map(|r| f(&r.2)).collect::<Vec<_>>());

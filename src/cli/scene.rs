@@ -172,8 +172,10 @@ pub fn scene(mut cfg: Config, a: SceneArgs) -> Result<()> {
 pub struct RenderArgs {
     #[command(flatten)]
     scene: SceneSource,
-    /// Output directory for rgb.png, depth.png, heightmap_color.png, heightmap_depth.png,
-    /// cloud.pcd (one set per camera, suffixed _1, _2, ... after the first).
+    /// Output directory for rgb.png and depth.png (per camera, suffixed _1, _2, ... after the
+    /// first), cloud_cam0.pcd, cloud_cam1.pcd, ... (each camera's workspace points, its pose as
+    /// VIEWPOINT), cloud.pcd (the fused grasp cloud with normals), cameras.json (intrinsics,
+    /// poses, depth units), heightmap_color.png and heightmap_depth.png.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Print one JSON object as the last line of stdout.
@@ -233,15 +235,14 @@ pub fn render(mut cfg: Config, a: RenderArgs) -> Result<()> {
         &Seeds::new(cfg.seed).child("observation", 0),
     )?;
     let t = Instant::now();
-    let view = cams[0].eye().map(|v| v as f32);
-    let grasp_cloud = obs.cloud.voxel_filter(cfg.grasp.voxel as f32)?;
-    let normals = grasp_cloud.normals(cfg.grasp.normal_radius as f32, view, cfg.threads)?;
+    let (grasp_cloud, normals) = pushgrasp::grasp::observation_cloud(
+        &obs,
+        &cfg.workspace,
+        cfg.perception.table_clearance_m as f32,
+        &cfg.grasp_search(),
+    )?;
     let normals_ms = t.elapsed().as_secs_f64() * 1e3;
-    tracing::debug!(
-        points = grasp_cloud.len(),
-        normals = normals.normals.len(),
-        "grasp cloud"
-    );
+    tracing::debug!(points = grasp_cloud.len(), "grasp cloud");
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let mut files = Vec::new();
     for (i, (img, cloud)) in obs.images.iter().zip(&obs.camera_clouds).enumerate() {
@@ -253,15 +254,15 @@ pub fn render(mut cfg: Config, a: RenderArgs) -> Result<()> {
         let name = |stem: &str, ext: &str| format!("{stem}{sfx}.{ext}");
         images::write_rgb(img, &a.out.join(name("rgb", "png")))?;
         images::write_depth(img, &a.out.join(name("depth", "png")))?;
+        let per_camera = format!("cloud_cam{i}.pcd");
         cloud
             .crop(&cfg.workspace)
-            .write_pcd_seen_from(&a.out.join(name("cloud", "pcd")), Some(&cams[i].pose))?;
-        files.extend([
-            name("rgb", "png"),
-            name("depth", "png"),
-            name("cloud", "pcd"),
-        ]);
+            .write_pcd_seen_from(&a.out.join(&per_camera), Some(&cams[i].pose))?;
+        files.extend([name("rgb", "png"), name("depth", "png"), per_camera]);
     }
+    // The fused cloud the grasp search runs on, with its normals.
+    grasp_cloud.write_pcd_with_normals(&a.out.join("cloud.pcd"), &normals)?;
+    files.push("cloud.pcd".into());
     // The cameras' calibration, so that depth.png can be turned back into points.
     let calibration: Vec<serde_json::Value> = cams
         .iter()

@@ -29,6 +29,33 @@ pub fn observation_views(
         .collect()
 }
 
+/// The fused cloud the grasp search runs on: each camera's workspace cloud (table removed),
+/// voxel-filtered, with PCL normals flipped toward that camera (`render` writes it as
+/// `cloud.pcd`; `grasps --cloud` on it searches the same points with the same normals).
+pub fn observation_cloud(
+    obs: &crate::perception::Observation,
+    ws: &crate::config::Workspace,
+    table_clearance: f32,
+    search: &GraspSearch,
+) -> crate::error::Result<(
+    crate::perception::cloud::Cloud,
+    crate::perception::cloud::Normals,
+)> {
+    let mut points = Vec::new();
+    let mut normals = crate::perception::cloud::Normals::default();
+    for (c, vp) in observation_views(obs, ws, table_clearance) {
+        let dense = c.filter(|_| true);
+        let (c, n, _, _) = sampler::searched_points(dense, vp, search)?;
+        points.extend(c.points);
+        normals.normals.extend(n.normals);
+        normals.curvature.extend(n.curvature);
+    }
+    Ok((
+        crate::perception::cloud::Cloud::from_points(points),
+        normals,
+    ))
+}
+
 /// Every candidate an observation offers: each camera's cloud (cropped, table removed) searched
 /// with `search`, without the reachability filter (checked when a candidate is chosen).
 pub fn observation_candidates(
@@ -44,6 +71,7 @@ pub fn observation_candidates(
         .map(|(c, vp)| View {
             cloud: c,
             normals: None,
+            curvature: None,
             viewpoint: *vp,
         })
         .collect();

@@ -494,6 +494,8 @@ impl Searcher<'_> {
 pub struct View<'a> {
     pub cloud: &'a Cloud,
     pub normals: Option<&'a [[f32; 3]]>,
+    /// With given normals: their curvature (PCL's surface variation), 0 when not given.
+    pub curvature: Option<&'a [f32]>,
     pub viewpoint: [f32; 3],
 }
 
@@ -511,6 +513,7 @@ pub fn generate(
         &[View {
             cloud,
             normals,
+            curvature: None,
             viewpoint,
         }],
         ws,
@@ -518,6 +521,25 @@ pub fn generate(
         search,
         seeds,
     )
+}
+
+/// One view's points as the search sees them: the voxel grid, then PCL normals flipped toward
+/// `viewpoint`; with the two stages' times (ms).
+pub fn searched_points(
+    c: Cloud,
+    viewpoint: [f32; 3],
+    search: &GraspSearch,
+) -> Result<(Cloud, crate::perception::cloud::Normals, f64, f64)> {
+    let tv = Instant::now();
+    let c = if search.voxel > 0.0 {
+        c.voxel_filter(search.voxel as f32)?
+    } else {
+        c
+    };
+    let voxel_ms = tv.elapsed().as_secs_f64() * 1e3;
+    let tn = Instant::now();
+    let nr = c.normals(search.normal_radius as f32, viewpoint, search.threads)?;
+    Ok((c, nr, voxel_ms, tn.elapsed().as_secs_f64() * 1e3))
 }
 
 /// Runs the whole pipeline on one or several views: per view, crop to the workspace, voxel
@@ -581,21 +603,24 @@ pub fn generate_views(
         rep.crop_ms += ms(tc);
         if view.normals.is_some() {
             // Given normals: no voxel grid (it would average points but not normals).
-            curvature.extend(std::iter::repeat_n(0.0, pts.len()));
+            match view.curvature {
+                Some(k) if k.len() == view.cloud.points.len() => curvature.extend(
+                    view.cloud
+                        .points
+                        .iter()
+                        .zip(k)
+                        .filter(|(p, _)| inside(p))
+                        .map(|(_, k)| *k),
+                ),
+                _ => curvature.extend(std::iter::repeat_n(0.0, pts.len())),
+            }
             points.extend(pts);
             pnormals.extend(given);
         } else {
-            let tv = Instant::now();
-            let c = Cloud::from_points(pts);
-            let c = if search.voxel > 0.0 {
-                c.voxel_filter(search.voxel as f32)?
-            } else {
-                c
-            };
-            rep.voxel_ms += ms(tv);
-            let tn = Instant::now();
-            let nr = c.normals(search.normal_radius as f32, view.viewpoint, search.threads)?;
-            rep.normals_ms += ms(tn);
+            let (c, nr, voxel_ms, normals_ms) =
+                searched_points(Cloud::from_points(pts), view.viewpoint, search)?;
+            rep.voxel_ms += voxel_ms;
+            rep.normals_ms += normals_ms;
             points.extend(c.points);
             pnormals.extend(nr.normals);
             curvature.extend(nr.curvature);

@@ -210,8 +210,40 @@ impl Cloud {
         path: &Path,
         camera: Option<&nalgebra::Isometry3<f64>>,
     ) -> Result<()> {
+        self.write_pcd_full(path, camera, None)
+    }
+
+    /// Writes the cloud with a normal and curvature per point (PCL's PointNormal fields
+    /// normal_x/y/z and curvature; `read_pcd_point_normals` reads them back). The points must be dense (no NaN), one normal each.
+    pub fn write_pcd_with_normals(&self, path: &Path, normals: &Normals) -> Result<()> {
+        if normals.normals.len() != self.points.len()
+            || normals.curvature.len() != self.points.len()
+            || self.points.iter().any(|p| !is_valid(p))
+        {
+            return Err(Error::Pcd {
+                path: path.into(),
+                reason: format!(
+                    "{} normals for {} points (dense clouds only)",
+                    normals.normals.len(),
+                    self.points.len()
+                ),
+            });
+        }
+        self.write_pcd_full(path, None, Some(normals))
+    }
+
+    fn write_pcd_full(
+        &self,
+        path: &Path,
+        camera: Option<&nalgebra::Isometry3<f64>>,
+        normals: Option<&Normals>,
+    ) -> Result<()> {
         use pcd_rs::{DataKind, DynRecord, DynWriter, Field, Schema, ValueKind, WriterInit};
-        let dense = self.filter(|_| true);
+        let dense = if normals.is_some() {
+            self.clone()
+        } else {
+            self.filter(|_| true)
+        };
         let coloured = !dense.colors.is_empty();
         let mut schema = vec![
             ("x", ValueKind::F32, 1),
@@ -220,6 +252,14 @@ impl Cloud {
         ];
         if coloured {
             schema.push(("rgb", ValueKind::U32, 1));
+        }
+        if normals.is_some() {
+            schema.extend([
+                ("normal_x", ValueKind::F32, 1),
+                ("normal_y", ValueKind::F32, 1),
+                ("normal_z", ValueKind::F32, 1),
+                ("curvature", ValueKind::F32, 1),
+            ]);
         }
         let err = |e: pcd_rs::Error| Error::Pcd {
             path: path.into(),
@@ -257,6 +297,10 @@ impl Cloud {
                     (c[0] as u32) << 16 | (c[1] as u32) << 8 | c[2] as u32,
                 ]));
             }
+            if let Some(n) = normals {
+                fields.extend(n.normals[i].iter().map(|v| Field::F32(vec![*v])));
+                fields.push(Field::F32(vec![n.curvature[i]]));
+            }
             writer.push(&DynRecord(fields)).map_err(err)?;
         }
         writer.finish().map_err(err)
@@ -280,6 +324,13 @@ impl Cloud {
 
     /// As [`Cloud::read_pcd`], also returning the normal_x/y/z fields when the file has them.
     pub fn read_pcd_with_normals(path: &Path) -> Result<(Cloud, Option<Vec<[f32; 3]>>)> {
+        let (c, n) = Self::read_pcd_point_normals(path)?;
+        Ok((c, n.map(|n| n.normals)))
+    }
+
+    /// As [`Cloud::read_pcd`], also returning the normals and, when the file has PCL's
+    /// `curvature` field, the curvature (empty otherwise).
+    pub fn read_pcd_point_normals(path: &Path) -> Result<(Cloud, Option<Normals>)> {
         let err = |reason: String| Error::Pcd {
             path: path.into(),
             reason,
@@ -303,6 +354,8 @@ impl Cloud {
             _ => None,
         };
         let mut normals = inormal.map(|_| Vec::new());
+        let icurv = find("curvature").filter(|_| inormal.is_some());
+        let mut curvature = Vec::new();
         let mut cloud = Cloud::default();
         for rec in reader {
             let rec = rec.map_err(|e| err(format!("reading PCD: {e}")))?;
@@ -320,6 +373,9 @@ impl Cloud {
             if let (Some((a, b, c)), Some(ns)) = (inormal, normals.as_mut()) {
                 ns.push([get(a)?, get(b)?, get(c)?]);
             }
+            if let Some(k) = icurv {
+                curvature.push(get(k)?);
+            }
             if let Some(i) = irgb {
                 let packed = match rec.0.get(i) {
                     Some(pcd_rs::Field::U32(v)) if v.len() == 1 => v[0],
@@ -335,7 +391,7 @@ impl Cloud {
         if h > 1 && w * h == cloud.points.len() {
             cloud.organised = Some((w, h));
         }
-        Ok((cloud, normals))
+        Ok((cloud, normals.map(|normals| Normals { normals, curvature })))
     }
 }
 
