@@ -142,6 +142,38 @@ fn rot90_world(x: &Tensor) -> Tensor {
     x.flip(&[-2]).transpose(-2, -1)
 }
 
+/// Gives the push head's last layer random weights (a fresh net's is zero: every Q is 0).
+fn randomise_push_head(nets: &Nets) {
+    tch::manual_seed(11);
+    tch::no_grad(|| {
+        for (name, mut t) in nets.vs.variables() {
+            if name.starts_with("push.head.conv1") {
+                let r = Tensor::randn(&t.size(), (Kind::Float, Device::Cpu)) * 0.1;
+                t.copy_(&r);
+            }
+        }
+    });
+}
+
+#[test]
+fn a_fresh_push_net_values_every_push_at_zero() {
+    let _serial = serial();
+    let nets = Nets::new(
+        spec(
+            Architecture::Paper,
+            TrunkKind::Light,
+            16,
+            RotateMode::Inputs,
+        ),
+        3,
+    )
+    .unwrap();
+    let (push, _) = paper(&nets);
+    let (c, d) = inputs(224, 2);
+    let q = push.forward_t(&c, &d, false).unwrap();
+    assert_eq!(q.abs().max().double_value(&[]), 0.0);
+}
+
 #[test]
 fn a_90_degree_input_rotation_permutes_the_rotation_channels() {
     let _serial = serial();
@@ -156,6 +188,7 @@ fn a_90_degree_input_rotation_permutes_the_rotation_channels() {
         3,
     )
     .unwrap();
+    randomise_push_head(&nets);
     let (push, _) = paper(&nets);
     let (c, d) = inputs(224, 2);
     let q = push.forward_t(&c, &d, false).unwrap();

@@ -278,6 +278,21 @@ fn the_grasp_scorer_learns_a_ranking_and_not_from_shuffled_labels() {
     );
 }
 
+/// A push net whose head gives a non-constant map (a fresh one's last layer is zero).
+fn with_random_push_head(seed: u64) -> Nets {
+    let nets = Nets::new(spec_of(&Config::default()), seed).unwrap();
+    tch::manual_seed(seed as i64);
+    tch::no_grad(|| {
+        for (name, mut t) in nets.vs.variables() {
+            if name.starts_with("push.head.conv1") {
+                let r = tch::Tensor::randn(&t.size(), (tch::Kind::Float, tch::Device::Cpu)) * 0.1;
+                t.copy_(&r);
+            }
+        }
+    });
+    nets
+}
+
 #[test]
 fn the_push_target_follows_the_target_copy_not_the_online_net() {
     let cfg = Config {
@@ -293,7 +308,7 @@ fn the_push_target_follows_the_target_copy_not_the_online_net() {
     let mut obs = env.observe().unwrap();
     obs.candidates.clear(); // pushes only: the value is the target's
     let centre = cfg.workspace.centre();
-    let online = Nets::new(spec_of(&cfg), 1).unwrap();
+    let online = with_random_push_head(1);
     let mut target = TargetNet::new(&online).unwrap();
     let q = evaluate(&online, &obs, centre).unwrap();
     let (pixel, k, best) = q.best_push().unwrap();
@@ -303,7 +318,7 @@ fn the_push_target_follows_the_target_copy_not_the_online_net() {
         "target = online copy: {v0} vs {best}"
     );
     // Change the target copy only: the value follows it.
-    let other = Nets::new(spec_of(&cfg), 2).unwrap();
+    let other = with_random_push_head(2);
     target.hard_update(&other).unwrap();
     let v1 = future_value(&target, &q, &obs.heightmap).unwrap();
     assert!(
@@ -315,7 +330,7 @@ fn the_push_target_follows_the_target_copy_not_the_online_net() {
         target_push_q(&target, &obs.heightmap, pixel, k).unwrap()
     );
     // Change the online net only: the value is still the target's at the online argmax.
-    let online2 = Nets::new(spec_of(&cfg), 3).unwrap();
+    let online2 = with_random_push_head(3);
     let q2 = evaluate(&online2, &obs, centre).unwrap();
     let (p2, k2, best2) = q2.best_push().unwrap();
     let v2 = future_value(&target, &q2, &obs.heightmap).unwrap();

@@ -171,6 +171,10 @@ pub struct TrainSummary {
     pub out: PathBuf,
 }
 
+/// The bound of the future value V(s′) in a push's TD target (a grasp's Q is a success
+/// probability; a push's is γ times a later value).
+pub const VALUE_BOUND: f32 = 1.0;
+
 /// The window of the rolling grasp success, actions.
 pub const WINDOW: usize = 200;
 
@@ -663,8 +667,11 @@ impl Trainer {
                     (0.0, 0.0, false)
                 } else {
                     let r = self.opts.method.push_reward();
+                    // V(s′) is a grasp-success probability or half of one (γ = 0.5 and
+                    // pushes earn nothing): bounded by [0, 1], and clamped there so that an
+                    // over-estimated push never bootstraps above what a grasp can return.
                     let v = match next {
-                        Some((q, nh)) => self.future_value(q, nh)?,
+                        Some((q, nh)) => self.future_value(q, nh)?.clamp(0.0, VALUE_BOUND),
                         None => 0.0,
                     };
                     (r + self.tc.gamma as f32 * v, r, true)

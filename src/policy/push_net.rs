@@ -93,6 +93,10 @@ impl RotatedFcn {
                 1,
                 nn::ConvConfig {
                     bias: false,
+                    // Zero: an untrained push net values every push at 0 (docs/decisions.md),
+                    // rather than at the extremes of a random map, which the argmax over
+                    // R·H·W pushes would pick and the TD target would bootstrap from.
+                    ws_init: nn::Init::Const(0.0),
                     ..Default::default()
                 },
             ));
