@@ -214,3 +214,70 @@ pub fn grouped_bars(
         .map_err(|e| err(path, e))?;
     root.present().map_err(|e| err(path, e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Dark pixels (text, axes) in rows `rows` of a PNG.
+    fn dark_in(path: &Path, rows: std::ops::Range<u32>) -> usize {
+        let img = image::open(path).unwrap().to_rgb8();
+        rows.flat_map(|y| (0..img.width()).map(move |x| (x, y)))
+            .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|c| *c < 100))
+            .count()
+    }
+
+    #[test]
+    fn charts_are_written_with_text() {
+        init_font().unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("lines.png");
+        let s = Series {
+            name: "a rate".into(),
+            points: (0..50)
+                .map(|i| (i as f64, (i as f64 / 5.0).sin() * 40.0 + 50.0))
+                .collect(),
+        };
+        lines(
+            &p,
+            &Labels {
+                title: "A title",
+                x: "actions",
+                y: "rate, %",
+            },
+            &[s],
+            Some((0.0, 100.0)),
+            (600, 400),
+        )
+        .unwrap();
+        // The title row holds glyphs (dark pixels) and the plot is not blank.
+        assert!(dark_in(&p, 0..30) > 50, "no title text");
+        let b = dir.path().join("bars.png");
+        let groups = vec![
+            Group {
+                label: "#0".into(),
+                values: vec![3.0, 1.0],
+                mark: Some("done".into()),
+            },
+            Group {
+                label: "#1".into(),
+                values: vec![5.0, 0.0],
+                mark: None,
+            },
+        ];
+        grouped_bars(
+            &b,
+            &Labels {
+                title: "Bars",
+                x: "trial",
+                y: "count",
+            },
+            &["x", "y"],
+            &groups,
+            (480, 320),
+        )
+        .unwrap();
+        assert!(dark_in(&b, 0..30) > 30, "no title text");
+        assert!(dark_in(&b, 280..320) > 30, "no axis label text");
+    }
+}

@@ -31,6 +31,7 @@ fn opts(cases: &Path, out: PathBuf, workers: usize, shard: (usize, usize)) -> Ev
         resume: false,
         force: false,
         mesh_dir: ".".into(),
+        save_images: None,
     }
 }
 
@@ -253,4 +254,39 @@ fn a_lone_object_of_every_catalogue_shape_reaches_the_bin() {
         })
         .collect();
     assert!(failed.is_empty(), "not binned: {failed:?}");
+}
+
+#[test]
+fn save_images_writes_each_steps_pictures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = Config::default();
+    let images = tmp.path().join("images");
+    let o = EvalOptions {
+        policy: "geometric".into(),
+        suite: Suite::Random {
+            shapes: pushgrasp::sim::ShapeSet::Train,
+            objects: 2,
+        },
+        trials: 1,
+        workers: 1,
+        shard: (1, 1),
+        out: tmp.path().join("out"),
+        resume: false,
+        force: false,
+        mesh_dir: ".".into(),
+        save_images: Some(images.clone()),
+    };
+    let r = run_eval(&cfg, &o, &|_, _| {}).unwrap();
+    let actions = r.trials[0].actions;
+    let dir = images.join("trial_00000");
+    for k in 0..actions {
+        for what in ["heightmap", "candidates"] {
+            let p = dir.join(format!("step_{k:03}_{what}.png"));
+            let img = image::open(&p).unwrap().to_rgb8();
+            let distinct: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
+            assert!(distinct.len() > 10, "{} looks blank", p.display());
+        }
+    }
+    // The trial chart is drawn with its text.
+    assert!(tmp.path().join("out/trials.png").exists());
 }

@@ -13,7 +13,8 @@ use pushgrasp::sim::ShapeSet;
 
 #[derive(Args)]
 pub struct EvalArgs {
-    /// Policy: geometric (best antipodal candidate, else a push) or random (seeded floor).
+    /// Policy: geometric (best antipodal candidate, else a push), random (seeded floor), or
+    /// model:FILE.ot (a model saved by `train`, greedy).
     #[arg(long, default_value = "geometric")]
     policy: String,
     /// Suite: random, fewer, adversarial, ycb, or cases:DIR.
@@ -49,6 +50,10 @@ pub struct EvalArgs {
     /// Directory that mesh names in arrangement files resolve against.
     #[arg(long, value_name = "DIR", default_value = ".")]
     mesh_dir: PathBuf,
+    /// Write per-step pictures (heightmap, candidates by score with the chosen one, the push Q
+    /// map of a learned policy) under DIR/trial_NNNNN/.
+    #[arg(long, value_name = "DIR")]
+    save_images: Option<PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -244,6 +249,7 @@ pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
         resume: a.resume,
         force: a.force,
         mesh_dir: a.mesh_dir,
+        save_images: a.save_images,
     };
     run_and_print(&cfg, opts, a.json)
 }
@@ -269,6 +275,7 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
         // The demo's own directory: each demo replaces the last one's records.
         force: true,
         mesh_dir: ".".into(),
+        save_images: None,
     };
     run_and_print(&cfg, opts, a.json)
 }

@@ -1,6 +1,7 @@
 //! The seeded evaluation harness (DESIGN.md "Parameters", "Suites"): suites of trials, the
 //! trial protocol, the paper's metrics, parallel workers, shards that merge exactly, records.
 
+pub mod images;
 pub mod metrics;
 pub mod plot;
 pub mod run;

@@ -32,6 +32,8 @@ pub struct EvalOptions {
     /// Replace the records of another run in `out` (without it, that is an error).
     pub force: bool,
     pub mesh_dir: PathBuf,
+    /// Per-step PNGs under this directory (`trial_NNNNN/step_MMM_*.png`), as VPG saves them.
+    pub save_images: Option<PathBuf>,
 }
 
 /// What `results.json` holds (no wall-clock fields: identical runs give identical files).
@@ -126,7 +128,7 @@ pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Po
 /// in `diverged`), not an error; a scene with no object in the workspace at the first
 /// observation is an error.
 pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
-    run_trial_with(policy, spec, cfg, &|_| {})
+    run_trial_with(policy, spec, cfg, &|_| {}, None)
 }
 
 /// Where a running trial stands (after each action).
@@ -144,6 +146,7 @@ pub fn run_trial_with(
     spec: &TrialSpec,
     cfg: &Config,
     step: &(dyn Fn(StepProgress) + Sync),
+    images: Option<&Path>,
 ) -> Result<TrialResult> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
     crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
@@ -166,7 +169,15 @@ pub fn run_trial_with(
         sim_seconds: 0.0,
         steps: Vec::new(),
     };
-    match play(&mut env, policy.as_mut(), spec, &mut r, step) {
+    let images = images.map(|d| d.join(format!("trial_{:05}", spec.index)));
+    match play(
+        &mut env,
+        policy.as_mut(),
+        spec,
+        &mut r,
+        step,
+        images.as_deref(),
+    ) {
         Ok(end) => r.ended = end,
         Err(Error::SimDiverged { tick, body, what }) => {
             let at = format!(
@@ -194,6 +205,7 @@ fn play(
     spec: &TrialSpec,
     r: &mut TrialResult,
     step: &(dyn Fn(StepProgress) + Sync),
+    images: Option<&Path>,
 ) -> Result<TrialEnd> {
     let reset = env.reset(&spec.scene)?;
     r.objects = reset.objects;
@@ -227,6 +239,9 @@ fn play(
         // The controller starts at tick 0 at every reset.
         let (requested_tick, latency_ticks) = (decided.requested_tick, decided.latency_ticks());
         let (obs, d) = decided.decision;
+        if let Some(dir) = images {
+            super::images::step_images(dir, r.actions, &obs, &d, policy.q_values())?;
+        }
         let out = env.step(&obs, &d.action)?;
         policy.outcome(&obs, &d.action, &out);
         r.actions += 1;
@@ -372,7 +387,7 @@ pub fn run_eval_with(
                 let k = todo[j];
                 let spec = mine[k];
                 let t0 = Instant::now();
-                match run_trial_with(&opts.policy, spec, cfg, step) {
+                match run_trial_with(&opts.policy, spec, cfg, step, opts.save_images.as_deref()) {
                     Ok(t) => {
                         if let Err(e) = write_json(&trial_path(&opts.out, spec.index), &t) {
                             *first_error.lock().expect("error") = Some(e);

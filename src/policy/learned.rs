@@ -274,6 +274,10 @@ impl Policy for QPolicy {
         self.ranked(obs).remove(0)
     }
 
+    fn q_values(&self) -> Option<&QValues> {
+        self.last.as_ref().map(|(q, _)| q)
+    }
+
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
         let q = match evaluate(&self.nets, obs, self.centre) {
             Ok(q) => q,

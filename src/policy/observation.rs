@@ -54,6 +54,10 @@ pub trait Policy: Send {
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
         vec![self.decide(obs)]
     }
+    /// The Q values behind the last decision, for a policy that has them (pictures, traces).
+    fn q_values(&self) -> Option<&crate::policy::learned::QValues> {
+        None
+    }
     /// Learns what the action chosen on `obs` did (learning policies train on it; the
     /// baselines remember what the arm could not reach). Default: nothing.
     fn outcome(&mut self, _obs: &Observation, _action: &Action, _out: &StepOutcome) {}
