@@ -33,6 +33,10 @@ pub struct BenchDecisionArgs {
     /// Decisions timed; the median and 99th percentile are reported.
     #[arg(long, default_value_t = 5)]
     repeat: usize,
+    /// Who ranks the candidates: learned (the default config's untrained nets: the learned
+    /// policy's cost), model:FILE.ot (a saved model) or geometric.
+    #[arg(long, default_value = "learned")]
+    policy: String,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -41,14 +45,18 @@ pub struct BenchDecisionArgs {
 impl Report for pushgrasp::bench::decision::DecisionReport {
     fn print(&self) {
         println!(
-            "bench decision: {} objects, {} candidates, trunk {}, {} threads, median of {}",
-            self.objects, self.candidates, self.trunk, self.threads, self.repeat
+            "bench decision: {} objects, {} candidates, {} ranking, trunk {}, {} threads, median of {}",
+            self.objects, self.candidates, self.policy, self.trunk, self.threads, self.repeat
         );
         for (name, v) in [
-            ("render + clouds + heightmap", self.render_ms),
+            ("render", self.render_ms),
+            ("clouds", self.cloud_ms),
+            ("heightmap", self.heightmap_ms),
             ("grasp candidates", self.candidates_ms),
-            ("Q-networks", self.nets_ms),
-            ("reachability of the ranked", self.reach_ms),
+            ("  of which voxel + normals", self.normals_ms),
+            ("ranking", self.rank_ms),
+            ("  of which Q-networks", self.nets_ms),
+            ("reachability (IK)", self.executable_ms),
         ] {
             println!("  {name:<28} {v:>9.1} ms");
         }
@@ -195,7 +203,7 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
         }
         BenchCommand::Decision(a) => {
             apply_seed(&mut cfg, a.seed);
-            pushgrasp::bench::decision::chain(&cfg, a.objects, a.repeat)?.emit(a.json)
+            pushgrasp::bench::decision::chain(&cfg, a.objects, a.repeat, &a.policy)?.emit(a.json)
         }
         BenchCommand::Nets(a) => {
             let spec = NetSpec {
