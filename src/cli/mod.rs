@@ -169,3 +169,60 @@ fn rows(rows: &[(&str, String)]) {
         println!("  {k:<22} {v}");
     }
 }
+
+/// Progress of long work: an indicatif bar on a terminal; off one, a plain log line at each
+/// tenth of the way once it has taken more than two seconds (no ANSI codes).
+pub struct Work {
+    bar: Option<indicatif::ProgressBar>,
+    what: &'static str,
+    tenth: std::cell::Cell<usize>,
+    started: std::time::Instant,
+}
+
+impl Work {
+    /// Work counted in `unit`s (e.g. "objects dropped").
+    pub fn new(what: &'static str, unit: &str) -> Self {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let b = indicatif::ProgressBar::new(0);
+            b.set_style(
+                indicatif::ProgressStyle::with_template(&format!(
+                    "{what} [{{bar:30}}] {{pos}}/{{len}} {unit} ({{elapsed}}, eta {{eta}})"
+                ))
+                .expect("a valid progress template")
+                .progress_chars("=> "),
+            );
+            b
+        });
+        Self {
+            bar,
+            what,
+            tenth: std::cell::Cell::new(0),
+            started: std::time::Instant::now(),
+        }
+    }
+
+    /// `done` of `total`.
+    pub fn set(&self, done: usize, total: usize) {
+        match &self.bar {
+            Some(b) => {
+                b.set_length(total as u64);
+                b.set_position(done as u64);
+            }
+            None => {
+                let t = (10 * done) / total.max(1);
+                if t > self.tenth.get() && self.started.elapsed().as_secs_f64() > 2.0 {
+                    self.tenth.set(t);
+                    tracing::info!(done, total, "{}", self.what);
+                }
+            }
+        }
+    }
+}
+
+impl Drop for Work {
+    fn drop(&mut self) {
+        if let Some(b) = &self.bar {
+            b.finish_and_clear();
+        }
+    }
+}

@@ -120,7 +120,10 @@ pub fn robot(mut cfg: Config, a: RobotArgs) -> Result<()> {
     let t = Instant::now();
     let r = (!a.no_reach).then(|| {
         tracing::info!(spacing = a.spacing, "checking reachability");
-        reach::reachability(&kin, &cfg.workspace, a.spacing, &cfg.robot.ik)
+        let work = super::Work::new("checking reachability", "grid points");
+        reach::reachability_with(&kin, &cfg.workspace, a.spacing, &cfg.robot.ik, &|d, n| {
+            work.set(d, n)
+        })
     });
     RobotOutput {
         name: model.name.clone(),

@@ -60,7 +60,15 @@ impl SceneSource {
                     "dropping random clutter"
                 );
                 let seeds = Seeds::new(cfg.seed);
-                let report = scene::random_clutter(world, set.into(), self.objects, &seeds, cfg)?;
+                let work = super::Work::new("dropping clutter", "objects dropped");
+                let report = scene::random_clutter_with(
+                    world,
+                    set.into(),
+                    self.objects,
+                    &seeds,
+                    cfg,
+                    &|d, n| work.set(d, n),
+                )?;
                 Ok((format!("random:{}", set.name()), report))
             }
             (None, None) => {

@@ -64,6 +64,17 @@ pub struct Reach {
 
 /// Checks reachability on a grid of `spacing` (m) at heights 0.02 and 0.05 m.
 pub fn reachability(kin: &Kinematics, ws: &Workspace, spacing: f64, opts: &IkOptions) -> Reach {
+    reachability_with(kin, ws, spacing, opts, &|_, _| {})
+}
+
+/// [`reachability`], telling `progress(points checked, points in all)` as it goes.
+pub fn reachability_with(
+    kin: &Kinematics,
+    ws: &Workspace,
+    spacing: f64,
+    opts: &IkOptions,
+    progress: &dyn Fn(usize, usize),
+) -> Reach {
     let grid = |x0: f64, x1: f64, y0: f64, y1: f64| {
         let nx = ((x1 - x0) / spacing).floor() as usize + 1;
         let ny = ((y1 - y0) / spacing).floor() as usize + 1;
@@ -88,19 +99,31 @@ pub fn reachability(kin: &Kinematics, ws: &Workspace, spacing: f64, opts: &IkOpt
         std::f64::consts::FRAC_PI_2,
         3.0 * std::f64::consts::FRAC_PI_4,
     ];
-    let top = all
-        .iter()
-        .filter(|p| yaws.iter().any(|&y| ok(&top_down(**p, y))))
-        .count();
     let (cx, cy) = ((ws.x[0] + ws.x[1]) / 2.0, (ws.y[0] + ws.y[1]) / 2.0);
     let (hx, hy) = (0.4 * (ws.x[1] - ws.x[0]), 0.4 * (ws.y[1] - ws.y[0]));
     let inner = grid(cx - hx, cx + hx, cy - hy, cy + hy);
+    let total = all.len() + inner.len();
+    let done = std::cell::Cell::new(0usize);
+    let tick = || {
+        done.set(done.get() + 1);
+        if done.get() % 25 == 0 || done.get() == total {
+            progress(done.get(), total);
+        }
+    };
+    let top = all
+        .iter()
+        .filter(|p| {
+            tick();
+            yaws.iter().any(|&y| ok(&top_down(**p, y)))
+        })
+        .count();
     let azimuths: Vec<f64> = (0..8)
         .map(|k| k as f64 * std::f64::consts::FRAC_PI_4)
         .collect();
     let side_ok = inner
         .iter()
         .filter(|p| {
+            tick();
             azimuths.iter().any(|&az| {
                 [0.0, 30f64.to_radians()]
                     .iter()

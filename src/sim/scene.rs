@@ -271,11 +271,24 @@ pub fn random_clutter(
     seeds: &Seeds,
     cfg: &Config,
 ) -> Result<SceneReport> {
+    random_clutter_with(world, set, n, seeds, cfg, &|_, _| {})
+}
+
+/// [`random_clutter`], telling `progress(objects dropped, n)` after each drop.
+pub fn random_clutter_with(
+    world: &mut World,
+    set: ShapeSet,
+    n: usize,
+    seeds: &Seeds,
+    cfg: &Config,
+    progress: &dyn Fn(usize, usize),
+) -> Result<SceneReport> {
     let start_tick = world.tick();
     let interval = drop_interval_ticks(cfg, world.config().dt_s);
-    for drop in plan_drops(set, n, seeds, cfg)? {
+    for (k, drop) in plan_drops(set, n, seeds, cfg)?.into_iter().enumerate() {
         add_drop(world, &drop, cfg)?;
         world.step(interval)?;
+        progress(k + 1, n);
     }
     let settle = world.settle()?;
     report(world, cfg, n, 0, settle, start_tick)
