@@ -106,7 +106,7 @@ pub fn reachability_with(
     let done = std::cell::Cell::new(0usize);
     let tick = || {
         done.set(done.get() + 1);
-        if done.get() % 25 == 0 || done.get() == total {
+        if done.get().is_multiple_of(25) || done.get() == total {
             progress(done.get(), total);
         }
     };
