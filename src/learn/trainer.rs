@@ -83,6 +83,9 @@ struct RunInfo {
     seed: u64,
     config_hash: String,
     spec: NetSpec,
+    /// The source commit of the build that started the run (recorded, not compared).
+    #[serde(default)]
+    commit: String,
 }
 
 /// One action's line in `log.jsonl`.
@@ -277,6 +280,7 @@ impl Trainer {
             seed: cfg.seed,
             config_hash: cfg.hash(),
             spec: spec_of(cfg),
+            commit: crate::commit(),
         };
         let run_json = opts.out.join("run.json");
         let latest = checkpoints(&opts.out).join("latest");
@@ -470,12 +474,30 @@ impl Trainer {
             return Ok(());
         };
         let mut env = self.scene_env(scene.index)?;
-        env.reset(&self.scene_spec())?;
-        for a in &scene.actions {
-            let d = env.decide(&mut Fixed(a.clone()))?;
-            let (obs, dec) = d.decision;
-            env.step(&obs, &dec.action)?;
-        }
+        let replay = |env: &mut Env| -> Result<()> {
+            env.reset(&self.scene_spec())?;
+            for a in &scene.actions {
+                let d = env.decide(&mut Fixed(a.clone()))?;
+                let (obs, dec) = d.decision;
+                env.step(&obs, &dec.action)?;
+            }
+            Ok(())
+        };
+        replay(&mut env).map_err(|e| {
+            let made_by = read_json::<RunInfo>(&self.opts.out.join("run.json"))
+                .ok()
+                .map(|r| r.commit)
+                .filter(|c| !c.is_empty())
+                .unwrap_or_else(|| "the build that started it".into());
+            Error::invalid(
+                format!("resuming {}", self.opts.out.display()),
+                format!(
+                    "scene {} could not be rebuilt from its {} recorded actions ({e}); a build whose simulator or perception differs from the run's ({made_by}) cannot continue it",
+                    scene.index,
+                    scene.actions.len()
+                ),
+            )
+        })?;
         self.env = Some(env);
         Ok(())
     }
