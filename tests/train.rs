@@ -154,6 +154,51 @@ fn a_short_run_writes_its_records_and_a_resumed_run_equals_an_uninterrupted_one(
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("--resume"));
     assert_eq!(read_log(&b).unwrap().len(), lb.len());
+    // A truncated checkpoint is an error naming the file; the log is left as it was.
+    let latest = std::fs::read_to_string(b.join("checkpoints/latest")).unwrap();
+    let nets = b.join("checkpoints").join(latest.trim()).join("nets.ot");
+    let bytes = std::fs::read(&nets).unwrap();
+    std::fs::write(&nets, &bytes[..bytes.len() / 2]).unwrap();
+    let o = Command::new(BIN)
+        .args([
+            "train",
+            "--out",
+            b.to_str().unwrap(),
+            "--actions",
+            "9",
+            "--resume",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("nets.ot"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(read_log(&b).unwrap().len(), lb.len());
+    // A model whose observation differs from the configuration is refused, naming the field.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, "[perception]\nheightmap_resolution_m = 0.004\n").unwrap();
+    let o = Command::new(BIN)
+        .args([
+            "eval",
+            "--config",
+            other.to_str().unwrap(),
+            "--policy",
+            &format!("model:{}", a.join("final.ot").display()),
+            "--objects",
+            "1",
+            "--trials",
+            "1",
+            "--out",
+            dir.path().join("e").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("heightmap") && e.contains("final.ot"), "{e}");
 }
 
 #[test]
