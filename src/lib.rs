@@ -12,6 +12,7 @@ pub mod error;
 pub mod eval;
 pub(crate) mod ffi;
 pub mod grasp;
+pub mod hil;
 pub mod learn;
 pub mod outcome;
 pub mod perception;

@@ -1,0 +1,6 @@
+//! Hardware in the loop: the controller and the plant as two ends of an FRI-like UDP link —
+//! the wire format (`wire`) and the two ends (`link`: the plant served over UDP, and the
+//! networked `Robot` backend the controller drives).
+
+pub mod link;
+pub mod wire;
