@@ -82,3 +82,89 @@ fn lockstep_over_udp_repeats_the_in_process_run() {
         rtt[rtt.len() * 99 / 100]
     );
 }
+
+#[test]
+fn a_plant_counts_and_ignores_malformed_messages() {
+    use pushgrasp::hil::wire::{CommandMsg, COMMAND_LEN};
+    use rand::{Rng, SeedableRng};
+    let cfg = Config {
+        threads: 1,
+        ..Default::default()
+    };
+    let (model, _) = robot_setup(&cfg).unwrap();
+    let sock = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = sock.local_addr().unwrap();
+    let server = std::thread::spawn(move || {
+        let world = pushgrasp::sim::World::new(&cfg.sim).unwrap();
+        let mut plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+        serve_lockstep(&mut plant, &sock, Duration::from_secs(5)).unwrap()
+    });
+    let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let n = 100_000u64;
+    let good = CommandMsg {
+        seq: 1,
+        dof: 7,
+        ..Default::default()
+    };
+    for k in 0..n {
+        let mut b = vec![0u8; COMMAND_LEN];
+        good.encode(&mut b);
+        match k % 4 {
+            0 => b.truncate(rng.gen_range(0..COMMAND_LEN)),
+            1 => b[rng.gen_range(0..COMMAND_LEN)] ^= 0x10,
+            2 => rng.fill(&mut b[..]),
+            _ => b.push(0),
+        }
+        tx.send_to(&b, addr).unwrap();
+        if k % 2000 == 0 {
+            std::thread::sleep(Duration::from_millis(2)); // let the plant drain its buffer
+        }
+    }
+    // Then a goodbye, so the plant stops and reports.
+    let mut b = vec![0u8; COMMAND_LEN];
+    CommandMsg {
+        seq: 2,
+        dof: 1,
+        flags: pushgrasp::hil::wire::BYE,
+        ..Default::default()
+    }
+    .encode(&mut b);
+    std::thread::sleep(Duration::from_millis(200));
+    tx.send_to(&b, addr).unwrap();
+    let rep = server.join().unwrap();
+    assert!(rep.bye);
+    assert_eq!(rep.commands_applied, 0, "a malformed command was applied");
+    assert_eq!(rep.ticks, 0);
+    // UDP on loopback may drop under a burst: every datagram that arrived was counted.
+    assert!(rep.dropped.total() > n / 2, "{:?}", rep.dropped);
+    assert!(rep.dropped.total() <= n);
+}
+
+#[test]
+fn a_stalled_link_holds_the_arm_and_the_run_goes_on() {
+    let cfg = Config {
+        threads: 1,
+        seed: 2,
+        ..Default::default()
+    };
+    let o = pushgrasp::bench::hil::HilOptions {
+        seconds: 3.0,
+        objects: 2,
+        faults: pushgrasp::hil::faults::FaultConfig {
+            stall_ms: 60,
+            ..Default::default()
+        },
+        timeout_periods: 20,
+        realtime: false,
+    };
+    let r = pushgrasp::bench::hil::run(&cfg, &o).unwrap();
+    assert!(
+        r.plant_holds >= 1,
+        "the plant never held the arm: {:?}",
+        r.plant
+    );
+    assert!(r.controller_stalls >= 1, "the controller saw no stall");
+    assert_eq!(r.limit_violations, 0);
+    assert!(r.plant.bye, "the run did not end cleanly");
+}

@@ -3,6 +3,7 @@
 //! figures for reports only; nothing else in the system reads them).
 
 pub mod decision;
+pub mod hil;
 pub mod nets;
 pub mod perception;
 pub mod sim;

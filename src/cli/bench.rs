@@ -1,4 +1,4 @@
-//! `bench sim | perception | nets`: the library's measurements (`pushgrasp::bench`), printed.
+//! `bench sim | perception | nets | decision | hil`: the library's measurements (`pushgrasp::bench`), printed.
 
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
@@ -17,9 +17,104 @@ pub enum BenchCommand {
     Perception(BenchPerceptionArgs),
     /// Q-network latency: push map (all rotations), 200 grasp candidates, one train step.
     Nets(BenchNetsArgs),
+    /// Hardware in the loop: the plant and the controller on two threads over a free-running
+    /// UDP link on loopback (1 kHz), grasps and pushes on a seeded scene, faults injected.
+    Hil(BenchHilArgs),
     /// The whole decision task (render → candidates → Q-networks → reachability) against the
     /// control loop's latency budget.
     Decision(BenchDecisionArgs),
+}
+
+#[derive(Args)]
+pub struct BenchHilArgs {
+    /// Seconds of controller ticks.
+    #[arg(long, default_value_t = 10.0)]
+    seconds: f64,
+    /// Objects in the scene (test set).
+    #[arg(long, default_value_t = 5)]
+    objects: usize,
+    /// The plant holds the arm after this many periods without a valid command.
+    #[arg(long, default_value_t = 20)]
+    timeout_periods: u64,
+    /// Master seed (overrides the config's `seed`): the scene and the faults' moments.
+    #[arg(long)]
+    seed: Option<u64>,
+    #[command(flatten)]
+    faults: pushgrasp::hil::faults::FaultConfig,
+    /// Ask the OS for SCHED_FIFO, locked memory and pinned threads (both cores are then busy
+    /// for the run).
+    #[arg(long)]
+    realtime: bool,
+    /// Write the latency-over-time plot here.
+    #[arg(long, value_name = "FILE.png")]
+    plot: Option<std::path::PathBuf>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl Report for pushgrasp::bench::hil::HilReport {
+    fn print(&self) {
+        println!(
+            "bench hil: {:.0} s over UDP loopback, faults {:?}",
+            self.seconds, self.faults
+        );
+        super::rows(&[
+            (
+                "round trip p50/p99/p99.9",
+                format!(
+                    "{:.0} / {:.0} / {:.0} µs",
+                    self.rtt_us_p50, self.rtt_us_p99, self.rtt_us_p999
+                ),
+            ),
+            ("jitter p99", format!("{:.0} µs", self.jitter_us_p99)),
+            (
+                "missed / late periods",
+                format!("{} / {}", self.missed_periods, self.late_periods),
+            ),
+            (
+                "dropped (controller)",
+                format!("{} {:?}", self.dropped.total(), self.dropped),
+            ),
+            (
+                "dropped (plant)",
+                format!(
+                    "{} {:?}",
+                    self.dropped_at_plant.total(),
+                    self.dropped_at_plant
+                ),
+            ),
+            (
+                "stalls / plant holds",
+                format!(
+                    "{} / {} ({} ticks held)",
+                    self.controller_stalls, self.plant_holds, self.plant_hold_ticks
+                ),
+            ),
+            (
+                "primitives",
+                format!(
+                    "{} started, {} grasps and {} pushes completed, {} guard stops",
+                    self.primitives_started,
+                    self.grasps_completed,
+                    self.pushes_completed,
+                    self.guard_stops
+                ),
+            ),
+            (
+                "limit violations",
+                format!(
+                    "{} (max {:.4} rad beyond)",
+                    self.limit_violations, self.max_limit_excursion_rad
+                ),
+            ),
+            (
+                "real time (controller)",
+                format!("{:?}", self.controller_realtime),
+            ),
+            ("real time (plant)", format!("{:?}", self.plant_realtime)),
+        ]);
+    }
 }
 
 #[derive(Args)]
@@ -200,6 +295,23 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
             apply_seed(&mut cfg, a.seed);
             let threads = a.threads.unwrap_or(cfg.threads);
             pushgrasp::bench::perception::stages(&cfg, a.objects, a.repeat, threads)?.emit(a.json)
+        }
+        BenchCommand::Hil(a) => {
+            apply_seed(&mut cfg, a.seed);
+            let r = pushgrasp::bench::hil::run(
+                &cfg,
+                &pushgrasp::bench::hil::HilOptions {
+                    seconds: a.seconds,
+                    objects: a.objects,
+                    faults: a.faults,
+                    timeout_periods: a.timeout_periods,
+                    realtime: a.realtime,
+                },
+            )?;
+            if let Some(p) = &a.plot {
+                pushgrasp::bench::hil::plot(&r, p)?;
+            }
+            r.emit(a.json)
         }
         BenchCommand::Decision(a) => {
             apply_seed(&mut cfg, a.seed);

@@ -2,5 +2,7 @@
 //! the wire format (`wire`) and the two ends (`link`: the plant served over UDP, and the
 //! networked `Robot` backend the controller drives).
 
+pub mod faults;
 pub mod link;
+pub mod rt;
 pub mod wire;

@@ -1,0 +1,239 @@
+//! `bench hil`: the plant (the simulated iiwa in a seeded scene) and the controller on two
+//! threads, talking only over a free-running UDP link on loopback, with faults injected on both
+//! sides. The controller runs top-down grasps and pushes at the scene's objects (their places
+//! read once from the scene before the plant takes it: the controller holds no world) until the
+//! run's ticks are spent, and reports the link's latency, jitter, missed and late periods,
+//! drops, guard stops, the primitives completed and any joint beyond its limits.
+
+use serde::Serialize;
+use std::net::UdpSocket;
+use std::time::Duration;
+
+use super::percentile;
+use crate::config::Config;
+use crate::control::{primitives, Controller, OutcomeKind};
+use crate::error::{Error, Result};
+use crate::hil::faults::FaultConfig;
+use crate::hil::link::{serve_realtime, FreeRobot, PlantOptions, RealtimeReport};
+use crate::hil::rt::{try_realtime, RealTime};
+use crate::hil::wire::Dropped;
+use crate::plant::{robot_setup, SimPlant};
+use crate::robot::reach::top_down;
+
+/// How to run.
+#[derive(Clone, Debug)]
+pub struct HilOptions {
+    pub seconds: f64,
+    pub objects: usize,
+    pub faults: FaultConfig,
+    pub timeout_periods: u64,
+    /// Ask for SCHED_FIFO, locked memory and pinned threads (two spinning real-time threads
+    /// take both cores of a 2-core machine for the run).
+    pub realtime: bool,
+}
+
+/// What `bench hil` measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct HilReport {
+    pub seconds: f64,
+    pub faults: FaultConfig,
+    pub rtt_us_p50: f64,
+    pub rtt_us_p99: f64,
+    pub rtt_us_p999: f64,
+    pub jitter_us_p99: f64,
+    pub missed_periods: u64,
+    pub late_periods: u64,
+    /// Dropped on the controller's side and on the plant's, by reason.
+    pub dropped: Dropped,
+    pub dropped_at_plant: Dropped,
+    pub guard_stops: u64,
+    pub grasps_completed: u64,
+    pub pushes_completed: u64,
+    pub primitives_started: u64,
+    pub controller_stalls: u64,
+    pub plant_holds: u64,
+    pub plant_hold_ticks: u64,
+    pub limit_violations: u64,
+    pub max_limit_excursion_rad: f64,
+    pub plant: RealtimeReport,
+    pub controller_realtime: RealTime,
+    pub plant_realtime: RealTime,
+    /// The stall window, s from the start, when one was injected.
+    pub stall_s: Option<(f64, f64)>,
+    /// (s, µs) round-trip samples, for the plot (not in the JSON).
+    #[serde(skip)]
+    pub rtt_series: Vec<(f64, f64)>,
+}
+
+/// Runs the bench.
+pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
+    o.faults.validate()?;
+    let period = Duration::from_secs_f64(cfg.sim.dt_s);
+    let ticks = (o.seconds / cfg.sim.dt_s).round() as u64;
+    let (model, kin) = robot_setup(cfg)?;
+    let world = super::settled_scene(cfg, o.objects)?;
+    let targets: Vec<[f64; 3]> = world
+        .objects()
+        .filter_map(|(id, _)| world.centre_of_mass(id).ok())
+        .filter(|c| cfg.workspace.contains_xy((*c).into()))
+        .map(|c| [c.x, c.y, c.z])
+        .collect();
+    if targets.is_empty() {
+        return Err(Error::invalid(
+            "bench hil",
+            "the scene has no object in the workspace",
+        ));
+    }
+    let sock = UdpSocket::bind("127.0.0.1:0")
+        .map_err(|e| Error::invalid("bench hil: bind", e.to_string()))?;
+    let addr = sock
+        .local_addr()
+        .map_err(|e| Error::invalid("bench hil", e.to_string()))?;
+    let plant_opts = PlantOptions {
+        period,
+        timeout_periods: o.timeout_periods,
+        // A bound in case the controller never says goodbye.
+        ticks: ticks + (30.0 / cfg.sim.dt_s) as u64,
+        run: period * ticks as u32,
+        faults: o.faults,
+        seed: cfg.seed,
+        limits: model.arm_limits(),
+    };
+    let (cfg2, model2, realtime) = (cfg.clone(), model.clone(), o.realtime);
+    let plant = std::thread::spawn(move || -> Result<(RealtimeReport, RealTime)> {
+        let rt = if realtime {
+            try_realtime(80, Some(1))
+        } else {
+            RealTime::default()
+        };
+        let mut p = SimPlant::new(world, &model2, &cfg2, &cfg2.robot.home)?;
+        Ok((serve_realtime(&mut p, &sock, &plant_opts)?, rt))
+    });
+    let controller_rt = if o.realtime {
+        try_realtime(70, Some(0))
+    } else {
+        RealTime::default()
+    };
+    let robot = FreeRobot::connect(
+        addr,
+        period,
+        Duration::from_secs(5),
+        o.faults,
+        cfg.seed,
+        period * ticks as u32,
+    )?;
+    let mut ctl = Controller::new(robot, kin, cfg, &cfg.robot.home);
+    ctl.stop_at = Some(ticks);
+    let (mut started, mut grasps, mut pushes, mut guard_stops) = (0u64, 0u64, 0u64, 0u64);
+    let home = cfg.robot.home.clone();
+    let mut k = 0usize;
+    let result = (|| -> Result<()> {
+        while !ctl.out_of_ticks() {
+            let t = targets[k % targets.len()];
+            let program = if k.is_multiple_of(2) {
+                primitives::grasp(
+                    &top_down([t[0], t[1], t[2].max(0.02)], 0.4 * k as f64),
+                    0.05,
+                    &home,
+                    &ctl.bin_pose(),
+                    &ctl.gripper_model(),
+                    &cfg.control,
+                )
+            } else {
+                let start = primitives::PushStart {
+                    x: t[0] - 0.06,
+                    y: t[1],
+                    theta: 0.0,
+                    surface: 0.0,
+                };
+                primitives::push(
+                    &start,
+                    cfg.grasp_search().hand.centre_from_tip,
+                    &home,
+                    &ctl.natural_closing(),
+                    &cfg.control,
+                )
+            };
+            k += 1;
+            started += 1;
+            let out = ctl.run(&program)?;
+            match out.kind {
+                OutcomeKind::GuardStop => guard_stops += 1,
+                OutcomeKind::Executed | OutcomeKind::TableCollision
+                    if out.primitive == primitives::PrimitiveKind::Grasp =>
+                {
+                    grasps += 1
+                }
+                OutcomeKind::Executed | OutcomeKind::TableCollision => pushes += 1,
+                _ => {}
+            }
+        }
+        Ok(())
+    })();
+    ctl.robot.bye()?;
+    let (plant_rep, plant_rt) = plant
+        .join()
+        .map_err(|_| Error::invalid("bench hil", "the plant thread panicked"))??;
+    result?;
+    let r = &ctl.robot;
+    let mut rtt: Vec<f64> = plant_rep.rtt_us.iter().map(|x| x.1).collect();
+    rtt.sort_by(f64::total_cmp);
+    let mut jit = r.jitter_us.clone();
+    jit.sort_by(f64::total_cmp);
+    let stall_s = r
+        .stall_window()
+        .map(|(a, b)| (a.as_secs_f64(), b.as_secs_f64()));
+    Ok(HilReport {
+        seconds: o.seconds,
+        faults: o.faults,
+        rtt_us_p50: percentile(&rtt, 0.5),
+        rtt_us_p99: percentile(&rtt, 0.99),
+        rtt_us_p999: percentile(&rtt, 0.999),
+        jitter_us_p99: percentile(&jit, 0.99),
+        missed_periods: r.missed_periods,
+        late_periods: r.late_periods,
+        dropped: r.dropped,
+        dropped_at_plant: plant_rep.dropped,
+        guard_stops,
+        grasps_completed: grasps,
+        pushes_completed: pushes,
+        primitives_started: started,
+        controller_stalls: r.stalls,
+        plant_holds: plant_rep.holds,
+        plant_hold_ticks: plant_rep.hold_ticks,
+        limit_violations: plant_rep.limit_violations,
+        max_limit_excursion_rad: plant_rep.max_limit_excursion_rad,
+        controller_realtime: controller_rt,
+        plant_realtime: plant_rt,
+        stall_s: stall_s.or(plant_rep.stall_s),
+        rtt_series: plant_rep.rtt_us.clone(),
+        plant: plant_rep,
+    })
+}
+
+/// Round-trip latency over time (the plot helper), with the stall window when there was one.
+pub fn plot(rep: &HilReport, path: &std::path::Path) -> Result<()> {
+    let step = (rep.rtt_series.len() / 4000).max(1);
+    let mut series = vec![crate::plot::Series {
+        name: "round trip, µs".into(),
+        points: rep.rtt_series.iter().step_by(step).copied().collect(),
+    }];
+    if let Some((a, b)) = rep.stall_s {
+        let top = rep.rtt_us_p999.max(1.0);
+        series.push(crate::plot::Series {
+            name: "stall injected".into(),
+            points: vec![(a, 0.0), (a, top), (b, top), (b, 0.0)],
+        });
+    }
+    crate::plot::lines(
+        path,
+        &crate::plot::Labels {
+            title: "HIL link: command → state round trip",
+            x: "time, s",
+            y: "round trip, µs",
+        },
+        &series,
+        None,
+        (900, 420),
+    )
+}
