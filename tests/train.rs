@@ -27,8 +27,20 @@ fn config_file(dir: &Path) -> PathBuf {
 }
 
 fn train(cfg: &Path, out: &Path, actions: u64, resume: bool) -> serde_json::Value {
+    train_method("ours", cfg, out, actions, resume)
+}
+
+fn train_method(
+    method: &str,
+    cfg: &Path,
+    out: &Path,
+    actions: u64,
+    resume: bool,
+) -> serde_json::Value {
     let mut args = vec![
         "train".to_string(),
+        "--method".into(),
+        method.into(),
         "--config".into(),
         cfg.display().to_string(),
         "--out".into(),
@@ -67,7 +79,7 @@ fn timeless(log: &[LogLine]) -> Vec<serde_json::Value> {
 }
 
 fn assert_same_weights(a: &Path, b: &Path) {
-    let spec = spec_of(&Config::default());
+    let spec = Nets::read_meta(a).unwrap().spec;
     let (na, nb) = (Nets::load(a, spec).unwrap(), Nets::load(b, spec).unwrap());
     let (va, vb) = (na.vs.variables(), nb.vs.variables());
     assert_eq!(va.len(), vb.len());
@@ -384,4 +396,76 @@ fn the_push_target_follows_the_target_copy_not_the_online_net() {
         (v2 - best2).abs() > 1e-6,
         "the value followed the online net"
     );
+}
+
+#[test]
+fn each_methods_reward_and_target_rule_on_hand_built_transitions() {
+    use pushgrasp::learn::trainer::label_for;
+    use pushgrasp::learn::Method::{Ours, OursPushReward, Vpg};
+    use pushgrasp::outcome::PrimitiveKind::{Grasp, Push};
+    let g = 0.5;
+    // (method, primitive, held, changed, V(s′)) → (label, reward, success)
+    let cases = [
+        (Ours, Grasp, true, true, Some(0.8), (1.0, 1.0, true)),
+        (Ours, Grasp, false, true, Some(0.8), (0.0, 0.0, false)),
+        (Ours, Push, false, true, Some(0.8), (0.4, 0.0, true)),
+        (Ours, Push, false, false, Some(0.8), (0.0, 0.0, false)),
+        (Ours, Push, false, true, Some(3.0), (0.5, 0.0, true)), // V clamped to 1
+        (Ours, Push, false, true, None, (0.0, 0.0, true)),      // the scene ended
+        (
+            OursPushReward,
+            Push,
+            false,
+            true,
+            Some(0.8),
+            (0.9, 0.5, true),
+        ),
+        (
+            OursPushReward,
+            Push,
+            false,
+            false,
+            Some(0.8),
+            (0.0, 0.0, false),
+        ),
+        (
+            OursPushReward,
+            Grasp,
+            true,
+            true,
+            Some(0.8),
+            (1.0, 1.0, true),
+        ),
+        (Vpg, Grasp, true, true, Some(0.8), (1.4, 1.0, true)),
+        (Vpg, Grasp, false, true, Some(0.8), (0.4, 0.0, false)),
+        (Vpg, Push, false, true, Some(0.8), (0.9, 0.5, true)),
+        (Vpg, Push, false, false, Some(0.8), (0.0, 0.0, false)),
+        (Vpg, Push, false, true, Some(5.0), (1.5, 0.5, true)), // V clamped to 1 / (1 − γ)
+    ];
+    for (m, p, held, changed, v, want) in cases {
+        let got = label_for(m, p, held, changed, g, v);
+        assert!(
+            (got.0 - want.0).abs() < 1e-6 && got.1 == want.1 && got.2 == want.2,
+            "{m:?} {p:?} held {held} changed {changed} V {v:?}: {got:?}, expected {want:?}"
+        );
+    }
+}
+
+#[test]
+fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = config_file(dir.path());
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let s = train_method("vpg", &cfg, &a, 6, false);
+    assert_eq!(s["method"], "vpg");
+    let log = read_log(&a).unwrap();
+    assert!(log
+        .iter()
+        .any(|l| matches!(l.act, pushgrasp::policy::Action::GraspTopDown { .. })));
+    let meta = Nets::read_meta(&a.join("final.ot")).unwrap();
+    assert_eq!(meta.spec.architecture, pushgrasp::policy::Architecture::Vpg);
+    train_method("vpg", &cfg, &b, 3, false);
+    train_method("vpg", &cfg, &b, 6, true);
+    assert_eq!(timeless(&log), timeless(&read_log(&b).unwrap()));
+    assert_same_weights(&a.join("final.ot"), &b.join("final.ot"));
 }

@@ -16,7 +16,7 @@ use pushgrasp::learn::{Method, TrainOptions, TrainSummary, Trainer};
 #[derive(Args)]
 pub struct TrainArgs {
     /// Learning rule: ours (no push reward), ours-push-reward (VPG's 0.5 for a push that changed
-    /// the scene), vpg (not built yet).
+    /// the scene), vpg (VPG: dense push and top-down grasp maps, reward 1 / 0.5, no target copy).
     #[arg(long, value_enum, default_value = "ours")]
     method: Method,
     /// Run directory: run.json, log.jsonl, replay/, checkpoints/, curves.png, final.ot.

@@ -99,13 +99,7 @@ pub fn action_cap(n: usize) -> usize {
 /// The policy a name gives: `geometric`, `random`, or `model:PATH` (a saved model, greedy).
 pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Policy>> {
     if let Some(path) = name.strip_prefix("model:") {
-        let (nets, meta) = crate::policy::Nets::load_model(Path::new(path), cfg)?;
-        if meta.spec.architecture != crate::policy::Architecture::Paper {
-            return Err(Error::invalid(
-                format!("model {path}"),
-                "VPG models are not evaluated by this build yet",
-            ));
-        }
+        let (nets, _meta) = crate::policy::Nets::load_model(Path::new(path), cfg)?;
         return Ok(Box::new(crate::policy::learned::QPolicy::new(
             nets,
             cfg.workspace.centre(),

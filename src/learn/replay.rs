@@ -31,6 +31,11 @@ pub enum Executed {
         features: Vec<f32>,
         pixel: (usize, usize),
     },
+    /// VPG's top-down grasp at `pixel`, closing along rotation `rotation`.
+    GraspTopDown {
+        pixel: (usize, usize),
+        rotation: usize,
+    },
 }
 
 /// One transition's record (a line of `index.jsonl`).
@@ -293,7 +298,7 @@ impl Replay {
                     features.len()
                 ),
             )),
-            Executed::Push { .. } => Err(Error::invalid(
+            Executed::Push { .. } | Executed::GraspTopDown { .. } => Err(Error::invalid(
                 format!("replay entry {}", e.action),
                 "a push has no grasp features",
             )),

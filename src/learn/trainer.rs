@@ -225,7 +225,20 @@ pub fn run_config(out: &Path) -> Result<Config> {
     Config::load(&out.join("config.toml"))
 }
 
-/// The nets' spec of a config.
+/// The nets a method trains under a config (VPG's two FCNs, or the paper's push FCN and
+/// grasp scorer).
+pub fn spec_for(cfg: &Config, method: Method) -> NetSpec {
+    NetSpec {
+        architecture: if method == Method::Vpg {
+            crate::policy::Architecture::Vpg
+        } else {
+            crate::policy::Architecture::Paper
+        },
+        ..spec_of(cfg)
+    }
+}
+
+/// The paper's nets' spec of a config.
 pub fn spec_of(cfg: &Config) -> NetSpec {
     NetSpec {
         architecture: crate::policy::Architecture::Paper,
@@ -242,7 +255,8 @@ pub struct Trainer {
     tc: TrainConfig,
     opts: TrainOptions,
     policy: QPolicy,
-    target: TargetNet,
+    /// The push net's target copy θ⁻ (VPG keeps none: its targets come from the online nets).
+    target: Option<TargetNet>,
     opt_push: Sgd,
     opt_grasp: Sgd,
     replay: Replay,
@@ -264,12 +278,6 @@ fn checkpoints(out: &Path) -> PathBuf {
 impl Trainer {
     /// A new run in `opts.out`, or the last checkpoint of the run there with `opts.resume`.
     pub fn open(cfg: &Config, opts: TrainOptions) -> Result<Self> {
-        if opts.method == Method::Vpg {
-            return Err(Error::invalid(
-                "--method vpg",
-                "VPG's dense top-down grasp training is not built yet: use ours or ours-push-reward",
-            ));
-        }
         if opts.checkpoint_every == 0 {
             return Err(Error::invalid("--checkpoint-every", "must be >= 1"));
         }
@@ -279,7 +287,7 @@ impl Trainer {
             method: opts.method,
             seed: cfg.seed,
             config_hash: cfg.hash(),
-            spec: spec_of(cfg),
+            spec: spec_for(cfg, opts.method),
             commit: crate::commit(),
         };
         let run_json = opts.out.join("run.json");
@@ -369,7 +377,14 @@ impl Trainer {
         log: Vec<LogLine>,
     ) -> Result<Self> {
         let p = &cfg.policy;
-        let target = TargetNet::new(&nets)?;
+        let target = match nets.spec.architecture {
+            crate::policy::Architecture::Paper => Some(TargetNet::new(&nets)?),
+            crate::policy::Architecture::Vpg => None,
+        };
+        let (push_prefix, grasp_prefix) = match nets.spec.architecture {
+            crate::policy::Architecture::Paper => ("push.", "grasp."),
+            crate::policy::Architecture::Vpg => ("vpg.push.", "vpg.grasp."),
+        };
         let policy = QPolicy::new(
             nets,
             cfg.workspace.centre(),
@@ -380,8 +395,8 @@ impl Trainer {
         Ok(Self {
             cfg: cfg.clone(),
             tc: cfg.train.clone(),
-            opt_push: Sgd::new("push.", p.learning_rate, p.momentum, p.weight_decay),
-            opt_grasp: Sgd::new("grasp.", p.learning_rate, p.momentum, p.weight_decay),
+            opt_push: Sgd::new(push_prefix, p.learning_rate, p.momentum, p.weight_decay),
+            opt_grasp: Sgd::new(grasp_prefix, p.learning_rate, p.momentum, p.weight_decay),
             opts,
             policy,
             target,
@@ -396,7 +411,7 @@ impl Trainer {
 
     fn resume(cfg: &Config, opts: TrainOptions, dir: &Path) -> Result<Self> {
         let state: State = read_json(&dir.join("state.json"))?;
-        let spec = spec_of(cfg);
+        let spec = spec_for(cfg, opts.method);
         let nets = Nets::load(&dir.join("nets.ot"), spec)?;
         let log_path = opts.out.join("log.jsonl");
         let text = std::fs::read_to_string(&log_path).unwrap_or_default();
@@ -437,7 +452,9 @@ impl Trainer {
             cfg.perception.heightmap_resolution_m,
         )?;
         let mut t = Self::assemble(cfg, opts, nets, state, replay, log)?;
-        t.target.load(&dir.join("target.ot"))?;
+        if let Some(target) = t.target.as_mut() {
+            target.load(&dir.join("target.ot"))?;
+        }
         t.opt_push
             .load(&dir.join("opt_push.ot"), &t.policy.nets.vs)?;
         t.opt_grasp
@@ -600,9 +617,10 @@ impl Trainer {
                         .unwrap_or_else(|| clamp_pixel(h, t.x, t.y)),
                 }
             }
-            Action::GraspTopDown { .. } => {
-                return Err(Error::invalid("training", "top-down grasps belong to VPG"))
-            }
+            Action::GraspTopDown { pixel, rotation } => Executed::GraspTopDown {
+                pixel: *pixel,
+                rotation: *rotation,
+            },
         };
         let scene = self.state.scene.as_mut().expect("scene");
         scene.actions.push(d.action.clone());
@@ -667,7 +685,16 @@ impl Trainer {
     }
 
     fn future_value(&self, next: &QValues, next_h: &Heightmap) -> Result<f32> {
-        future_value(&self.target, next, next_h)
+        match &self.target {
+            Some(t) => future_value(t, next, next_h),
+            // VPG: the best next action's Q from the online nets, over both maps.
+            None => Ok(next
+                .best_push()
+                .map(|p| p.2)
+                .into_iter()
+                .chain(next.best_topdown().map(|g| g.2))
+                .fold(0.0f32, f32::max)),
+        }
     }
 
     fn train_transition(
@@ -679,27 +706,20 @@ impl Trainer {
         let t0 = Instant::now();
         let mut line = p.line;
         let h = self.replay.staged(line.action)?;
-        let (label, reward, success) = match line.primitive {
-            PrimitiveKind::Grasp => {
-                let held = line.grasped == Some(true);
-                (held as u8 as f32, held as u8 as f32, held)
-            }
-            PrimitiveKind::Push => {
-                if !line.changed {
-                    (0.0, 0.0, false)
-                } else {
-                    let r = self.opts.method.push_reward();
-                    // V(s′) is a grasp-success probability or half of one (γ = 0.5 and
-                    // pushes earn nothing): bounded by [0, 1], and clamped there so that an
-                    // over-estimated push never bootstraps above what a grasp can return.
-                    let v = match next {
-                        Some((q, nh)) => self.future_value(q, nh)?.clamp(0.0, VALUE_BOUND),
-                        None => 0.0,
-                    };
-                    (r + self.tc.gamma as f32 * v, r, true)
-                }
-            }
+        // The future value is needed only where the rule bootstraps.
+        let needs_future = line.changed || self.opts.method == Method::Vpg;
+        let v = match next {
+            Some((q, nh)) if needs_future => Some(self.future_value(q, nh)?),
+            _ => None,
         };
+        let (label, reward, success) = label_for(
+            self.opts.method,
+            line.primitive,
+            line.grasped == Some(true),
+            line.changed,
+            self.tc.gamma as f32,
+            v,
+        );
         let (loss, _) = self.update(&h, &p.executed, label)?;
         line.label = label;
         line.reward = reward;
@@ -748,6 +768,19 @@ impl Trainer {
                 self.state.grasp_updates += 1;
                 Ok(r)
             }
+            Executed::GraspTopDown { pixel, rotation } => {
+                let r = map_step(
+                    &self.policy.nets,
+                    &mut self.opt_grasp,
+                    h,
+                    *pixel,
+                    *rotation,
+                    label,
+                    true,
+                )?;
+                self.state.grasp_updates += 1;
+                Ok(r)
+            }
             Executed::Push { pixel, rotation } => {
                 let r = push_step(
                     &self.policy.nets,
@@ -763,7 +796,9 @@ impl Trainer {
                     .push_updates
                     .is_multiple_of(self.tc.target_update_every)
                 {
-                    self.target.hard_update(&self.policy.nets)?;
+                    if let Some(target) = self.target.as_mut() {
+                        target.hard_update(&self.policy.nets)?;
+                    }
                 }
                 Ok(r)
             }
@@ -837,7 +872,9 @@ impl Trainer {
         self.policy
             .nets
             .save_with(&tmp.join("nets.ot"), &hash, &self.cfg, Some(&meta))?;
-        self.target.save(&tmp.join("target.ot"))?;
+        if let Some(target) = &self.target {
+            target.save(&tmp.join("target.ot"))?;
+        }
         self.opt_push.save(&tmp.join("opt_push.ot"))?;
         self.opt_grasp.save(&tmp.join("opt_grasp.ot"))?;
         let state = serde_json::to_string(&self.state)
@@ -907,6 +944,45 @@ impl Trainer {
     }
 }
 
+/// The training label of a transition, its reward, and its outcome class (held / changed),
+/// by the method's rule (paper III-A; VPG's code), given V(s′) (`None`: the scene ended).
+///
+/// - ours: grasp → 1 if held, else 0 (binary cross-entropy, no bootstrap); push → 0 when
+///   nothing changed, else γ·V(s′), V clamped to [0, 1] (a grasp's Q is a probability).
+/// - ours-push-reward: as ours, a push that changed the scene earning 0.5 + γ·V(s′).
+/// - vpg: grasp → (1 if held) + γ·V(s′); push → 0 when nothing changed, else 0.5 + γ·V(s′);
+///   V clamped to [0, 1 / (1 − γ)] (a discounted sum of rewards of at most 1).
+pub fn label_for(
+    method: Method,
+    primitive: PrimitiveKind,
+    held: bool,
+    changed: bool,
+    gamma: f32,
+    future: Option<f32>,
+) -> (f32, f32, bool) {
+    let bound = if method == Method::Vpg {
+        1.0 / (1.0 - gamma)
+    } else {
+        VALUE_BOUND
+    };
+    let v = future.map_or(0.0, |v| v.clamp(0.0, bound));
+    match primitive {
+        PrimitiveKind::Grasp => {
+            let r = held as u8 as f32;
+            if method == Method::Vpg {
+                (r + gamma * v, r, held)
+            } else {
+                (r, r, held)
+            }
+        }
+        PrimitiveKind::Push if !changed => (0.0, 0.0, false),
+        PrimitiveKind::Push => {
+            let r = method.push_reward();
+            (r + gamma * v, r, true)
+        }
+    }
+}
+
 /// The push TD target's future value V(s′): the best next action by the online nets' Q
 /// (`next`: every allowed push pixel and every grasp candidate), valued by the target copy
 /// θ⁻ for a push and by the grasp scorer for a grasp (the paper keeps no target copy of it).
@@ -962,8 +1038,30 @@ pub fn push_step(
     rotation: usize,
     label: f32,
 ) -> Result<(f32, f32)> {
-    let NetsKind::Paper { push, .. } = &nets.nets else {
-        return Err(Error::invalid("training", "needs the paper's nets"));
+    map_step(nets, opt, h, pixel, rotation, label, false)
+}
+
+/// One SGD step of a dense rotated map — the push net, or (with `grasp_map`) VPG's grasp
+/// FCN — on one executed pixel and rotation against its label (Huber).
+pub fn map_step(
+    nets: &Nets,
+    opt: &mut Sgd,
+    h: &Heightmap,
+    pixel: (usize, usize),
+    rotation: usize,
+    label: f32,
+    grasp_map: bool,
+) -> Result<(f32, f32)> {
+    let push = match (&nets.nets, grasp_map) {
+        (NetsKind::Paper { push, .. }, false) => push,
+        (NetsKind::Vpg(v), false) => &v.push,
+        (NetsKind::Vpg(v), true) => &v.grasp,
+        (NetsKind::Paper { .. }, true) => {
+            return Err(Error::invalid(
+                "training",
+                "the paper's nets have no dense grasp map",
+            ))
+        }
     };
     opt.zero_grad(&nets.vs);
     let (color, depth) = (input::color_tensor(h), input::depth_tensor(h));

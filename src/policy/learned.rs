@@ -32,29 +32,44 @@ pub struct QValues {
     pub push: Vec<f32>,
     /// Whether a push may start at each pixel (rows × cols).
     pub push_mask: Vec<bool>,
-    /// Grasp success probability per candidate.
+    /// Grasp success probability per candidate (the paper's scorer).
     pub grasp: Vec<f32>,
+    /// VPG's dense top-down grasp Q, [rotations × rows × cols] (empty for the paper's nets).
+    pub grasp_map: Vec<f32>,
+    /// Where VPG may grasp (occupied pixels), rows × cols.
+    pub grasp_mask: Vec<bool>,
     pub rows: usize,
     pub cols: usize,
     /// Wall time of the forward passes, ms.
     pub nets_ms: f64,
 }
 
+/// The best entry of a [rotations × rows × cols] map among the masked pixels: (pixel,
+/// rotation, Q).
+fn best_in(map: &[f32], mask: &[bool], cols: usize) -> Option<((usize, usize), usize, f32)> {
+    let n = mask.len();
+    let mut best: Option<((usize, usize), usize, f32)> = None;
+    for (i, q) in map.iter().enumerate() {
+        let p = i % n;
+        if !mask[p] {
+            continue;
+        }
+        if best.is_none_or(|b| *q > b.2) {
+            best = Some(((p / cols, p % cols), i / n, *q));
+        }
+    }
+    best
+}
+
 impl QValues {
     /// The best push (rotation, row, col) and its Q, among the allowed start pixels.
     pub fn best_push(&self) -> Option<((usize, usize), usize, f32)> {
-        let n = self.rows * self.cols;
-        let mut best: Option<((usize, usize), usize, f32)> = None;
-        for (i, q) in self.push.iter().enumerate() {
-            let p = i % n;
-            if !self.push_mask[p] {
-                continue;
-            }
-            if best.is_none_or(|b| *q > b.2) {
-                best = Some(((p / self.cols, p % self.cols), i / n, *q));
-            }
-        }
-        best
+        best_in(&self.push, &self.push_mask, self.cols)
+    }
+
+    /// VPG's best top-down grasp (pixel, rotation, Q), among the occupied pixels.
+    pub fn best_topdown(&self) -> Option<((usize, usize), usize, f32)> {
+        best_in(&self.grasp_map, &self.grasp_mask, self.cols)
     }
 
     /// The best grasp candidate and its Q.
@@ -76,7 +91,10 @@ impl QValues {
                 .get((rotation * self.rows + pixel.0) * self.cols + pixel.1)
                 .copied(),
             Action::Grasp { candidate } => self.grasp.get(*candidate).copied(),
-            Action::GraspTopDown { .. } => None,
+            Action::GraspTopDown { pixel, rotation } => self
+                .grasp_map
+                .get((rotation * self.rows + pixel.0) * self.cols + pixel.1)
+                .copied(),
         }
     }
 }
@@ -147,33 +165,44 @@ pub fn clamp_pixel(h: &crate::perception::heightmap::Heightmap, x: f64, y: f64) 
     (row as usize, col as usize)
 }
 
-/// Q values of the paper's nets on `obs` (eval mode, no gradient).
+/// Q values of the nets on `obs` (eval mode, no gradient): the paper's push map and grasp
+/// scorer, or VPG's two dense maps.
 pub fn evaluate(nets: &Nets, obs: &Observation, centre: [f64; 3]) -> Result<QValues> {
-    let NetsKind::Paper { push, grasp } = &nets.nets else {
-        return Err(Error::invalid(
-            "learned policy",
-            "needs the paper's nets (architecture \"paper\")",
-        ));
-    };
     let t0 = std::time::Instant::now();
     let h = &obs.heightmap;
     let (color, depth) = (input::color_tensor(h), input::depth_tensor(h));
+    let flat = |q: &Tensor| Vec::<f32>::from(&q.flatten(0, -1));
     tch::no_grad(|| {
-        let q = push.forward_t(&color, &depth, false)?;
-        push_net::check_finite(&q, "push Q map")?;
-        let grasp_q = if obs.candidates.is_empty() {
-            Vec::new()
-        } else {
-            let (f, p) = candidate_tensors(obs, centre);
-            let fmap = grasp.feature_map(&color, false)?;
-            let s = grasp.scores(&fmap, &f, &p)?;
-            push_net::check_finite(&s, "grasp Q")?;
-            Vec::<f32>::from(&s)
+        let (push_q, grasp_q, grasp_map, grasp_mask) = match &nets.nets {
+            NetsKind::Paper { push, grasp } => {
+                let q = push.forward_t(&color, &depth, false)?;
+                push_net::check_finite(&q, "push Q map")?;
+                let grasp_q = if obs.candidates.is_empty() {
+                    Vec::new()
+                } else {
+                    let (f, p) = candidate_tensors(obs, centre);
+                    let fmap = grasp.feature_map(&color, false)?;
+                    let s = grasp.scores(&fmap, &f, &p)?;
+                    push_net::check_finite(&s, "grasp Q")?;
+                    Vec::<f32>::from(&s)
+                };
+                (flat(&q), grasp_q, Vec::new(), Vec::new())
+            }
+            NetsKind::Vpg(v) => {
+                let q = v.push.forward_t(&color, &depth, false)?;
+                push_net::check_finite(&q, "push Q map")?;
+                let g = v.grasp.forward_t(&color, &depth, false)?;
+                push_net::check_finite(&g, "grasp Q map")?;
+                let occupied = h.heights.iter().map(|v| *v > OCCUPIED).collect();
+                (flat(&q), Vec::new(), flat(&g), occupied)
+            }
         };
         Ok(QValues {
-            push: Vec::<f32>::from(&q.flatten(0, -1)),
+            push: push_q,
             push_mask: push_mask(h),
             grasp: grasp_q,
+            grasp_map,
+            grasp_mask,
             rows: h.rows,
             cols: h.cols,
             nets_ms: t0.elapsed().as_secs_f64() * 1e3,
@@ -184,6 +213,43 @@ pub fn evaluate(nets: &Nets, obs: &Observation, centre: [f64; 3]) -> Result<QVal
 /// The greedy order of a Q evaluation: grasps better than the best push (best first), the
 /// push, then the other grasps (the environment takes the first the arm can execute).
 pub fn greedy_order(q: &QValues) -> Vec<Decision> {
+    if !q.grasp_map.is_empty() {
+        // VPG: the better of the two maps' best.
+        let push = q.best_push();
+        let grasp = q.best_topdown();
+        let d = match (push, grasp) {
+            // Ties go to the grasp (an untrained VPG values everything at 0).
+            (Some(p), Some(g)) if g.2 >= p.2 => Some((
+                Action::GraspTopDown {
+                    pixel: g.0,
+                    rotation: g.1,
+                },
+                g.2,
+            )),
+            (Some(p), _) => Some((
+                Action::Push {
+                    pixel: p.0,
+                    rotation: p.1,
+                },
+                p.2,
+            )),
+            (None, Some(g)) => Some((
+                Action::GraspTopDown {
+                    pixel: g.0,
+                    rotation: g.1,
+                },
+                g.2,
+            )),
+            (None, None) => None,
+        };
+        return d
+            .map(|(action, s)| Decision {
+                action,
+                score: s as f64,
+            })
+            .into_iter()
+            .collect();
+    }
     let mut grasps: Vec<(usize, f32)> = q.grasp.iter().copied().enumerate().collect();
     grasps.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
     let push = q.best_push().map(|(pixel, rotation, s)| Decision {
@@ -240,6 +306,26 @@ impl QPolicy {
         greedy: Vec<Decision>,
     ) -> Vec<Decision> {
         let band: Vec<usize> = (0..q.push_mask.len()).filter(|&i| q.push_mask[i]).collect();
+        if !q.grasp_map.is_empty() {
+            // VPG: a random primitive, then a random allowed pixel and rotation of it.
+            let occupied: Vec<usize> = (0..q.grasp_mask.len())
+                .filter(|&i| q.grasp_mask[i])
+                .collect();
+            let grasp = !occupied.is_empty() && (band.is_empty() || self.explore.gen_bool(0.5));
+            let pool = if grasp { &occupied } else { &band };
+            let Some(&p) = pool.choose(&mut self.explore) else {
+                return greedy;
+            };
+            let rotation = self.explore.gen_range(0..obs.rotations.max(1));
+            let pixel = (p / q.cols, p % q.cols);
+            let action = if grasp {
+                Action::GraspTopDown { pixel, rotation }
+            } else {
+                Action::Push { pixel, rotation }
+            };
+            let score = q.of(&action).unwrap_or(0.0) as f64;
+            return vec![Decision { action, score }];
+        }
         let grasp = !obs.candidates.is_empty() && (band.is_empty() || self.explore.gen_bool(0.5));
         if grasp {
             let mut order: Vec<usize> = (0..obs.candidates.len()).collect();
