@@ -77,6 +77,10 @@ pub struct DemoArgs {
     /// Output directory of the demo's records.
     #[arg(long, value_name = "DIR", default_value = "target/demo")]
     out: PathBuf,
+    /// The policy: geometric, random or model:FILE.ot (e.g. the shipped
+    /// model:assets/models/ours.ot).
+    #[arg(long, default_value = "geometric")]
+    policy: String,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -262,7 +266,7 @@ pub fn merge(a: MergeArgs) -> Result<()> {
 
 pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
     let opts = EvalOptions {
-        policy: "geometric".into(),
+        policy: a.policy,
         suite: Suite::Random {
             shapes: ShapeSet::Train,
             objects: 4,
