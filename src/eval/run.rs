@@ -100,13 +100,17 @@ pub fn action_cap(n: usize) -> usize {
 pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Policy>> {
     if let Some(path) = name.strip_prefix("model:") {
         let (nets, _meta) = crate::policy::Nets::load_model(Path::new(path), cfg)?;
-        return Ok(Box::new(crate::policy::learned::QPolicy::new(
+        let mut p = crate::policy::learned::QPolicy::new(
             nets,
             cfg.workspace.centre(),
             0.0,
             seeds.stream("model_policy"),
             name,
-        )));
+        );
+        // A frozen greedy policy would repeat an action that failed on an unchanged scene
+        // until the trial's cap (docs/decisions.md "Learning").
+        p.avoid_repeats = true;
+        return Ok(Box::new(p));
     }
     match name {
         "geometric" => Ok(Box::new(Geometric::default())),

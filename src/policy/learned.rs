@@ -282,10 +282,53 @@ pub struct QPolicy {
     pub last: Option<(QValues, bool)>,
     /// The last evaluation error (a policy cannot return one through the trait).
     pub error: Option<Error>,
+    /// In evaluation: skip actions that just failed on an unchanged scene (see `outcome`).
+    pub avoid_repeats: bool,
+    futile_pushes: Vec<((usize, usize), usize)>,
+    failed_grasps: Vec<nalgebra::Isometry3<f64>>,
+    failed_topdown: Vec<((usize, usize), usize)>,
     name: String,
 }
 
+/// A push or top-down grasp this near (pixels, same rotation) to one that failed is skipped.
+const SAME_PIXEL: usize = 10;
+
+fn near_pixel(a: (usize, usize), b: (usize, usize)) -> bool {
+    a.0.abs_diff(b.0) <= SAME_PIXEL && a.1.abs_diff(b.1) <= SAME_PIXEL
+}
+
 impl QPolicy {
+    /// `q` with the actions that failed since the scene last changed valued at −∞.
+    fn without_failures(&self, obs: &Observation, q: &QValues) -> QValues {
+        let mut q = q.clone();
+        let n = q.rows * q.cols;
+        let knock = |map: &mut Vec<f32>, failed: &[((usize, usize), usize)]| {
+            for (i, v) in map.iter_mut().enumerate() {
+                let (k, p) = (i / n, i % n);
+                if failed
+                    .iter()
+                    .any(|(fp, fk)| *fk == k && near_pixel(*fp, (p / q.cols, p % q.cols)))
+                {
+                    *v = f32::NEG_INFINITY;
+                }
+            }
+        };
+        knock(&mut q.push, &self.futile_pushes);
+        knock(&mut q.grasp_map, &self.failed_topdown);
+        for (i, g) in obs.candidates.iter().enumerate() {
+            let same = |f: &nalgebra::Isometry3<f64>| {
+                (f.translation.vector - g.pose.translation.vector).norm() < 0.01
+                    && f.rotation.angle_to(&g.pose.rotation) < 15f64.to_radians()
+            };
+            if self.failed_grasps.iter().any(same) {
+                if let Some(v) = q.grasp.get_mut(i) {
+                    *v = f32::NEG_INFINITY;
+                }
+            }
+        }
+        q
+    }
+
     /// A policy over `nets`, named `name` in tables.
     pub fn new(nets: Nets, centre: [f64; 3], epsilon: f64, explore: Stream, name: &str) -> Self {
         Self {
@@ -295,6 +338,10 @@ impl QPolicy {
             explore,
             last: None,
             error: None,
+            avoid_repeats: false,
+            futile_pushes: Vec::new(),
+            failed_grasps: Vec::new(),
+            failed_topdown: Vec::new(),
             name: name.into(),
         }
     }
@@ -364,6 +411,37 @@ impl Policy for QPolicy {
         self.last.as_ref().map(|(q, _)| q)
     }
 
+    /// With `avoid_repeats`: a change of the scene forgets past failures; then a push that
+    /// changed nothing, a grasp that held nothing, or an action the arm could not reach is
+    /// remembered, so that a greedy policy on an unchanged scene does not choose it again.
+    fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::outcome::StepOutcome) {
+        if !self.avoid_repeats {
+            return;
+        }
+        if out.changed || out.grasped == Some(true) {
+            self.futile_pushes.clear();
+            self.failed_grasps.clear();
+            self.failed_topdown.clear();
+        }
+        let unreachable = out.kind == crate::outcome::OutcomeKind::Unreachable;
+        match action {
+            Action::Push { pixel, rotation } if !out.changed || unreachable => {
+                self.futile_pushes.push((*pixel, *rotation))
+            }
+            Action::Grasp { candidate } if out.grasped != Some(true) || unreachable => {
+                if let Some(g) = obs.candidates.get(*candidate) {
+                    self.failed_grasps.push(g.pose);
+                }
+            }
+            Action::GraspTopDown { pixel, rotation }
+                if out.grasped != Some(true) || unreachable =>
+            {
+                self.failed_topdown.push((*pixel, *rotation))
+            }
+            _ => {}
+        }
+    }
+
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
         let q = match evaluate(&self.nets, obs, self.centre) {
             Ok(q) => q,
@@ -381,7 +459,11 @@ impl Policy for QPolicy {
                 }];
             }
         };
-        let greedy = greedy_order(&q);
+        let greedy = if self.avoid_repeats {
+            greedy_order(&self.without_failures(obs, &q))
+        } else {
+            greedy_order(&q)
+        };
         let explored = self.epsilon > 0.0 && self.explore.gen_bool(self.epsilon.min(1.0));
         let mut order = if explored {
             self.explore_order(obs, &q, greedy)
