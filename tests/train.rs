@@ -469,3 +469,70 @@ fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
     assert_eq!(timeless(&log), timeless(&read_log(&b).unwrap()));
     assert_same_weights(&a.join("final.ot"), &b.join("final.ot"));
 }
+
+#[test]
+fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() {
+    use pushgrasp::outcome::{OutcomeKind, PrimitiveKind, StepOutcome};
+    use pushgrasp::policy::learned::QPolicy;
+    use pushgrasp::policy::{Action, Policy};
+    let cfg = Config {
+        threads: 1,
+        ..Default::default()
+    };
+    let mut env = Env::new(&cfg, Seeds::new(8)).unwrap();
+    env.reset(&pushgrasp::env::SceneSpec::Random {
+        set: ShapeSet::Train,
+        n: 3,
+    })
+    .unwrap();
+    let mut obs = env.observe().unwrap();
+    obs.candidates.clear(); // pushes only
+    let nets = with_random_push_head(4);
+    let mut p = QPolicy::new(
+        nets,
+        cfg.workspace.centre(),
+        0.0,
+        Seeds::new(1).stream("x"),
+        "m",
+    );
+    p.avoid_repeats = true;
+    let first = p.decide(&obs).action;
+    let Action::Push { pixel, rotation } = first else {
+        panic!("expected a push, got {first:?}")
+    };
+    let futile = StepOutcome {
+        primitive: PrimitiveKind::Push,
+        grasped: None,
+        changed: false,
+        changed_pixels: 0,
+        kind: OutcomeKind::Executed,
+        detail: None,
+        ticks: 1,
+        binned: vec![],
+        gone: vec![],
+        objects_left: 3,
+    };
+    p.outcome(&obs, &first, &futile);
+    let second = p.decide(&obs).action;
+    let Action::Push {
+        pixel: p2,
+        rotation: r2,
+    } = second
+    else {
+        panic!("expected a push, got {second:?}")
+    };
+    assert!(
+        r2 != rotation || p2.0.abs_diff(pixel.0) > 10 || p2.1.abs_diff(pixel.1) > 10,
+        "the same push again: {first:?} then {second:?}"
+    );
+    // A change of the scene forgets it: the first push is the best again.
+    p.outcome(
+        &obs,
+        &second,
+        &StepOutcome {
+            changed: true,
+            ..futile
+        },
+    );
+    assert_eq!(p.decide(&obs).action, first);
+}
