@@ -849,7 +849,13 @@ impl Trainer {
             gamma: self.tc.gamma,
             actions: self.state.actions,
             seed: self.cfg.seed,
-            commit: crate::commit(),
+            // The checkout's commit when the run started (the binary's source; the checkout
+            // may have moved on since), or now for a run that did not record it.
+            commit: read_json::<RunInfo>(&self.opts.out.join("run.json"))
+                .ok()
+                .map(|r| r.commit)
+                .filter(|c| !c.is_empty())
+                .unwrap_or_else(crate::commit),
         }
     }
 
