@@ -68,14 +68,16 @@ impl Report for RobotOutput {
             self.tool_link
         );
         for j in self.joints.iter().chain(&self.fingers) {
+            let kind = format!("{:?}", j.kind).to_lowercase();
+            // Revolute joints in rad, rad/s, N·m; prismatic ones in m, m/s, N.
+            let (pos, vel, eff) = if kind == "prismatic" {
+                ("m", "m/s", "N")
+            } else {
+                ("rad", "rad/s", "N·m")
+            };
             println!(
-                "  {:<14} {:<9} [{:>8.3}, {:>8.3}]  speed {:.3}  effort {:.0}",
-                j.name,
-                format!("{:?}", j.kind).to_lowercase(),
-                j.lower,
-                j.upper,
-                j.velocity,
-                j.effort
+                "  {:<14} {:<9} [{:>8.3}, {:>8.3}] {pos:<3}  speed {:.3} {vel:<5}  effort {:.0} {eff}",
+                j.name, kind, j.lower, j.upper, j.velocity, j.effort
             );
         }
         if let (Some(t), Some(s)) = (self.reach_topdown, self.reach_side) {
