@@ -65,6 +65,29 @@ fn state_msg(seq: u64, tick: u64, echo: u64, s: &RobotState, link: LinkState) ->
     m
 }
 
+/// A received state into the controller's buffers (the first `dof` joints).
+fn state_into(m: &StateMsg, dof: usize, s: &mut RobotState) {
+    s.q.copy_from_slice(&m.q[..dof]);
+    s.qd.copy_from_slice(&m.qd[..dof]);
+    let nf = s.fingers.len().min(m.fingers as usize);
+    s.fingers[..nf].copy_from_slice(&m.finger_q[..nf]);
+    s.gripper_gap = m.gap;
+    s.table_contacts = m.table_contacts;
+}
+
+/// A command as the wire carries it (sequence numbers filled in by the sender).
+fn command_msg(c: &Command, dof: usize) -> CommandMsg {
+    let mut m = CommandMsg {
+        dof: dof as u8,
+        finger_target: c.finger_target,
+        finger_force: c.finger_force,
+        ..Default::default()
+    };
+    m.q[..dof].copy_from_slice(&c.q);
+    m.qd[..dof].copy_from_slice(&c.qd);
+    m
+}
+
 /// Serves `robot` in lockstep on `sock`: a hello gets the current state; each new command is
 /// applied, one tick stepped, and the state after it sent back. Stops on a goodbye or after
 /// `idle` without a valid message.
@@ -262,25 +285,12 @@ impl Robot for UdpRobot {
     }
 
     fn read(&mut self, s: &mut RobotState) -> Result<()> {
-        let m = &self.last;
-        s.q.copy_from_slice(&m.q[..self.dof]);
-        s.qd.copy_from_slice(&m.qd[..self.dof]);
-        let nf = s.fingers.len().min(m.fingers as usize);
-        s.fingers[..nf].copy_from_slice(&m.finger_q[..nf]);
-        s.gripper_gap = m.gap;
-        s.table_contacts = m.table_contacts;
+        state_into(&self.last, self.dof, s);
         Ok(())
     }
 
     fn write(&mut self, c: &Command) -> Result<()> {
-        let mut m = CommandMsg {
-            dof: self.dof as u8,
-            finger_target: c.finger_target,
-            finger_force: c.finger_force,
-            ..Default::default()
-        };
-        m.q[..self.dof].copy_from_slice(&c.q);
-        m.qd[..self.dof].copy_from_slice(&c.qd);
+        let m = command_msg(c, self.dof);
         self.send(&m)
     }
 
@@ -646,25 +656,12 @@ impl Robot for FreeRobot {
     }
 
     fn read(&mut self, s: &mut RobotState) -> Result<()> {
-        let m = &self.last;
-        s.q.copy_from_slice(&m.q[..self.dof]);
-        s.qd.copy_from_slice(&m.qd[..self.dof]);
-        let nf = s.fingers.len().min(m.fingers as usize);
-        s.fingers[..nf].copy_from_slice(&m.finger_q[..nf]);
-        s.gripper_gap = m.gap;
-        s.table_contacts = m.table_contacts;
+        state_into(&self.last, self.dof, s);
         Ok(())
     }
 
     fn write(&mut self, c: &Command) -> Result<()> {
-        let mut m = CommandMsg {
-            dof: self.dof as u8,
-            finger_target: c.finger_target,
-            finger_force: c.finger_force,
-            ..Default::default()
-        };
-        m.q[..self.dof].copy_from_slice(&c.q);
-        m.qd[..self.dof].copy_from_slice(&c.qd);
+        let m = command_msg(c, self.dof);
         self.send(&m, true)
     }
 

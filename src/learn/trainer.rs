@@ -755,41 +755,16 @@ impl Trainer {
     /// One SGD step on one executed action against `label`; returns the loss and the net's
     /// prediction before the step.
     fn update(&mut self, h: &Heightmap, executed: &Executed, label: f32) -> Result<(f32, f32)> {
-        match executed {
+        let nets = &self.policy.nets;
+        let r = match executed {
             Executed::Grasp { features, pixel } => {
-                let r = grasp_step(
-                    &self.policy.nets,
-                    &mut self.opt_grasp,
-                    h,
-                    features,
-                    *pixel,
-                    label,
-                )?;
-                self.state.grasp_updates += 1;
-                Ok(r)
+                grasp_step(nets, &mut self.opt_grasp, h, features, *pixel, label)?
             }
             Executed::GraspTopDown { pixel, rotation } => {
-                let r = map_step(
-                    &self.policy.nets,
-                    &mut self.opt_grasp,
-                    h,
-                    *pixel,
-                    *rotation,
-                    label,
-                    true,
-                )?;
-                self.state.grasp_updates += 1;
-                Ok(r)
+                map_step(nets, &mut self.opt_grasp, h, *pixel, *rotation, label, true)?
             }
             Executed::Push { pixel, rotation } => {
-                let r = push_step(
-                    &self.policy.nets,
-                    &mut self.opt_push,
-                    h,
-                    *pixel,
-                    *rotation,
-                    label,
-                )?;
+                let r = push_step(nets, &mut self.opt_push, h, *pixel, *rotation, label)?;
                 self.state.push_updates += 1;
                 if self
                     .state
@@ -800,9 +775,11 @@ impl Trainer {
                         target.hard_update(&self.policy.nets)?;
                     }
                 }
-                Ok(r)
+                return Ok(r);
             }
-        }
+        };
+        self.state.grasp_updates += 1;
+        Ok(r)
     }
 
     fn append_log(&mut self, line: &LogLine) -> Result<()> {
