@@ -21,6 +21,7 @@ use crate::robot::{Kinematics, RobotModel};
 use crate::scripted::local_max;
 use crate::sim::scene::{self, Arrangement};
 use crate::sim::{RemovalReason, ShapeSet, World};
+use crate::viewer::{StepView, Viewer, BODY_FRAME_TICKS};
 
 pub use crate::outcome::{PrimitiveKind, StepOutcome};
 
@@ -79,6 +80,9 @@ pub struct Env {
     observations: u64,
     last_heights: Option<Vec<f32>>,
     reset_tick: u64,
+    /// The viewer log, if one is written, and the decisions since the reset.
+    viewer: Option<Viewer>,
+    steps: usize,
 }
 
 /// The perception of one decision: render → cloud → heightmaps → reachable candidates.
@@ -219,7 +223,23 @@ impl Env {
             observations: 0,
             last_heights: None,
             reset_tick: 0,
+            viewer: None,
+            steps: 0,
         })
+    }
+
+    /// Logs every scene, decision and step to `viewer` from the next reset on (`None`: stop).
+    pub fn set_viewer(&mut self, viewer: Option<Viewer>) {
+        self.viewer = viewer;
+    }
+
+    /// Hands the bodies recorded since the last call to the viewer.
+    fn show_bodies(&mut self) -> Result<()> {
+        let frames = std::mem::take(&mut self.lp.ctl.robot.frames);
+        match &mut self.viewer {
+            Some(v) => v.bodies(&frames),
+            None => Ok(()),
+        }
     }
 
     fn control_loop(plant: SimPlant, kin: Kinematics, cfg: &Config) -> ControlLoop<SimPlant> {
@@ -248,10 +268,15 @@ impl Env {
             &self.cfg.workspace,
             RemovalReason::OutsideTheWorkspaceAtReset,
         )?;
-        let plant = SimPlant::new(world, &self.model, &self.cfg, &self.cfg.robot.home)?;
+        let mut plant = SimPlant::new(world, &self.model, &self.cfg, &self.cfg.robot.home)?;
+        if let Some(v) = &mut self.viewer {
+            plant.record_every = Some(BODY_FRAME_TICKS);
+            v.scene(&plant.world, &self.cfg, &self.cams, plant.world.tick())?;
+        }
         self.lp = Self::control_loop(plant, self.kin.clone(), &self.cfg);
         self.last_heights = None;
         self.reset_tick = self.lp.ctl.robot.world.tick();
+        self.steps = 0;
         let objects = self.objects_left();
         Ok(Reset {
             objects,
@@ -309,6 +334,17 @@ impl Env {
     /// perception and the policy run inline or on the worker thread while the arm holds, and
     /// the decision returns at T + L with the observation it was made on.
     pub fn decide(&mut self, policy: &mut dyn Policy) -> Result<Decided<(Observation, Decision)>> {
+        // The viewer's camera frames: rendered at the request tick from a stream of their own,
+        // so that the trial's draws are the same with and without a viewer.
+        let view = match self.viewer {
+            Some(_) => Some(perception::observe(
+                &self.lp.ctl.robot.world,
+                &self.cams,
+                &self.cfg,
+                &self.seeds.child("viewer", self.observations),
+            )?),
+            None => None,
+        };
         self.observations += 1;
         let mut task = PolicyTask {
             perceive: Perceive {
@@ -326,6 +362,20 @@ impl Env {
             .decide(&mut task)?
             .ok_or_else(|| Error::invalid("decision", "the control loop's tick budget ended"))?;
         self.last_heights = Some(decided.decision.0.heightmap.filled(0.0));
+        if let Some(view) = view {
+            self.show_bodies()?;
+            let (obs, decision) = &decided.decision;
+            if let Some(v) = &mut self.viewer {
+                v.decision(&StepView {
+                    step: self.steps,
+                    tick: decided.requested_tick,
+                    cameras: &view,
+                    obs,
+                    decision,
+                    q: policy.q_values(),
+                })?;
+            }
+        }
         Ok(decided)
     }
 
@@ -427,7 +477,7 @@ impl Env {
             self.cfg
                 .change
                 .compare(&before, &after.heightmap.filled(0.0), h.rows, h.cols)?;
-        Ok(StepOutcome {
+        let out = StepOutcome {
             primitive: program.kind,
             grasped: out.grasped,
             changed: change.changed,
@@ -438,7 +488,16 @@ impl Env {
             binned,
             gone,
             objects_left: self.objects_left(),
-        })
+        };
+        if self.viewer.is_some() {
+            self.show_bodies()?;
+            let tick = self.lp.ctl.robot.world.tick();
+            if let Some(v) = &mut self.viewer {
+                v.outcome(self.steps, tick, &out)?;
+            }
+        }
+        self.steps += 1;
+        Ok(out)
     }
 
     /// The empty-table heightmap test: whether anything stands in the workspace.

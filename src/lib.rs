@@ -23,6 +23,7 @@ pub mod rng;
 pub mod robot;
 pub mod scripted;
 pub mod sim;
+pub mod viewer;
 
 pub use config::Config;
 pub use error::{Error, Result};

@@ -11,7 +11,17 @@ use crate::control::{Command, Robot, RobotState};
 use crate::error::{Error, Result};
 use crate::robot::{Kinematics, RobotModel};
 use crate::sim::robot::MotorCommand;
-use crate::sim::World;
+use crate::sim::{ObjectId, World};
+
+/// Where the bodies were at one tick (recorded for the viewer).
+#[derive(Clone, Debug)]
+pub struct BodyFrame {
+    pub tick: u64,
+    /// Every live object's pose (mesh frame → world).
+    pub objects: Vec<(ObjectId, Isometry3<f64>)>,
+    /// Every robot link's centre-of-mass frame (the frame its shapes are given in).
+    pub links: Vec<Isometry3<f64>>,
+}
 
 /// The simulated iiwa (or any URDF arm) in a world.
 pub struct SimPlant {
@@ -28,6 +38,10 @@ pub struct SimPlant {
     bin: ([f64; 2], [f64; 2]),
     /// Bodies removed over the bin, by name.
     pub binned: Vec<String>,
+    /// Record the bodies every this many ticks (`None`: not recorded).
+    pub record_every: Option<u64>,
+    /// The recorded frames, oldest first (taken by whoever shows them).
+    pub frames: Vec<BodyFrame>,
 }
 
 /// Loads the configured robot model, its mount and kinematics.
@@ -121,6 +135,22 @@ impl SimPlant {
             finger_kd: cfg.robot.finger_kd,
             bin,
             binned: Vec::new(),
+            record_every: None,
+            frames: Vec::new(),
+        })
+    }
+
+    /// The bodies now.
+    pub fn body_frame(&self) -> Result<BodyFrame> {
+        let objects = self
+            .world
+            .objects()
+            .map(|(id, _)| Ok((id, self.world.pose(id)?)))
+            .collect::<Result<_>>()?;
+        Ok(BodyFrame {
+            tick: self.world.tick(),
+            objects,
+            links: self.world.robot_com_poses()?,
         })
     }
 
@@ -197,6 +227,12 @@ impl Robot for SimPlant {
         }
         if self.world.tick().is_multiple_of(20) {
             self.world.remove_fallen()?;
+        }
+        if let Some(n) = self.record_every {
+            if self.world.tick().is_multiple_of(n) {
+                let f = self.body_frame()?;
+                self.frames.push(f);
+            }
         }
         Ok(())
     }

@@ -131,6 +131,9 @@ pub struct ControlRun {
     pub objects: usize,
     /// How decisions run (`RealTime` paces ticks to the wall clock).
     pub mode: DecisionMode,
+    /// The viewer log (the bodies over simulated time, each decision's camera frames, every
+    /// primitive's outcome; the run's trajectory is the same with or without it).
+    pub viewer: Option<crate::viewer::Viewer>,
 }
 
 /// Counts of the primitives a run executed.
@@ -221,7 +224,11 @@ pub fn run_control(
 ) -> Result<ControlReport> {
     let seeds = Seeds::new(cfg.seed);
     let (model, kin) = crate::plant::robot_setup(cfg)?;
-    let plant = SimPlant::new(World::new(&cfg.sim)?, &model, cfg, &cfg.robot.home)?;
+    let mut plant = SimPlant::new(World::new(&cfg.sim)?, &model, cfg, &cfg.robot.home)?;
+    let mut viewer = run.viewer.as_ref().map(|v| v.scoped("control"));
+    if viewer.is_some() {
+        plant.record_every = Some(crate::viewer::BODY_FRAME_TICKS);
+    }
     let mut ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
     ctl.stop_at = Some(run.ticks);
     ctl.enable_timing();
@@ -252,7 +259,17 @@ pub fn run_control(
                 }
             }
             scenes += 1;
+            if let Some(v) = &mut viewer {
+                let w = &lp.ctl.robot.world;
+                v.scene(w, cfg, &cams, w.tick())?;
+                v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+            }
             continue;
+        }
+        if let Some(v) = &mut viewer {
+            let w = &lp.ctl.robot.world;
+            let view = perception::observe(w, &cams, cfg, &seeds.child("viewer", lp.tick()))?;
+            v.cameras(outcomes.len(), lp.tick(), &view)?;
         }
         let Some(decided) = lp.decide(&mut task)? else {
             break;
@@ -294,10 +311,28 @@ pub fn run_control(
             ),
         };
         let t = Instant::now();
+        if let Some(v) = &mut viewer {
+            v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+            v.note(outcomes.len(), lp.tick(), &format!("{action:?}"))?;
+        }
         let out = lp.execute(&program)?;
         walls.push(t.elapsed().as_secs_f64() * 1e3);
+        if let Some(v) = &mut viewer {
+            v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+            let held = out.grasped.map_or(String::new(), |g| {
+                if g { ", held" } else { ", missed" }.into()
+            });
+            let text = format!(
+                "{:?}: {:?}{held}, {} ticks",
+                out.primitive, out.kind, out.ticks
+            );
+            v.note(outcomes.len(), lp.tick(), &text)?;
+        }
         outcomes.push(out);
         progress(lp.tick(), run.ticks);
+    }
+    if let Some(v) = &viewer {
+        v.flush()?;
     }
     let times = lp.ctl.times.take().unwrap_or_default();
     let sorted = |v: &[f64]| {

@@ -88,6 +88,7 @@ fn scripted(mode: DecisionMode, seed: u64) -> pushgrasp::scripted::ControlReport
         ticks: 4000,
         objects: 4,
         mode,
+        viewer: None,
     };
     run_control(&cfg, &run, &|_, _| {}).expect("scripted run")
 }
@@ -118,6 +119,7 @@ fn the_library_loop_is_the_one_the_control_command_runs() {
         ticks: 4000,
         objects: 5,
         mode: DecisionMode::Inline,
+        viewer: None,
     };
     let lib = run_control(&cfg, &run, &|_, _| {}).unwrap();
     assert_eq!(cli["trajectory_hash"], lib.trajectory_hash.as_str());

@@ -32,6 +32,7 @@ fn opts(cases: &Path, out: PathBuf, workers: usize, shard: (usize, usize)) -> Ev
         force: false,
         mesh_dir: ".".into(),
         save_images: None,
+        viewer: None,
     }
 }
 
@@ -275,6 +276,7 @@ fn save_images_writes_each_steps_pictures() {
         force: false,
         mesh_dir: ".".into(),
         save_images: Some(images.clone()),
+        viewer: None,
     };
     let r = run_eval(&cfg, &o, &|_, _| {}).unwrap();
     let actions = r.trials[0].actions;

@@ -2,6 +2,7 @@
 
 use anyhow::{bail, Result};
 use clap::Args;
+use std::path::PathBuf;
 
 use super::{apply_seed, Report};
 use pushgrasp::config::Config;
@@ -28,6 +29,11 @@ pub struct ControlArgs {
     /// Run decisions on a worker thread while the arm holds (simulated time; same trajectory).
     #[arg(long, conflicts_with = "realtime")]
     worker: bool,
+    /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
+    /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
+    /// needs a build with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -96,6 +102,7 @@ pub fn control(mut cfg: Config, a: ControlArgs) -> Result<()> {
         ticks: (a.seconds * a.hz).round() as u64,
         objects: a.objects,
         mode,
+        viewer: super::viewer(&a.rerun, "control")?,
     };
     let step = (run.ticks / 10).max(1);
     let quiet = a.json || mode == DecisionMode::RealTime;

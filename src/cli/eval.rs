@@ -54,6 +54,11 @@ pub struct EvalArgs {
     /// map of a learned policy) under DIR/trial_NNNNN/.
     #[arg(long, value_name = "DIR")]
     save_images: Option<PathBuf>,
+    /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
+    /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
+    /// needs a build with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -81,6 +86,11 @@ pub struct DemoArgs {
     /// model:assets/models/ours.ot).
     #[arg(long, default_value = "geometric")]
     policy: String,
+    /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
+    /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
+    /// needs a build with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -254,6 +264,7 @@ pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
         force: a.force,
         mesh_dir: a.mesh_dir,
         save_images: a.save_images,
+        viewer: super::viewer(&a.rerun, "eval")?,
     };
     run_and_print(&cfg, opts, a.json)
 }
@@ -280,6 +291,7 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
         force: true,
         mesh_dir: ".".into(),
         save_images: None,
+        viewer: super::viewer(&a.rerun, "demo")?,
     };
     run_and_print(&cfg, opts, a.json)
 }

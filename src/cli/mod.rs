@@ -113,6 +113,17 @@ pub trait Report: Serialize {
     }
 }
 
+/// The viewer log `--rerun FILE` asks for (an error naming the feature in a build without it).
+fn viewer(
+    path: &Option<std::path::PathBuf>,
+    app: &str,
+) -> Result<Option<pushgrasp::viewer::Viewer>> {
+    Ok(match path {
+        Some(p) => Some(pushgrasp::viewer::Viewer::create(p, app)?),
+        None => None,
+    })
+}
+
 /// `--seed` overrides the config's master seed.
 fn apply_seed(cfg: &mut Config, seed: Option<u64>) {
     if let Some(s) = seed {

@@ -37,6 +37,11 @@ pub struct TrainArgs {
     /// Continue the run in --out from its last checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
+    /// candidates by score, Q maps, each action and its outcome) of every scene from the next one on for the rerun viewer 0.36;
+    /// needs a build with `--features rerun`.
+    #[arg(long, value_name = "FILE.rrd")]
+    rerun: Option<PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -110,6 +115,7 @@ pub fn train(cfg: Option<Config>, a: TrainArgs) -> Result<()> {
         }
         eprintln!("interrupted: writing a checkpoint, then stopping (Ctrl-C again to stop now)");
     });
+    let viewer = super::viewer(&a.rerun, "train")?;
     let mut t = Trainer::open(
         &cfg,
         TrainOptions {
@@ -120,6 +126,7 @@ pub fn train(cfg: Option<Config>, a: TrainArgs) -> Result<()> {
             resume: a.resume,
         },
     )?;
+    t.set_viewer(viewer);
     let start = t.summary().actions;
     let terminal = std::io::stderr().is_terminal();
     let bar = terminal.then(|| {

@@ -63,7 +63,8 @@ pub fn step_images(
     Ok(())
 }
 
-fn describe(a: &Action, score: f64) -> String {
+/// A decision in words.
+pub fn describe(a: &Action, score: f64) -> String {
     match a {
         Action::Push { pixel, rotation } => {
             format!("push at {pixel:?}, rotation {rotation} (score {score:.3})")
@@ -75,14 +76,28 @@ fn describe(a: &Action, score: f64) -> String {
     }
 }
 
-/// One rotation's Q map as a viridis image (its own min–max), disallowed starts darkened, the
-/// push start as a white cross.
+/// Writes [`push_map_image`] to `path`.
 fn push_map(
     q: &QValues,
     rotation: usize,
     start: Option<(usize, usize)>,
     path: &Path,
 ) -> Result<()> {
+    push_map_image(q, rotation, start)
+        .save(path)
+        .map_err(|e| Error::Io {
+            path: path.into(),
+            error: std::io::Error::other(e.to_string()),
+        })
+}
+
+/// One rotation's Q map as a viridis image (its own min–max), disallowed starts darkened, the
+/// push start as a white cross.
+pub fn push_map_image(
+    q: &QValues,
+    rotation: usize,
+    start: Option<(usize, usize)>,
+) -> image::RgbImage {
     let n = q.rows * q.cols;
     let map = &q.push[rotation * n..(rotation + 1) * n];
     let (lo, hi) = map
@@ -107,8 +122,5 @@ fn push_map(
             }
         }
     }
-    img.save(path).map_err(|e| Error::Io {
-        path: path.into(),
-        error: std::io::Error::other(e.to_string()),
-    })
+    img
 }

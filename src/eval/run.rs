@@ -34,6 +34,8 @@ pub struct EvalOptions {
     pub mesh_dir: PathBuf,
     /// Per-step PNGs under this directory (`trial_NNNNN/step_MMM_*.png`), as VPG saves them.
     pub save_images: Option<PathBuf>,
+    /// The viewer log every trial writes to (under `trial_NNNNN/`).
+    pub viewer: Option<crate::viewer::Viewer>,
 }
 
 /// What `results.json` holds (no wall-clock fields: identical runs give identical files).
@@ -126,7 +128,16 @@ pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Po
 /// in `diverged`), not an error; a scene with no object in the workspace at the first
 /// observation is an error.
 pub fn run_trial(policy: &str, spec: &TrialSpec, cfg: &Config) -> Result<TrialResult> {
-    run_trial_with(policy, spec, cfg, &|_| {}, None)
+    run_trial_with(policy, spec, cfg, &|_| {}, &TrialLogs::default())
+}
+
+/// What a trial writes besides its record.
+#[derive(Clone, Debug, Default)]
+pub struct TrialLogs<'a> {
+    /// Per-step PNGs under `images/trial_NNNNN/`.
+    pub images: Option<&'a Path>,
+    /// The viewer log (scoped to `trial_NNNNN`).
+    pub viewer: Option<&'a crate::viewer::Viewer>,
 }
 
 /// Where a running trial stands (after each action).
@@ -144,12 +155,14 @@ pub fn run_trial_with(
     spec: &TrialSpec,
     cfg: &Config,
     step: &(dyn Fn(StepProgress) + Sync),
-    images: Option<&Path>,
+    logs: &TrialLogs<'_>,
 ) -> Result<TrialResult> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
     crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
     let mut policy = make_policy(policy, &seeds, cfg)?;
     let mut env = Env::new(cfg, seeds)?;
+    let scope = format!("trial_{:05}", spec.index);
+    env.set_viewer(logs.viewer.map(|v| v.scoped(&scope)));
     let mut r = TrialResult {
         index: spec.index,
         scene: spec.label.clone(),
@@ -167,7 +180,7 @@ pub fn run_trial_with(
         sim_seconds: 0.0,
         steps: Vec::new(),
     };
-    let images = images.map(|d| d.join(format!("trial_{:05}", spec.index)));
+    let images = logs.images.map(|d| d.join(&scope));
     match play(
         &mut env,
         policy.as_mut(),
@@ -193,6 +206,9 @@ pub fn run_trial_with(
         && r.lost == 0
         && env.objects_left() == 0;
     r.sim_seconds = (env.sim_seconds() * 1e6).round() / 1e6;
+    if let Some(v) = logs.viewer {
+        v.flush()?;
+    }
     Ok(r)
 }
 
@@ -385,7 +401,16 @@ pub fn run_eval_with(
                 let k = todo[j];
                 let spec = mine[k];
                 let t0 = Instant::now();
-                match run_trial_with(&opts.policy, spec, cfg, step, opts.save_images.as_deref()) {
+                match run_trial_with(
+                    &opts.policy,
+                    spec,
+                    cfg,
+                    step,
+                    &TrialLogs {
+                        images: opts.save_images.as_deref(),
+                        viewer: opts.viewer.as_ref(),
+                    },
+                ) {
                     Ok(t) => {
                         if let Err(e) = write_json(&trial_path(&opts.out, spec.index), &t) {
                             *first_error.lock().expect("error") = Some(e);

@@ -266,6 +266,8 @@ pub struct Trainer {
     log: Vec<LogLine>,
     started: Instant,
     wall_before: f64,
+    /// The viewer log each scene writes to (under `scene_NNNNN/`).
+    viewer: Option<crate::viewer::Viewer>,
 }
 
 /// Set by Ctrl-C: the run checkpoints and stops at the next iteration.
@@ -402,6 +404,7 @@ impl Trainer {
             target,
             replay,
             wall_before: state.wall_s,
+            viewer: None,
             state,
             env: None,
             log,
@@ -472,10 +475,21 @@ impl Trainer {
     }
 
     fn scene_env(&self, index: u64) -> Result<Env> {
-        Env::new(
+        let mut env = Env::new(
             &self.cfg,
             Seeds::new(self.cfg.seed).child("train_scene", index),
-        )
+        )?;
+        env.set_viewer(
+            self.viewer
+                .as_ref()
+                .map(|v| v.scoped(&format!("scene_{index:05}"))),
+        );
+        Ok(env)
+    }
+
+    /// Logs every scene from the next one on to `viewer` (what the run records is unchanged).
+    pub fn set_viewer(&mut self, viewer: Option<crate::viewer::Viewer>) {
+        self.viewer = viewer;
     }
 
     fn scene_spec(&self) -> SceneSpec {
@@ -671,6 +685,9 @@ impl Trainer {
         self.state.actions += 1;
         let pending = Pending { line, executed };
         if scene_end.is_some() {
+            if let Some(v) = &self.viewer {
+                v.flush()?;
+            }
             self.env = None;
             self.state.scene = None;
             self.train_transition(pending, None, progress)?;
