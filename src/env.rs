@@ -83,6 +83,7 @@ pub struct Env {
     /// The viewer log, if one is written, and the decisions since the reset.
     viewer: Option<Viewer>,
     steps: usize,
+    last_wall: DecisionWall,
 }
 
 /// The perception of one decision: render → cloud → heightmaps → reachable candidates.
@@ -96,13 +97,20 @@ struct Perceive<'a> {
 
 impl Perceive<'_> {
     /// Observation number `index` of the trial from the world's geometry `items`.
-    fn observation(&self, items: &[raster::Item], index: u64) -> Result<Observation> {
+    fn observation(
+        &self,
+        items: &[raster::Item],
+        index: u64,
+        wall: &mut DecisionWall,
+    ) -> Result<Observation> {
+        let t0 = std::time::Instant::now();
         let obs = perception::observe_items(
             items,
             self.cams,
             self.cfg,
             &self.seeds.child("observation", index),
         )?;
+        let t1 = std::time::Instant::now();
         // Reachability is checked when a candidate is chosen (`executable_choice`).
         let candidates = grasp::observation_candidates(
             &obs,
@@ -111,6 +119,8 @@ impl Perceive<'_> {
             self.search,
             &self.seeds.child("grasp_sampling", index),
         )?;
+        wall.observe_ms = ms(t1 - t0);
+        wall.candidates_ms = ms(t1.elapsed());
         Ok(Observation {
             heightmap: obs.heightmap,
             candidates,
@@ -125,6 +135,25 @@ struct PolicyTask<'a> {
     perceive: Perceive<'a>,
     policy: &'a mut dyn Policy,
     index: u64,
+    wall: DecisionWall,
+}
+
+/// Where one decision's wall time went, ms (for timing reports; never in results.json).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct DecisionWall {
+    /// Render, clouds and heightmaps.
+    pub observe_ms: f64,
+    /// The grasp candidates (normals, sampling, hands, filters).
+    pub candidates_ms: f64,
+    /// The policy's ranking (for a learned policy: its forward passes, `nets_ms`, within).
+    pub policy_ms: f64,
+    pub nets_ms: f64,
+    /// The reachability check of the ranked grasps.
+    pub executable_ms: f64,
+}
+
+fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
 }
 
 impl DecisionTask<SimPlant> for PolicyTask<'_> {
@@ -136,9 +165,16 @@ impl DecisionTask<SimPlant> for PolicyTask<'_> {
     }
 
     fn decide(&mut self, items: Self::Frame) -> Result<Self::Decision> {
-        let mut obs = self.perceive.observation(&items, self.index)?;
+        let mut obs = self
+            .perceive
+            .observation(&items, self.index, &mut self.wall)?;
+        let t0 = std::time::Instant::now();
         let ranked = self.policy.ranked(&obs);
+        let t1 = std::time::Instant::now();
         let d = executable_choice(&mut obs, ranked, self.perceive.kin, self.perceive.search);
+        self.wall.policy_ms = ms(t1 - t0);
+        self.wall.nets_ms = self.policy.q_values().map_or(0.0, |q| q.nets_ms);
+        self.wall.executable_ms = ms(t1.elapsed());
         Ok((obs, d))
     }
 }
@@ -225,12 +261,18 @@ impl Env {
             reset_tick: 0,
             viewer: None,
             steps: 0,
+            last_wall: DecisionWall::default(),
         })
     }
 
     /// Logs every scene, decision and step to `viewer` from the next reset on (`None`: stop).
     pub fn set_viewer(&mut self, viewer: Option<Viewer>) {
         self.viewer = viewer;
+    }
+
+    /// Where the last decision's wall time went.
+    pub fn last_decision_wall(&self) -> DecisionWall {
+        self.last_wall
     }
 
     /// Hands the bodies recorded since the last call to the viewer.
@@ -295,6 +337,11 @@ impl Env {
             .count()
     }
 
+    /// The simulator's step, s.
+    pub fn dt(&self) -> f64 {
+        self.cfg.sim.dt_s
+    }
+
     /// Simulated seconds since the last reset.
     pub fn sim_seconds(&self) -> f64 {
         (self.lp.ctl.robot.world.tick() - self.reset_tick) as f64 * self.cfg.sim.dt_s
@@ -325,7 +372,9 @@ impl Env {
     pub fn observe(&mut self) -> Result<Observation> {
         self.observations += 1;
         let items = raster::world_items(&self.lp.ctl.robot.world)?;
-        let obs = self.perceive().observation(&items, self.observations)?;
+        let obs =
+            self.perceive()
+                .observation(&items, self.observations, &mut DecisionWall::default())?;
         self.last_heights = Some(obs.heightmap.filled(0.0));
         Ok(obs)
     }
@@ -356,12 +405,14 @@ impl Env {
             },
             policy,
             index: self.observations,
+            wall: DecisionWall::default(),
         };
         let decided = self
             .lp
             .decide(&mut task)?
             .ok_or_else(|| Error::invalid("decision", "the control loop's tick budget ended"))?;
         self.last_heights = Some(decided.decision.0.heightmap.filled(0.0));
+        self.last_wall = task.wall;
         if let Some(view) = view {
             self.show_bodies()?;
             let (obs, decision) = &decided.decision;

@@ -291,4 +291,22 @@ fn save_images_writes_each_steps_pictures() {
     }
     // The trial chart is drawn with its text.
     assert!(tmp.path().join("out/trials.png").exists());
+    // timing.json: every action's stages, and per-stage totals over them.
+    let t: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("out/timing.json")).unwrap())
+            .unwrap();
+    assert_eq!(t["actions"], actions);
+    assert_eq!(t["trials"][0]["steps"].as_array().unwrap().len(), actions);
+    for stage in [
+        "observe_ms",
+        "candidates_ms",
+        "decide_ms",
+        "execute_ms",
+        "execute_sim_s",
+    ] {
+        let total = t["stages"][stage]["total_s"].as_f64().unwrap();
+        assert!(total > 0.0, "{stage}: {total}");
+    }
+    let step = &t["trials"][0]["steps"][0];
+    assert!(step["decide_ms"].as_f64().unwrap() >= step["observe_ms"].as_f64().unwrap());
 }

@@ -149,6 +149,19 @@ pub struct StepProgress {
     pub objects_left: usize,
 }
 
+/// Where one action's wall time went (`timing.json`; never in the trial records).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StepWall {
+    #[serde(flatten)]
+    pub decision: crate::env::DecisionWall,
+    /// The whole decision: the stages above plus the bookkeeping around them.
+    pub decide_ms: f64,
+    /// Executing the primitive (simulation, control, the change test's render).
+    pub execute_ms: f64,
+    /// Simulated seconds the primitive took.
+    pub execute_sim_s: f64,
+}
+
 /// [`run_trial`], telling `step` after every action.
 pub fn run_trial_with(
     policy: &str,
@@ -157,6 +170,17 @@ pub fn run_trial_with(
     step: &(dyn Fn(StepProgress) + Sync),
     logs: &TrialLogs<'_>,
 ) -> Result<TrialResult> {
+    run_trial_timed(policy, spec, cfg, step, logs).map(|(t, _)| t)
+}
+
+/// [`run_trial_with`], with every action's wall time.
+pub fn run_trial_timed(
+    policy: &str,
+    spec: &TrialSpec,
+    cfg: &Config,
+    step: &(dyn Fn(StepProgress) + Sync),
+    logs: &TrialLogs<'_>,
+) -> Result<(TrialResult, Vec<StepWall>)> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
     crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
     let mut policy = make_policy(policy, &seeds, cfg)?;
@@ -181,11 +205,12 @@ pub fn run_trial_with(
         steps: Vec::new(),
     };
     let images = logs.images.map(|d| d.join(&scope));
+    let mut walls = Vec::new();
     match play(
         &mut env,
         policy.as_mut(),
         spec,
-        &mut r,
+        (&mut r, &mut walls),
         step,
         images.as_deref(),
     ) {
@@ -209,7 +234,7 @@ pub fn run_trial_with(
     if let Some(v) = logs.viewer {
         v.flush()?;
     }
-    Ok(r)
+    Ok((r, walls))
 }
 
 /// The trial's reset and actions, recorded into `r`; returns why it ended.
@@ -217,7 +242,7 @@ fn play(
     env: &mut Env,
     policy: &mut dyn Policy,
     spec: &TrialSpec,
-    r: &mut TrialResult,
+    (r, walls): (&mut TrialResult, &mut Vec<StepWall>),
     step: &(dyn Fn(StepProgress) + Sync),
     images: Option<&Path>,
 ) -> Result<TrialEnd> {
@@ -249,14 +274,23 @@ fn play(
         if r.actions >= cap {
             return Ok(TrialEnd::ActionCap);
         }
+        let t0 = Instant::now();
         let decided = env.decide(policy)?;
+        let decide_ms = t0.elapsed().as_secs_f64() * 1e3;
         // The controller starts at tick 0 at every reset.
         let (requested_tick, latency_ticks) = (decided.requested_tick, decided.latency_ticks());
         let (obs, d) = decided.decision;
         if let Some(dir) = images {
             super::images::step_images(dir, r.actions, &obs, &d, policy.q_values())?;
         }
+        let t1 = Instant::now();
         let out = env.step(&obs, &d.action)?;
+        walls.push(StepWall {
+            decision: env.last_decision_wall(),
+            decide_ms,
+            execute_ms: t1.elapsed().as_secs_f64() * 1e3,
+            execute_sim_s: out.ticks as f64 * env.dt(),
+        });
         policy.outcome(&obs, &d.action, &out);
         r.actions += 1;
         if out.primitive == PrimitiveKind::Grasp {
@@ -372,7 +406,7 @@ pub fn run_eval_with(
     };
     write_json(&opts.out.join("run.json"), &meta)?;
     let results: Mutex<Vec<Option<TrialResult>>> = Mutex::new(vec![None; mine.len()]);
-    let wall: Mutex<Vec<(usize, f64)>> = Mutex::new(Vec::new());
+    let wall: Mutex<Vec<(usize, f64, Vec<StepWall>)>> = Mutex::new(Vec::new());
     let mut todo = Vec::new();
     for (k, s) in mine.iter().enumerate() {
         let p = trial_path(&opts.out, s.index);
@@ -401,7 +435,7 @@ pub fn run_eval_with(
                 let k = todo[j];
                 let spec = mine[k];
                 let t0 = Instant::now();
-                match run_trial_with(
+                match run_trial_timed(
                     &opts.policy,
                     spec,
                     cfg,
@@ -411,14 +445,16 @@ pub fn run_eval_with(
                         viewer: opts.viewer.as_ref(),
                     },
                 ) {
-                    Ok(t) => {
+                    Ok((t, steps)) => {
                         if let Err(e) = write_json(&trial_path(&opts.out, spec.index), &t) {
                             *first_error.lock().expect("error") = Some(e);
                             break;
                         }
-                        wall.lock()
-                            .expect("wall")
-                            .push((spec.index, t0.elapsed().as_secs_f64()));
+                        wall.lock().expect("wall").push((
+                            spec.index,
+                            t0.elapsed().as_secs_f64(),
+                            steps,
+                        ));
                         results.lock().expect("results")[k] = Some(t);
                         progress(done.fetch_add(1, Ordering::SeqCst) + 1, mine.len());
                     }
@@ -444,11 +480,46 @@ pub fn run_eval_with(
         .collect();
     let mut wall = wall.into_inner().expect("wall");
     wall.sort_by_key(|w| w.0);
-    write_json(
-        &opts.out.join("timing.json"),
-        &serde_json::json!({ "trial_wall_s": wall.iter().map(|(i, s)| serde_json::json!({"index": i, "wall_s": s})).collect::<Vec<_>>() }),
-    )?;
+    write_json(&opts.out.join("timing.json"), &timing(&wall))?;
     finish(&opts.out, meta, trials)
+}
+
+/// `timing.json`: each trial's wall time and actions, and per stage the total, the median
+/// and the p99 over the actions of this invocation (resumed trials were timed before).
+fn timing(wall: &[(usize, f64, Vec<StepWall>)]) -> serde_json::Value {
+    let steps: Vec<&StepWall> = wall.iter().flat_map(|w| &w.2).collect();
+    let stage = |f: &dyn Fn(&StepWall) -> f64, unit: f64| {
+        let mut v: Vec<f64> = steps.iter().map(|s| f(s)).collect();
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| {
+            v.get(((v.len() as f64 - 1.0) * p).round() as usize)
+                .copied()
+        };
+        serde_json::json!({
+            "total_s": v.iter().sum::<f64>() * unit,
+            "median": q(0.5),
+            "p99": q(0.99),
+        })
+    };
+    let ms = 1e-3;
+    serde_json::json!({
+        "actions": steps.len(),
+        "stages": {
+            "observe_ms": stage(&|s| s.decision.observe_ms, ms),
+            "candidates_ms": stage(&|s| s.decision.candidates_ms, ms),
+            "policy_ms": stage(&|s| s.decision.policy_ms, ms),
+            "nets_ms": stage(&|s| s.decision.nets_ms, ms),
+            "executable_ms": stage(&|s| s.decision.executable_ms, ms),
+            "decide_ms": stage(&|s| s.decide_ms, ms),
+            "execute_ms": stage(&|s| s.execute_ms, ms),
+            "execute_sim_s": stage(&|s| s.execute_sim_s, 1.0),
+        },
+        "trials": wall.iter().map(|(i, s, steps)| serde_json::json!({
+            "index": i,
+            "wall_s": s,
+            "steps": steps,
+        })).collect::<Vec<_>>(),
+    })
 }
 
 fn finish(out: &Path, meta: RunMeta, mut trials: Vec<TrialResult>) -> Result<EvalReport> {
