@@ -19,6 +19,7 @@ pub mod perception;
 pub mod plant;
 pub mod plot;
 pub mod policy;
+pub mod report;
 pub mod rng;
 pub mod robot;
 pub mod scripted;

@@ -1,6 +1,6 @@
 //! `eval`, `merge` and `demo`: seeded trials of a policy and the paper's table.
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -244,15 +244,7 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
 
 pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
     apply_seed(&mut cfg, a.seed);
-    let shard = a.shard.split_once('/').and_then(|(i, n)| {
-        Some((
-            i.trim().parse::<usize>().ok()?,
-            n.trim().parse::<usize>().ok()?,
-        ))
-    });
-    let Some(shard) = shard else {
-        bail!("--shard must be I/N (e.g. 1/2), got '{}'", a.shard)
-    };
+    let shard = super::parse_shard(&a.shard)?;
     let opts = EvalOptions {
         policy: a.policy,
         suite: Suite::parse(&a.suite, a.objects, a.shapes.into())?,

@@ -5,6 +5,7 @@ mod bench;
 mod control;
 mod eval;
 mod grasps;
+mod report;
 mod robot;
 mod scene;
 mod train;
@@ -41,7 +42,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Merge the records of eval shards into one result (identical to an unsharded run).
     Merge(eval::MergeArgs),
-    /// The main job: the geometric policy on a short seeded suite, printed as the paper's table.
+    /// The main job: a policy (geometric unless --policy) on two seeded 4-block scenes, printed
+    /// as the paper's table.
     Demo(eval::DemoArgs),
     /// Generate 6-DoF grasp candidates (GPG-style) from a cloud or a scene.
     Grasps(grasps::GraspsArgs),
@@ -54,6 +56,9 @@ enum Command {
     Train(train::TrainArgs),
     /// Draw the training curves of one or several runs into one PNG.
     Plot(train::PlotArgs),
+    /// The paper's tables and figures for every model in a directory and the baselines
+    /// (Table I, Table II, Fig. 4, training curves), beside the paper's numbers.
+    Report(report::ReportArgs),
     /// Measure a stage of the system.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -93,6 +98,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Control(a) => control::control(cfg, a),
         Command::Train(a) => train::train(cli.config.is_some().then_some(cfg), a),
         Command::Plot(a) => train::plot(a),
+        Command::Report(a) => report::report(cfg, a),
         Command::Bench(c) => bench::bench(cfg, c),
     }
 }
@@ -122,6 +128,20 @@ fn viewer(
         Some(p) => Some(pushgrasp::viewer::Viewer::create(p, app)?),
         None => None,
     })
+}
+
+/// Parses `--shard I/N` (1 <= I <= N).
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let shard = s.split_once('/').and_then(|(i, n)| {
+        Some((
+            i.trim().parse::<usize>().ok()?,
+            n.trim().parse::<usize>().ok()?,
+        ))
+    });
+    match shard {
+        Some((i, n)) if n >= 1 && (1..=n).contains(&i) => Ok((i, n)),
+        _ => anyhow::bail!("--shard must be I/N with 1 <= I <= N (e.g. 1/2), got '{s}'"),
+    }
 }
 
 /// `--seed` overrides the config's master seed.

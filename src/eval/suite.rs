@@ -14,7 +14,7 @@ use crate::sim::ShapeSet;
 pub enum Suite {
     /// `random`: N objects from the training or test shapes.
     Random { shapes: ShapeSet, objects: usize },
-    /// `fewer`: N = 1..9 objects of the test shapes.
+    /// `fewer`: N = 1..9 objects of the training shapes (the paper's Fig. 4).
     Fewer,
     /// `adversarial`: the project's packed arrangements (`assets/cases/adversarial`).
     Adversarial,
@@ -114,7 +114,7 @@ impl Suite {
                         push(
                             format!("fewer:{n}"),
                             SceneSpec::Random {
-                                set: ShapeSet::Test,
+                                set: ShapeSet::Train,
                                 n,
                             },
                         );
