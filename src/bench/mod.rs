@@ -6,6 +6,7 @@ pub mod decision;
 pub mod hil;
 pub mod nets;
 pub mod perception;
+pub mod rotate;
 pub mod sim;
 
 use std::time::Instant;

@@ -23,6 +23,68 @@ pub enum BenchCommand {
     /// The whole decision task (render → candidates → Q-networks → reachability) against the
     /// control loop's latency budget.
     Decision(BenchDecisionArgs),
+    /// The push map's speed variant (rotated trunk features) against the exact one (rotated
+    /// inputs) with a trained model's weights on seeded scenes: agreement and wall time.
+    Rotate(BenchRotateArgs),
+}
+
+#[derive(Args)]
+pub struct BenchRotateArgs {
+    /// The trained model (default: the shipped assets/models/ours.ot).
+    #[arg(long, value_name = "FILE.ot")]
+    model: Option<std::path::PathBuf>,
+    /// Seeded scenes compared (seeds S, S + 1, …).
+    #[arg(long, default_value_t = 5)]
+    scenes: usize,
+    /// Objects per scene (test set).
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// libtorch threads (default: the config's `threads`).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Master seed (overrides the config's `seed`).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Print one JSON object as the last line of stdout.
+    #[arg(long)]
+    json: bool,
+}
+
+impl Report for pushgrasp::bench::rotate::RotateReport {
+    fn print(&self) {
+        println!(
+            "bench rotate: {} on {} scenes of {} objects, {} threads",
+            self.model,
+            self.scenes.len(),
+            self.objects,
+            self.threads
+        );
+        println!(
+            "  seed   corr   mean |ΔQ|  exact range  best agrees  regret   inputs ms  features ms"
+        );
+        for s in &self.scenes {
+            println!(
+                "  {:<5} {:>6.3} {:>10.4} {:>12.4} {:>12} {:>7.4} {:>11.1} {:>12.1}",
+                s.seed,
+                s.correlation,
+                s.mean_abs_diff,
+                s.exact_range,
+                if s.best_agrees { "yes" } else { "no" },
+                s.regret,
+                s.inputs_ms,
+                s.features_ms
+            );
+        }
+        println!(
+            "  medians: correlation {:.3}, mean |ΔQ| {:.4}, regret {:.4}; best push agrees in {:.0} % of scenes; forward {:.1} ms (inputs) vs {:.1} ms (features)",
+            self.correlation_median,
+            self.mean_abs_diff_median,
+            self.regret_median,
+            100.0 * self.best_agreement,
+            self.inputs_ms_median,
+            self.features_ms_median
+        );
+    }
 }
 
 #[derive(Args)]
@@ -312,6 +374,17 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                 pushgrasp::bench::hil::plot(&r, p)?;
             }
             r.emit(a.json)
+        }
+        BenchCommand::Rotate(a) => {
+            apply_seed(&mut cfg, a.seed);
+            if let Some(t) = a.threads {
+                cfg.threads = t;
+            }
+            let model = match a.model {
+                Some(m) => m,
+                None => pushgrasp::assets::path("models/ours.ot")?,
+            };
+            pushgrasp::bench::rotate::compare(&cfg, &model, a.scenes, a.objects)?.emit(a.json)
         }
         BenchCommand::Decision(a) => {
             apply_seed(&mut cfg, a.seed);
