@@ -111,22 +111,58 @@ impl Perceive<'_> {
             &self.seeds.child("observation", index),
         )?;
         let t1 = std::time::Instant::now();
-        // Reachability is checked when a candidate is chosen (`executable_choice`).
-        let candidates = grasp::observation_candidates(
-            &obs,
-            &self.cfg.workspace,
-            self.cfg.perception.table_clearance_m as f32,
+        let o = policy_observation(
+            obs,
+            self.cfg,
             self.search,
             &self.seeds.child("grasp_sampling", index),
         )?;
         wall.observe_ms = ms(t1 - t0);
         wall.candidates_ms = ms(t1.elapsed());
-        Ok(Observation {
-            heightmap: obs.heightmap,
-            candidates,
-            rotations: self.cfg.policy.rotations as usize,
-        })
+        Ok(o)
     }
+}
+
+/// The policy's observation of a perception: the heightmaps and every grasp candidate of the
+/// fused cloud that passes the workspace and approach filters (`sampling` seeds the search;
+/// reachability is checked when one is chosen, by [`executable_choice`]).
+pub fn policy_observation(
+    obs: perception::Observation,
+    cfg: &Config,
+    search: &GraspSearch,
+    sampling: &Seeds,
+) -> Result<Observation> {
+    let candidates = grasp::observation_candidates(
+        &obs,
+        &cfg.workspace,
+        cfg.perception.table_clearance_m as f32,
+        search,
+        sampling,
+    )?;
+    Ok(Observation {
+        heightmap: obs.heightmap,
+        candidates,
+        rotations: cfg.policy.rotations as usize,
+    })
+}
+
+/// The environment's decision on camera frames from anywhere (files of a real cell, or a
+/// render): perception, the candidates (seeded by `sampling`), the policy's ranking and the
+/// first executable choice — what [`Env::decide`] does with the simulator's cameras.
+pub fn decide_on_frames(
+    cfg: &Config,
+    policy: &mut dyn Policy,
+    cameras: &[Camera],
+    images: Vec<raster::RgbdImage>,
+    sampling: &Seeds,
+) -> Result<(Observation, Decision)> {
+    let (_, kin) = robot_setup(cfg)?;
+    let search = cfg.grasp_search();
+    let perceived = perception::observe_images(cameras, images, cfg)?;
+    let mut obs = policy_observation(perceived, cfg, &search, sampling)?;
+    let ranked = policy.ranked(&obs);
+    let d = executable_choice(&mut obs, ranked, &kin, &search);
+    Ok((obs, d))
 }
 
 /// The environment's decision task: the cameras read at the request tick, then perception and

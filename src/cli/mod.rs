@@ -3,6 +3,7 @@
 
 mod bench;
 mod control;
+mod decide;
 mod eval;
 mod grasps;
 mod report;
@@ -59,6 +60,9 @@ enum Command {
     /// The paper's tables and figures for every model in a directory and the baselines
     /// (Table I, Table II, Fig. 4, training curves), beside the paper's numbers.
     Report(report::ReportArgs),
+    /// A policy's decision on RGB-D frames with their calibration from outside the simulator
+    /// (cameras.json as `render` writes it): the chosen grasp or push in world coordinates.
+    Decide(decide::DecideArgs),
     /// Measure a stage of the system.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -98,6 +102,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Control(a) => control::control(cfg, a),
         Command::Train(a) => train::train(cli.config.is_some().then_some(cfg), a),
         Command::Plot(a) => train::plot(a),
+        Command::Decide(a) => decide::decide(cfg, a),
         Command::Report(a) => report::report(cfg, a),
         Command::Bench(c) => bench::bench(cfg, c),
     }

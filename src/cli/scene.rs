@@ -272,26 +272,8 @@ pub fn render(mut cfg: Config, a: RenderArgs) -> Result<()> {
     grasp_cloud.write_pcd_with_normals(&a.out.join("cloud.pcd"), &normals)?;
     files.push("cloud.pcd".into());
     // The cameras' calibration, so that depth.png can be turned back into points.
-    let calibration: Vec<serde_json::Value> = cams
-        .iter()
-        .enumerate()
-        .map(|(i, c)| {
-            let (t, q) = (c.pose.translation.vector, c.pose.rotation.quaternion());
-            let k = &c.intrinsics;
-            serde_json::json!({
-                "files": {"rgb": format!("rgb{}.png", if i == 0 { String::new() } else { format!("_{i}") }),
-                          "depth": format!("depth{}.png", if i == 0 { String::new() } else { format!("_{i}") })},
-                "width": k.width, "height": k.height, "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy,
-                "near_m": k.near, "far_m": k.far,
-                "depth": "camera-frame z, 16-bit millimetres, 0 = no return",
-                "pose": {"frame": "optical (x right, y down, z forward) to world",
-                         "position": [t.x, t.y, t.z], "rotation_xyzw": [q.i, q.j, q.k, q.w]},
-            })
-        })
-        .collect();
     let path = a.out.join("cameras.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&calibration)? + "\n")
-        .with_context(|| format!("writing {}", path.display()))?;
+    pushgrasp::perception::frames::write_cameras(&path, &cams)?;
     files.push("cameras.json".into());
     images::write_heightmap_color(&obs.heightmap, &a.out.join("heightmap_color.png"))?;
     images::write_heightmap_depth(&obs.heightmap, &a.out.join("heightmap_depth.png"))?;

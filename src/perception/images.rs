@@ -29,6 +29,23 @@ fn rgb_image(width: usize, height: usize, rgb: &[[u8; 3]]) -> ImageBuffer<Rgb<u8
     .expect("size matches")
 }
 
+/// Rounds depth (m) to whole `unit`s in 16 bits, as a depth sensor reports it (0 or
+/// non-finite: no return, 0; `unit` 0: unchanged). With 1 mm this is exactly what
+/// [`write_depth`] stores and a reader's `value / 1000` gives back.
+pub fn quantize_depth(depth: &mut [f32], unit: f64) {
+    if unit <= 0.0 {
+        return;
+    }
+    let scale = (1.0 / unit) as f32;
+    for d in depth {
+        *d = if d.is_finite() && *d > 0.0 {
+            (*d * scale).round().min(65535.0) / scale
+        } else {
+            0.0
+        };
+    }
+}
+
 fn mm16(
     width: usize,
     height: usize,

@@ -4,6 +4,7 @@
 pub mod camera;
 pub mod change;
 pub mod cloud;
+pub mod frames;
 pub mod heightmap;
 pub mod images;
 pub mod params;
@@ -12,7 +13,7 @@ pub mod raster;
 use std::time::Instant;
 
 use crate::config::{Config, PerceptionConfig};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::rng::Seeds;
 use crate::sim::World;
 use camera::{Camera, DepthNoise, Intrinsics};
@@ -88,7 +89,42 @@ pub fn observe_items(
         if let Some(n) = cam.noise {
             n.apply(&mut img.depth, &mut noise_rng);
         }
+        images::quantize_depth(&mut img.depth, cfg.perception.depth_unit_m);
         images.push(img);
+    }
+    let render_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let mut obs = observe_images(cameras, images, cfg)?;
+    obs.timings.render_ms = render_ms;
+    Ok(obs)
+}
+
+/// The clouds, the fused grasp cloud and the heightmap from camera frames (rendered, or read
+/// from files with their calibration: [`frames`]).
+pub fn observe_images(
+    cameras: &[Camera],
+    images: Vec<RgbdImage>,
+    cfg: &Config,
+) -> Result<Observation> {
+    if cameras.len() != images.len() {
+        return Err(Error::invalid(
+            "camera frames",
+            format!("{} cameras but {} images", cameras.len(), images.len()),
+        ));
+    }
+    for (i, (c, img)) in cameras.iter().zip(&images).enumerate() {
+        let k = &c.intrinsics;
+        if (img.width, img.height) != (k.width, k.height)
+            || img.rgb.len() != k.width * k.height
+            || img.depth.len() != k.width * k.height
+        {
+            return Err(Error::invalid(
+                format!("camera {i} frame"),
+                format!(
+                    "{} × {} image for a {} × {} camera",
+                    img.width, img.height, k.width, k.height
+                ),
+            ));
+        }
     }
     let t1 = Instant::now();
     let camera_clouds: Vec<Cloud> = cameras
@@ -110,7 +146,7 @@ pub fn observe_items(
     let t3 = Instant::now();
     let ms = |a: Instant, b: Instant| (b - a).as_secs_f64() * 1e3;
     let timings = Timings {
-        render_ms: ms(t0, t1),
+        render_ms: 0.0,
         cloud_ms: ms(t1, t2),
         heightmap_ms: ms(t2, t3),
     };

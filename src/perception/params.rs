@@ -64,6 +64,10 @@ pub struct PerceptionConfig {
     pub outlier_k: usize,
     /// Statistical outlier removal threshold, standard deviations. Default 1.0.
     pub outlier_std: f64,
+    /// The depth unit the cameras deliver, m: depth is rounded to whole units as a 16-bit
+    /// sensor reports it (RealSense: 1 mm), so the frames `render` writes are exactly what
+    /// the robot saw. Default 0.001; 0 = unrounded float depth.
+    pub depth_unit_m: f64,
 }
 
 impl Default for PerceptionConfig {
@@ -80,6 +84,7 @@ impl Default for PerceptionConfig {
             table_clearance_m: 0.002,
             outlier_k: 0,
             outlier_std: 1.0,
+            depth_unit_m: 0.001,
         }
     }
 }
@@ -134,6 +139,14 @@ impl PerceptionConfig {
         )?;
         if !nonneg(self.table_clearance_m) {
             return Err(bad(o, "perception.table_clearance_m", "must be >= 0"));
+        }
+        let u = self.depth_unit_m;
+        if !(u == 0.0 || (1e-5..=0.01).contains(&u)) {
+            return Err(bad(
+                o,
+                "perception.depth_unit_m",
+                "must be 0 (float depth) or in [0.00001, 0.01] m",
+            ));
         }
         Ok(())
     }
