@@ -84,6 +84,53 @@ fn lockstep_over_udp_repeats_the_in_process_run() {
 }
 
 #[test]
+fn a_plant_process_in_lockstep_repeats_the_in_process_run() {
+    use pushgrasp::hil::process::{spawn, PlantSpec};
+    let cfg = Config {
+        threads: 1,
+        seed: 4,
+        ..Default::default()
+    };
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let world = pushgrasp::bench::settled_scene(&cfg, 3).unwrap();
+    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+    let mut local = Controller::new(plant, kin.clone(), &cfg, &cfg.robot.home);
+    let p = program(
+        &cfg.robot.home,
+        &local.bin_pose(),
+        &cfg,
+        local.gripper_model(),
+    );
+    local.run(&p).unwrap();
+    // The plant in its own process (the binary), the controller here: only the link between.
+    let tmp = tempfile::tempdir().unwrap();
+    let spec = PlantSpec {
+        objects: 3,
+        lockstep: true,
+        timeout_periods: 20,
+        seconds: 10.0,
+        faults: Default::default(),
+        realtime: false,
+    };
+    let exe = std::path::Path::new(env!("CARGO_BIN_EXE_pushgrasp"));
+    let child = spawn(exe, &cfg, &spec, tmp.path()).unwrap();
+    let robot = UdpRobot::connect(child.addr, Duration::from_secs(10)).unwrap();
+    let mut remote = Controller::new(robot, kin, &cfg, &cfg.robot.home);
+    remote.run(&p).unwrap();
+    remote.robot.bye().unwrap();
+    let run = child.finish().unwrap();
+    let rep = run.lockstep_report.expect("lockstep report");
+    assert!(rep.bye);
+    assert_eq!(rep.dropped.total(), 0);
+    assert_eq!(rep.ticks, remote.tick);
+    assert_eq!(local.tick, remote.tick);
+    assert_eq!(
+        local.trajectory_hash, remote.trajectory_hash,
+        "the process's trajectory differs from the in-process one"
+    );
+}
+
+#[test]
 fn a_plant_counts_and_ignores_malformed_messages() {
     use pushgrasp::hil::wire::{CommandMsg, COMMAND_LEN};
     use rand::{Rng, SeedableRng};
@@ -117,8 +164,9 @@ fn a_plant_counts_and_ignores_malformed_messages() {
             _ => b.push(0),
         }
         tx.send_to(&b, addr).unwrap();
-        if k % 2000 == 0 {
-            std::thread::sleep(Duration::from_millis(2)); // let the plant drain its buffer
+        if k % 250 == 0 {
+            // Let the plant drain its socket buffer (on a loaded machine it may not be running).
+            std::thread::sleep(Duration::from_millis(1));
         }
     }
     // Then a goodbye, so the plant stops and reports.
@@ -157,6 +205,7 @@ fn a_stalled_link_holds_the_arm_and_the_run_goes_on() {
         },
         timeout_periods: 20,
         realtime: false,
+        plant_exe: None,
     };
     let r = pushgrasp::bench::hil::run(&cfg, &o).unwrap();
     assert!(

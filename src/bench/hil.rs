@@ -6,7 +6,7 @@
 //! drops, guard stops, the primitives completed and any joint beyond its limits.
 
 use serde::Serialize;
-use std::net::UdpSocket;
+use std::net::{SocketAddr, UdpSocket};
 use std::time::Duration;
 
 use super::percentile;
@@ -14,10 +14,11 @@ use crate::config::Config;
 use crate::control::{primitives, Controller, OutcomeKind};
 use crate::error::{Error, Result};
 use crate::hil::faults::FaultConfig;
-use crate::hil::link::{serve_realtime, FreeRobot, PlantOptions, RealtimeReport};
+use crate::hil::link::{FreeRobot, RealtimeReport};
+use crate::hil::process::{serve, spawn, PlantRun, PlantSpec};
 use crate::hil::rt::{try_realtime, RealTime};
 use crate::hil::wire::Dropped;
-use crate::plant::{robot_setup, SimPlant};
+use crate::plant::robot_setup;
 use crate::robot::reach::top_down;
 
 /// How to run.
@@ -30,6 +31,9 @@ pub struct HilOptions {
     /// Ask for SCHED_FIFO, locked memory and pinned threads (two spinning real-time threads
     /// take both cores of a 2-core machine for the run).
     pub realtime: bool,
+    /// Run the plant as a process of its own (this executable's `plant` subcommand); `None`:
+    /// on a thread of this process.
+    pub plant_exe: Option<std::path::PathBuf>,
 }
 
 /// What `bench hil` measured.
@@ -58,11 +62,26 @@ pub struct HilReport {
     pub plant: RealtimeReport,
     pub controller_realtime: RealTime,
     pub plant_realtime: RealTime,
+    /// Whether the plant ran as a process of its own (else a thread of this one).
+    pub plant_process: bool,
     /// The stall window, s from the start, when one was injected.
     pub stall_s: Option<(f64, f64)>,
-    /// (s, µs) round-trip samples, for the plot (not in the JSON).
+    /// (s, µs) round-trip samples (at most 4000), for the plot (not in the JSON).
     #[serde(skip)]
     pub rtt_series: Vec<(f64, f64)>,
+}
+
+/// The plant's end of the bench: a thread of this process or a process of its own.
+enum PlantEnd {
+    Thread(std::thread::JoinHandle<Result<PlantRun>>),
+    Process(crate::hil::process::PlantProcess),
+}
+
+/// A fresh scratch directory for the plant process's configuration.
+fn tempfile_dir() -> Result<std::path::PathBuf> {
+    let d = std::env::temp_dir().join(format!("pushgrasp-hil-{}", std::process::id()));
+    std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    Ok(d)
 }
 
 /// Runs the bench.
@@ -70,7 +89,7 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
     o.faults.validate()?;
     let period = Duration::from_secs_f64(cfg.sim.dt_s);
     let ticks = (o.seconds / cfg.sim.dt_s).round() as u64;
-    let (model, kin) = robot_setup(cfg)?;
+    let (_, kin) = robot_setup(cfg)?;
     let world = super::settled_scene(cfg, o.objects)?;
     let targets: Vec<[f64; 3]> = world
         .objects()
@@ -84,31 +103,29 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
             "the scene has no object in the workspace",
         ));
     }
-    let sock = UdpSocket::bind("127.0.0.1:0")
-        .map_err(|e| Error::invalid("bench hil: bind", e.to_string()))?;
-    let addr = sock
-        .local_addr()
-        .map_err(|e| Error::invalid("bench hil", e.to_string()))?;
-    let plant_opts = PlantOptions {
-        period,
+    let spec = PlantSpec {
+        objects: o.objects,
+        lockstep: false,
         timeout_periods: o.timeout_periods,
-        // A bound in case the controller never says goodbye.
-        ticks: ticks + (30.0 / cfg.sim.dt_s) as u64,
-        run: period * ticks as u32,
+        seconds: o.seconds,
         faults: o.faults,
-        seed: cfg.seed,
-        limits: model.arm_limits(),
+        realtime: o.realtime,
     };
-    let (cfg2, model2, realtime) = (cfg.clone(), model.clone(), o.realtime);
-    let plant = std::thread::spawn(move || -> Result<(RealtimeReport, RealTime)> {
-        let rt = if realtime {
-            try_realtime(80, Some(1))
-        } else {
-            RealTime::default()
-        };
-        let mut p = SimPlant::new(world, &model2, &cfg2, &cfg2.robot.home)?;
-        Ok((serve_realtime(&mut p, &sock, &plant_opts)?, rt))
-    });
+    let scratch = tempfile_dir()?;
+    let (addr, plant): (SocketAddr, PlantEnd) = if let Some(exe) = &o.plant_exe {
+        let child = spawn(exe, cfg, &spec, &scratch)?;
+        (child.addr, PlantEnd::Process(child))
+    } else {
+        let sock = UdpSocket::bind("127.0.0.1:0")
+            .map_err(|e| Error::invalid("bench hil: bind", e.to_string()))?;
+        let addr = sock
+            .local_addr()
+            .map_err(|e| Error::invalid("bench hil", e.to_string()))?;
+        let (cfg2, spec2) = (cfg.clone(), spec.clone());
+        let t = std::thread::spawn(move || serve(&cfg2, &spec2, &sock, &mut |_| {}));
+        (addr, PlantEnd::Thread(t))
+    };
+    drop(world);
     let controller_rt = if o.realtime {
         try_realtime(70, Some(0))
     } else {
@@ -171,13 +188,18 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
         Ok(())
     })();
     ctl.robot.bye()?;
-    let (plant_rep, plant_rt) = plant
-        .join()
-        .map_err(|_| Error::invalid("bench hil", "the plant thread panicked"))??;
+    let run = match plant {
+        PlantEnd::Process(child) => child.finish()?,
+        PlantEnd::Thread(t) => t
+            .join()
+            .map_err(|_| Error::invalid("bench hil", "the plant thread panicked"))??,
+    };
+    let _ = std::fs::remove_dir_all(&scratch);
     result?;
+    let plant_rep = run
+        .realtime_report
+        .ok_or_else(|| Error::invalid("bench hil", "the plant ran in lockstep"))?;
     let r = &ctl.robot;
-    let mut rtt: Vec<f64> = plant_rep.rtt_us.iter().map(|x| x.1).collect();
-    rtt.sort_by(f64::total_cmp);
     let mut jit = r.jitter_us.clone();
     jit.sort_by(f64::total_cmp);
     let stall_s = r
@@ -186,9 +208,9 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
     Ok(HilReport {
         seconds: o.seconds,
         faults: o.faults,
-        rtt_us_p50: percentile(&rtt, 0.5),
-        rtt_us_p99: percentile(&rtt, 0.99),
-        rtt_us_p999: percentile(&rtt, 0.999),
+        rtt_us_p50: run.rtt_us_p50,
+        rtt_us_p99: run.rtt_us_p99,
+        rtt_us_p999: run.rtt_us_p999,
         jitter_us_p99: percentile(&jit, 0.99),
         missed_periods: r.missed_periods,
         late_periods: r.late_periods,
@@ -204,9 +226,10 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
         limit_violations: plant_rep.limit_violations,
         max_limit_excursion_rad: plant_rep.max_limit_excursion_rad,
         controller_realtime: controller_rt,
-        plant_realtime: plant_rt,
+        plant_realtime: run.realtime,
+        plant_process: o.plant_exe.is_some(),
         stall_s: stall_s.or(plant_rep.stall_s),
-        rtt_series: plant_rep.rtt_us.clone(),
+        rtt_series: run.rtt_series,
         plant: plant_rep,
     })
 }

@@ -17,8 +17,9 @@ pub enum BenchCommand {
     Perception(BenchPerceptionArgs),
     /// Q-network latency: push map (all rotations), 200 grasp candidates, one train step.
     Nets(BenchNetsArgs),
-    /// Hardware in the loop: the plant and the controller on two threads over a free-running
-    /// UDP link on loopback (1 kHz), grasps and pushes on a seeded scene, faults injected.
+    /// Hardware in the loop: the plant (a process of its own) and the controller over a
+    /// free-running UDP link on loopback (1 kHz), grasps and pushes on a seeded scene, faults
+    /// injected.
     Hil(BenchHilArgs),
     /// The whole decision task (render → candidates → Q-networks → reachability) against the
     /// control loop's latency budget.
@@ -107,6 +108,10 @@ pub struct BenchHilArgs {
     /// for the run).
     #[arg(long)]
     realtime: bool,
+    /// Run the plant on a thread of this process instead of as a process of its own
+    /// (`pushgrasp plant`, the default).
+    #[arg(long)]
+    in_process: bool,
     /// Write the latency-over-time plot here.
     #[arg(long, value_name = "FILE.png")]
     plot: Option<std::path::PathBuf>,
@@ -368,6 +373,11 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                     faults: a.faults,
                     timeout_periods: a.timeout_periods,
                     realtime: a.realtime,
+                    plant_exe: if a.in_process {
+                        None
+                    } else {
+                        Some(std::env::current_exe()?)
+                    },
                 },
             )?;
             if let Some(p) = &a.plot {

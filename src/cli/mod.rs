@@ -6,6 +6,7 @@ mod control;
 mod decide;
 mod eval;
 mod grasps;
+mod plant;
 mod report;
 mod robot;
 mod scene;
@@ -55,6 +56,10 @@ enum Command {
     Control(control::ControlArgs),
     /// Train the paper's nets by online Q-learning in the simulator (checkpoints; --resume).
     Train(train::TrainArgs),
+    /// The simulated cell as a process of its own: the iiwa in a seeded scene served over the
+    /// FRI-like UDP link (free-running at real time, or --lockstep), until the controller's
+    /// goodbye.
+    Plant(plant::PlantArgs),
     /// Draw the training curves of one or several runs into one PNG.
     Plot(train::PlotArgs),
     /// The paper's tables and figures for every model in a directory and the baselines
@@ -102,6 +107,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Control(a) => control::control(cfg, a),
         Command::Train(a) => train::train(cli.config.is_some().then_some(cfg), a),
         Command::Plot(a) => train::plot(a),
+        Command::Plant(a) => plant::plant(cfg, a),
         Command::Decide(a) => decide::decide(cfg, a),
         Command::Report(a) => report::report(cfg, a),
         Command::Bench(c) => bench::bench(cfg, c),

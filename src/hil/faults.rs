@@ -51,6 +51,18 @@ impl FaultConfig {
         }
         Ok(())
     }
+    /// The command-line flags that give this configuration (for a child process).
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            format!("--loss={}", self.loss),
+            format!("--duplicate={}", self.duplicate),
+            format!("--reorder={}", self.reorder),
+            format!("--delay-us={}", self.delay_us),
+            format!("--jitter-us={}", self.jitter_us),
+            format!("--stall-ms={}", self.stall_ms),
+        ]
+    }
+
     /// Whether anything is injected.
     pub fn any(&self) -> bool {
         *self != FaultConfig::default()
@@ -60,7 +72,7 @@ impl FaultConfig {
 const SLOT: usize = 512;
 
 /// What the injector did.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+#[derive(Clone, Copy, Debug, Default, Serialize, serde::Deserialize)]
 pub struct FaultCounts {
     pub lost: u64,
     pub duplicated: u64,

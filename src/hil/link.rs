@@ -37,7 +37,7 @@ fn net(what: &str, e: std::io::Error) -> Error {
 }
 
 /// What the plant end saw.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 pub struct PlantReport {
     pub ticks: u64,
     pub commands_applied: u64,
@@ -317,7 +317,7 @@ pub struct PlantOptions {
 }
 
 /// What the free-running plant saw.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, serde::Deserialize)]
 pub struct RealtimeReport {
     pub ticks: u64,
     pub commands_applied: u64,

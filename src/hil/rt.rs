@@ -4,7 +4,7 @@
 use serde::Serialize;
 
 /// Which of the three the OS allowed this thread (and process, for the lock).
-#[derive(Clone, Copy, Debug, Default, Serialize)]
+#[derive(Clone, Copy, Debug, Default, Serialize, serde::Deserialize)]
 pub struct RealTime {
     pub sched_fifo: bool,
     pub memory_locked: bool,

@@ -93,7 +93,7 @@ pub enum Drop {
 }
 
 /// Dropped messages by reason.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct Dropped {
     pub size: u64,
     pub magic: u64,
