@@ -182,8 +182,9 @@ impl Report for EvalOutput {
     }
 }
 
-/// Runs an evaluation with a progress bar (unless `quiet`) and prints its table.
-fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
+/// Runs an evaluation with a progress bar (unless `quiet`) and prints its table; `each_action`
+/// prints a line per action as it ends (the demo's).
+fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool, each_action: bool) -> Result<()> {
     let started = Instant::now();
     let bar = (!json).then(|| {
         let b = indicatif::ProgressBar::new(0);
@@ -214,6 +215,28 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool) -> Result<()> {
         }
     };
     let step = |p: eval::run::StepProgress| {
+        if each_action && !json {
+            let what = match (p.primitive, p.grasped) {
+                (pushgrasp::outcome::PrimitiveKind::Grasp, Some(true)) => "grasp → held",
+                (pushgrasp::outcome::PrimitiveKind::Grasp, _) => "grasp → missed",
+                (_, _) if p.changed => "push → moved things",
+                _ => "push → changed nothing",
+            };
+            let mut line = format!(
+                "  trial {} action {:>2}: {what:<24} score {:>6.3}   {} of {} objects left",
+                p.trial, p.actions, p.score, p.objects_left, p.objects
+            );
+            if p.binned > 0 {
+                line += &format!(", {} binned", p.binned);
+            }
+            if p.lost > 0 {
+                line += &format!(", {} LOST", p.lost);
+            }
+            match &bar {
+                Some(b) => b.suspend(|| println!("{line}")),
+                None => println!("{line}"),
+            }
+        }
         let msg = format!(
             "{} on {} — trial {}: {} actions, {}/{} objects left",
             opts.policy,
@@ -258,7 +281,7 @@ pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
         save_images: a.save_images,
         viewer: super::viewer(&a.rerun, "eval")?,
     };
-    run_and_print(&cfg, opts, a.json)
+    run_and_print(&cfg, opts, a.json, false)
 }
 
 pub fn merge(a: MergeArgs) -> Result<()> {
@@ -285,5 +308,5 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
         save_images: None,
         viewer: super::viewer(&a.rerun, "demo")?,
     };
-    run_and_print(&cfg, opts, a.json)
+    run_and_print(&cfg, opts, a.json, true)
 }

@@ -147,6 +147,14 @@ pub struct StepProgress {
     pub actions: usize,
     pub objects: usize,
     pub objects_left: usize,
+    /// The action just executed: its primitive, the policy's score (Q for a learned policy),
+    /// whether a grasp held, whether the scene changed, objects binned and lost by it.
+    pub primitive: PrimitiveKind,
+    pub score: f64,
+    pub grasped: Option<bool>,
+    pub changed: bool,
+    pub binned: usize,
+    pub lost: usize,
 }
 
 /// Where one action's wall time went (`timing.json`; never in the trial records).
@@ -311,6 +319,12 @@ fn play(
             actions: r.actions,
             objects: r.objects,
             objects_left: out.objects_left,
+            primitive: out.primitive,
+            score: d.score,
+            grasped: out.grasped,
+            changed: out.changed,
+            binned: out.binned.len(),
+            lost: out.gone.len(),
         });
         let grasp = match d.action {
             crate::policy::Action::Grasp { candidate } => {
