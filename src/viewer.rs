@@ -63,7 +63,8 @@ impl Viewer {
             if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
             }
-            let rec = rerun::RecordingStreamBuilder::new(format!("pushgrasp {app}"))
+            let rec = rerun::RecordingStreamBuilder::new("pushgrasp")
+                .recording_name(format!("pushgrasp {app}"))
                 .save(path)
                 .map_err(|e| {
                     Error::invalid(format!("--rerun {}", path.display()), e.to_string())

@@ -78,8 +78,26 @@ mod with_the_feature {
             std::fs::read_to_string(tmp.path().join(d).join("trials/trial_00000.json")).unwrap()
         };
         assert_eq!(read("a"), read("b"), "the viewer changed the trial");
-        // Two cameras' images per decision and the bodies over time: well over 100 kB.
+        // Two cameras' images per decision and the bodies over time: well over 100 kB, with
+        // every kind of entity under the trial's scope.
         assert_recording(&rrd, 100_000);
+        let bytes = std::fs::read(&rrd).unwrap();
+        for entity in [
+            "trial_00000/world/robot/link_00",
+            "trial_00000/world/objects/",
+            "trial_00000/world/camera_0/rgb",
+            "trial_00000/world/camera_1/depth",
+            "trial_00000/world/cloud",
+            "trial_00000/heightmap/color",
+            "trial_00000/world/candidates",
+            "trial_00000/world/chosen",
+            "trial_00000/log",
+        ] {
+            assert!(
+                bytes.windows(entity.len()).any(|w| w == entity.as_bytes()),
+                "no {entity} in the recording"
+            );
+        }
     }
 
     #[test]
