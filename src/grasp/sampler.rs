@@ -211,6 +211,12 @@ struct Scratch {
     normals: Vec<[f64; 3]>,
     /// Whether each local point may be a contact (flat enough).
     flat: Vec<bool>,
+    /// The local points' indices grouped into 5 mm slabs along x (the approach; a counting
+    /// sort), and where each slab starts: a finger test reads only the slabs of its x-window.
+    by_x: Vec<u32>,
+    slab_start: Vec<u32>,
+    /// The sample's neighbours: offset from the sample, normal (world frame), flat enough.
+    near: Vec<([f64; 3], [f64; 3], bool)>,
 }
 
 struct Searcher<'a> {
@@ -285,6 +291,15 @@ impl Searcher<'_> {
         let neighbours = self
             .tree
             .within_unsorted::<SquaredEuclidean>(&self.tree_point(i), (reach * reach) as f32);
+        // Offsets and normals once per sample (each hand below only turns them).
+        scratch.near.clear();
+        for nb in &neighbours {
+            let k = nb.item as usize;
+            let d = v3(&self.points[k]) - sample;
+            let n = v3(&self.normals[k]);
+            let flat = (self.curvature[k] as f64) <= self.s.max_contact_curvature;
+            scratch.near.push(([d.x, d.y, d.z], [n.x, n.y, n.z], flat));
+        }
         for o in 0..self.s.orientations {
             let theta = -std::f64::consts::FRAC_PI_2
                 + std::f64::consts::PI * o as f64 / self.s.orientations as f64;
@@ -294,7 +309,7 @@ impl Searcher<'_> {
             let b = frame.column(1) * ct - frame.column(0) * st;
             let approach: Vector3<f64> = -n;
             let closing: Vector3<f64> = b;
-            let Some(mut best) = self.evaluate(approach, closing, sample, &neighbours, scratch)
+            let Some(mut best) = self.evaluate(approach, closing, sample, scratch)
             else {
                 continue;
             };
@@ -319,7 +334,7 @@ impl Searcher<'_> {
                         continue;
                     }
                     if let Some(refined) =
-                        self.evaluate(ta.normalize(), tc.normalize(), sample, &neighbours, scratch)
+                        self.evaluate(ta.normalize(), tc.normalize(), sample, scratch)
                     {
                         if refined.antipodal(min) {
                             best = refined;
@@ -344,7 +359,6 @@ impl Searcher<'_> {
         approach: Vector3<f64>,
         closing: Vector3<f64>,
         sample: Vector3<f64>,
-        neighbours: &[kiddo::NearestNeighbour<f32, u64>],
         scratch: &mut Scratch,
     ) -> Option<Hand> {
         let h = &self.s.hand;
@@ -352,24 +366,48 @@ impl Searcher<'_> {
         let base_thickness = 0.01;
         let axis = approach.cross(&closing);
         let rot = Matrix3::from_columns(&[approach, closing, axis]);
-        let rt = rot.transpose();
+        // Into the hand frame (rows of rot⁻¹ = its axes), keeping the points within the hand's
+        // height: the axis component first, the other two only for those kept.
+        let dot = |a: &Vector3<f64>, v: &[f64; 3]| a.x * v[0] + a.y * v[1] + a.z * v[2];
         scratch.local.clear();
         scratch.normals.clear();
         scratch.flat.clear();
-        for nb in neighbours {
-            let k = nb.item as usize;
-            let p = rt * (v3(&self.points[k]) - sample);
-            if p.z.abs() <= h.height / 2.0 {
-                scratch.local.push([p.x, p.y, p.z]);
-                let nn = rt * v3(&self.normals[k]);
-                scratch.normals.push([nn.x, nn.y, nn.z]);
+        for (d, n, flat) in &scratch.near {
+            let z = dot(&axis, d);
+            if z.abs() <= h.height / 2.0 {
+                scratch.local.push([dot(&approach, d), dot(&closing, d), z]);
                 scratch
-                    .flat
-                    .push((self.curvature[k] as f64) <= self.s.max_contact_curvature);
+                    .normals
+                    .push([dot(&approach, n), dot(&closing, n), dot(&axis, n)]);
+                scratch.flat.push(*flat);
             }
         }
         let pts = &scratch.local;
-        // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them.
+        let (x_min, slab) = (-(h.depth + 0.02 + h.outer_diameter + h.height), 0.005);
+        // x − x_min ≥ 0: truncation is the floor.
+        let slab_of = |x: f64| ((x - x_min) / slab) as usize;
+        let slabs = slab_of(-x_min) + 2;
+        scratch.slab_start.clear();
+        scratch.slab_start.resize(slabs + 1, 0);
+        for p in pts {
+            scratch.slab_start[slab_of(p[0]).min(slabs - 1) + 1] += 1;
+        }
+        for k in 1..=slabs {
+            scratch.slab_start[k] += scratch.slab_start[k - 1];
+        }
+        scratch.by_x.clear();
+        scratch.by_x.resize(pts.len(), 0);
+        {
+            let mut next = scratch.slab_start.clone();
+            for (i, p) in pts.iter().enumerate() {
+                let b = slab_of(p[0]).min(slabs - 1);
+                scratch.by_x[next[b] as usize] = i as u32;
+                next[b] += 1;
+            }
+        }
+        let (by_x, starts) = (&scratch.by_x, &scratch.slab_start);
+        // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them. Only points
+        // with x in [tip − depth − base, tip] can touch either (the same answer as testing all).
         let finger_free = |tip: f64, c: f64| {
             let (x0, x1) = (tip - h.depth, tip);
             let (l0, l1) = (
@@ -381,7 +419,10 @@ impl Searcher<'_> {
                 c + h.outer_diameter / 2.0,
             );
             let mut closing = 0usize;
-            for p in pts {
+            let lo = starts[slab_of(x0 - base_thickness).min(slabs - 1)] as usize;
+            let hi = starts[slab_of(x1).min(slabs - 1) + 1] as usize;
+            for &i in &by_x[lo..hi] {
+                let p = &pts[i as usize];
                 if p[0] >= x0 - base_thickness && p[0] < x0 && p[1] >= l0 && p[1] <= r1 {
                     return None; // the hand base
                 }
