@@ -15,7 +15,8 @@ pub struct PolicyConfig {
     pub light_width: i64,
     /// Push rotations. Default 16 (22.5° steps).
     pub rotations: i64,
-    /// Rotate the "inputs" (default, the paper's) or the trunk "features" (faster).
+    /// Rotate the trunk "features" (default: one trunk pass, 3–5× faster, trained as such at
+    /// least as well; docs/decisions.md) or the "inputs" (the paper's, exact equivariance).
     pub rotate: crate::policy::push_net::RotateMode,
     /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
     pub imagenet_weights: Option<std::path::PathBuf>,
@@ -33,7 +34,7 @@ impl Default for PolicyConfig {
             trunk: crate::policy::trunk::TrunkKind::Light,
             light_width: 32,
             rotations: 16,
-            rotate: crate::policy::push_net::RotateMode::Inputs,
+            rotate: crate::policy::push_net::RotateMode::Features,
             imagenet_weights: None,
             learning_rate: 1e-4,
             momentum: 0.9,
