@@ -82,10 +82,10 @@ pub struct DemoArgs {
     /// Output directory of the demo's records.
     #[arg(long, value_name = "DIR", default_value = "target/demo")]
     out: PathBuf,
-    /// The policy: geometric, random or model:FILE.ot (e.g. the shipped
-    /// model:assets/models/ours.ot).
-    #[arg(long, default_value = "geometric")]
-    policy: String,
+    /// The policy: geometric, random or model:FILE.ot (default: the shipped trained model,
+    /// assets/models/ours.ot).
+    #[arg(long)]
+    policy: Option<String>,
     /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
     /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
     /// needs a build with `--features rerun`.
@@ -291,8 +291,15 @@ pub fn merge(a: MergeArgs) -> Result<()> {
 }
 
 pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
+    let policy = match a.policy {
+        Some(p) => p,
+        None => format!(
+            "model:{}",
+            pushgrasp::assets::path("models/ours.ot")?.display()
+        ),
+    };
     let opts = EvalOptions {
-        policy: a.policy,
+        policy,
         suite: Suite::Random {
             shapes: ShapeSet::Train,
             objects: 4,
