@@ -179,7 +179,31 @@ impl Report for EvalOutput {
             self.wall_s,
             self.sim_seconds_mean
         );
+        if let Some(line) = stage_line(&self.out) {
+            println!("{line}");
+        }
     }
+}
+
+/// Where an action's wall time went (medians from `timing.json`), when this run timed any.
+fn stage_line(out: &std::path::Path) -> Option<String> {
+    let text = std::fs::read_to_string(out.join("timing.json")).ok()?;
+    let t: serde_json::Value = serde_json::from_str(&text).ok()?;
+    if t["actions"].as_u64()? == 0 {
+        return None;
+    }
+    let m = |k: &str| t["stages"][k]["median"].as_f64().unwrap_or(f64::NAN);
+    Some(format!(
+        "per action (median): observe {:.0} ms, candidates {:.0} ms, policy {:.0} ms (nets {:.0}), \
+         reachability {:.0} ms, execute {:.0} ms wall / {:.1} s simulated",
+        m("observe_ms"),
+        m("candidates_ms"),
+        m("policy_ms"),
+        m("nets_ms"),
+        m("executable_ms"),
+        m("execute_ms"),
+        m("execute_sim_s")
+    ))
 }
 
 /// Runs an evaluation with a progress bar (unless `quiet`) and prints its table; `each_action`
