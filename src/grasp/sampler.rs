@@ -309,8 +309,7 @@ impl Searcher<'_> {
             let b = frame.column(1) * ct - frame.column(0) * st;
             let approach: Vector3<f64> = -n;
             let closing: Vector3<f64> = b;
-            let Some(mut best) = self.evaluate(approach, closing, sample, scratch)
-            else {
+            let Some(mut best) = self.evaluate(approach, closing, sample, scratch) else {
                 continue;
             };
             // An antipodal hand is turned so that it closes exactly along its contacts' mean
