@@ -161,35 +161,28 @@ pub struct RunOptions {
     pub mesh_dir: PathBuf,
 }
 
+/// A run directory's trials, none when it has no records yet.
 fn read_trials(dir: &Path) -> Result<Vec<TrialResult>> {
-    let td = dir.join("trials");
-    let mut files: Vec<PathBuf> = match std::fs::read_dir(&td) {
-        Ok(d) => d.filter_map(|e| e.ok().map(|e| e.path())).collect(),
-        Err(_) => return Ok(Vec::new()),
-    };
-    files.sort();
-    files
-        .iter()
-        .map(|f| {
-            let text = std::fs::read_to_string(f).map_err(|e| Error::io(f, e))?;
-            serde_json::from_str(&text).map_err(|e| Error::SceneFile {
-                path: f.clone(),
-                line: e.line(),
-                reason: e.to_string(),
-            })
-        })
-        .collect()
+    if dir.join("trials").is_dir() {
+        eval::run::read_trials(dir)
+    } else {
+        Ok(Vec::new())
+    }
 }
 
-fn suite_trials(dir: &Path) -> Option<usize> {
-    let text = std::fs::read_to_string(dir.join("run.json")).ok()?;
-    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
-    v["suite_trials"].as_u64().map(|n| n as usize)
+/// The run's trials when it holds every one of its suite (None without a run there yet; a
+/// malformed record is an error naming it).
+fn complete_trials(dir: &Path) -> Result<Option<Vec<TrialResult>>> {
+    let Ok(n) = eval::run::suite_trials(dir) else {
+        return Ok(None);
+    };
+    let t = read_trials(dir)?;
+    Ok((t.len() == n).then_some(t))
 }
 
 /// Whether `dir` holds every trial of its run.
-fn complete(dir: &Path) -> bool {
-    suite_trials(dir).is_some_and(|n| read_trials(dir).is_ok_and(|t| t.len() == n))
+fn complete(dir: &Path) -> Result<bool> {
+    Ok(complete_trials(dir)?.is_some())
 }
 
 /// The shard directories of a cell that together hold every trial (`shard-I-of-N`, one N).
@@ -210,7 +203,7 @@ fn complete_shards(dir: &Path) -> Option<Vec<PathBuf>> {
         let dirs: Vec<PathBuf> = (1..=n)
             .map(|i| dir.join(format!("shard-{i}-of-{n}")))
             .collect();
-        let total = suite_trials(&dirs[0])?;
+        let total = eval::run::suite_trials(&dirs[0]).ok()?;
         let have: usize = dirs
             .iter()
             .map(|d| read_trials(d).map_or(0, |t| t.len()))
@@ -260,20 +253,25 @@ pub fn run_cells(
         };
         let run = if n > 1 {
             let d = dir.join(format!("shard-{i}-of-{n}"));
-            if o.resume && complete(&d) {
+            if o.resume && complete(&d)? {
                 CellRun::Kept
             } else {
                 eval::run::run_eval_with(cfg, &eval_opts(d), &|_, _| {}, step)?;
                 CellRun::Ran
             }
-        } else if o.resume && complete(&dir) {
-            CellRun::Kept
-        } else if let Some(shards) = complete_shards(&dir).filter(|_| !complete(&dir)) {
-            eval::merge(&shards, &dir)?;
-            CellRun::Merged
         } else {
-            eval::run::run_eval_with(cfg, &eval_opts(dir.clone()), &|_, _| {}, step)?;
-            CellRun::Ran
+            let whole = complete(&dir)?;
+            match complete_shards(&dir).filter(|_| !whole) {
+                _ if o.resume && whole => CellRun::Kept,
+                Some(shards) => {
+                    eval::merge(&shards, &dir)?;
+                    CellRun::Merged
+                }
+                None => {
+                    eval::run::run_eval_with(cfg, &eval_opts(dir.clone()), &|_, _| {}, step)?;
+                    CellRun::Ran
+                }
+            }
         };
         done.push(run);
     }
@@ -383,12 +381,10 @@ pub fn write(
     let mut fewer: Vec<(String, Vec<TrialResult>)> = Vec::new();
     let mut incomplete = Vec::new();
     for c in cells {
-        let dir = c.dir(out);
-        if !complete(&dir) {
+        let Some(t) = complete_trials(&c.dir(out))? else {
             incomplete.push(format!("{} {}", c.entry.label, c.suite.name()));
             continue;
-        }
-        let t = read_trials(&dir)?;
+        };
         if c.study == Study::Fewer {
             fewer.push((c.entry.label.clone(), t));
         } else {

@@ -355,6 +355,32 @@ fn trial_path(out: &Path, index: usize) -> PathBuf {
     out.join("trials").join(format!("trial_{index:05}.json"))
 }
 
+/// A JSON record; a malformed one is named with its line.
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::SceneFile {
+        path: path.into(),
+        line: e.line(),
+        reason: e.to_string(),
+    })
+}
+
+/// The trial records of a run directory (`trials/`), in file-name (= index) order.
+pub fn read_trials(dir: &Path) -> Result<Vec<TrialResult>> {
+    let td = dir.join("trials");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&td)
+        .map_err(|e| Error::io(&td, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .collect();
+    files.sort();
+    files.iter().map(|f| read_json(f)).collect()
+}
+
+/// How many trials the whole suite of the run in `dir` has (from its `run.json`).
+pub fn suite_trials(dir: &Path) -> Result<usize> {
+    Ok(read_json::<RunMeta>(&dir.join("run.json"))?.suite_trials)
+}
+
 fn write_json<T: Serialize>(path: &Path, v: &T) -> Result<()> {
     let text =
         serde_json::to_string_pretty(v).map_err(|e| Error::invalid("record", e.to_string()))?;
@@ -425,13 +451,7 @@ pub fn run_eval_with(
     for (k, s) in mine.iter().enumerate() {
         let p = trial_path(&opts.out, s.index);
         if opts.resume && p.exists() {
-            let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
-                path: p.clone(),
-                line: e.line(),
-                reason: e.to_string(),
-            })?;
-            results.lock().expect("results")[k] = Some(t);
+            results.lock().expect("results")[k] = Some(read_json(&p)?);
         } else {
             todo.push(k);
         }
@@ -599,13 +619,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<EvalReport> {
     let mut meta: Option<RunMeta> = None;
     let mut trials: Vec<TrialResult> = Vec::new();
     for d in dirs {
-        let mp = d.join("run.json");
-        let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
-        let m: RunMeta = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
-            path: mp.clone(),
-            line: e.line(),
-            reason: e.to_string(),
-        })?;
+        let m: RunMeta = read_json(&d.join("run.json"))?;
         if let Some(first) = &meta {
             if (
                 first.policy.as_str(),
@@ -629,19 +643,7 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<EvalReport> {
         } else {
             meta = Some(m);
         }
-        let td = d.join("trials");
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&td)
-            .map_err(|e| Error::io(&td, e))?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .collect();
-        files.sort();
-        for f in files {
-            let text = std::fs::read_to_string(&f).map_err(|e| Error::io(&f, e))?;
-            let t: TrialResult = serde_json::from_str(&text).map_err(|e| Error::SceneFile {
-                path: f.clone(),
-                line: e.line(),
-                reason: e.to_string(),
-            })?;
+        for t in read_trials(d)? {
             if trials.iter().any(|x| x.index == t.index) {
                 return Err(Error::invalid(
                     "merge",
