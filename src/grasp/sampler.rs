@@ -215,6 +215,7 @@ struct Scratch {
     /// sort), and where each slab starts: a finger test reads only the slabs of its x-window.
     by_x: Vec<u32>,
     slab_start: Vec<u32>,
+    slab_fill: Vec<u32>,
     /// The sample's neighbours: offset from the sample, normal (world frame), flat enough.
     near: Vec<([f64; 3], [f64; 3], bool)>,
 }
@@ -396,13 +397,11 @@ impl Searcher<'_> {
         }
         scratch.by_x.clear();
         scratch.by_x.resize(pts.len(), 0);
-        {
-            let mut next = scratch.slab_start.clone();
-            for (i, p) in pts.iter().enumerate() {
-                let b = slab_of(p[0]).min(slabs - 1);
-                scratch.by_x[next[b] as usize] = i as u32;
-                next[b] += 1;
-            }
+        scratch.slab_fill.clone_from(&scratch.slab_start);
+        for (i, p) in pts.iter().enumerate() {
+            let b = slab_of(p[0]).min(slabs - 1);
+            scratch.by_x[scratch.slab_fill[b] as usize] = i as u32;
+            scratch.slab_fill[b] += 1;
         }
         let (by_x, starts) = (&scratch.by_x, &scratch.slab_start);
         // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them. Only points
