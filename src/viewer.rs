@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use crate::config::Config;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::outcome::StepOutcome;
 use crate::perception::{self, camera::Camera};
 use crate::plant::BodyFrame;
@@ -33,7 +33,6 @@ pub struct Viewer {
     #[cfg(feature = "rerun")]
     rec: rerun::RecordingStream,
     prefix: String,
-    #[cfg(feature = "rerun")]
     scene: imp::SceneState,
 }
 
@@ -56,43 +55,17 @@ pub struct StepView<'a> {
 }
 
 impl Viewer {
-    /// Starts a recording into `path` (`app` names it in the viewer).
+    /// Starts a recording into `path` (`app` names it in the viewer); without the `rerun`
+    /// feature, an error naming it.
     pub fn create(path: &Path, app: &str) -> Result<Self> {
-        #[cfg(feature = "rerun")]
-        {
-            if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-            }
-            let rec = rerun::RecordingStreamBuilder::new("pushgrasp")
-                .recording_name(format!("pushgrasp {app}"))
-                .save(path)
-                .map_err(|e| {
-                    Error::invalid(format!("--rerun {}", path.display()), e.to_string())
-                })?;
-            Ok(Self {
-                rec,
-                prefix: "run".into(),
-                scene: imp::SceneState::default(),
-            })
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = app;
-            Err(Error::invalid(
-                format!("--rerun {}", path.display()),
-                "this build has no viewer log: build with `cargo build --release --features rerun`",
-            ))
-        }
+        imp::create(path, app)
     }
 
-    /// The same recording under another scope (`trial_00003`).
+    /// The same recording under another scope (`trial_00003`), with nothing of a scene yet.
     pub fn scoped(&self, prefix: &str) -> Self {
         let mut v = self.clone();
         v.prefix = prefix.into();
-        #[cfg(feature = "rerun")]
-        {
-            v.scene = imp::SceneState::default();
-        }
+        v.scene = Default::default();
         v
     }
 
@@ -105,42 +78,18 @@ impl Viewer {
         cameras: &[Camera],
         tick: u64,
     ) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::scene(self, world, cfg, cameras, tick).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = (world, cfg, cameras, tick);
-            Ok(())
-        }
+        imp::scene(self, world, cfg, cameras, tick).map_err(imp::err)
     }
 
     /// The bodies at the recorded ticks; objects no longer present are cleared.
     pub fn bodies(&mut self, frames: &[BodyFrame]) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::bodies(self, frames).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = frames;
-            Ok(())
-        }
+        imp::bodies(self, frames).map_err(imp::err)
     }
 
     /// A decision: the cameras, the cloud, the heightmaps, the candidates by score, the push Q
     /// map and the chosen action.
     pub fn decision(&mut self, s: &StepView<'_>) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::decision(self, s).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = s;
-            Ok(())
-        }
+        imp::decision(self, s).map_err(imp::err)
     }
 
     /// The cameras' frames, their clouds fused, at `tick` (a decision without an observation
@@ -151,53 +100,78 @@ impl Viewer {
         tick: u64,
         view: &perception::Observation,
     ) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::cameras(self, step, tick, view).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = (step, tick, view);
-            Ok(())
-        }
+        imp::cameras(self, step, tick, view).map_err(imp::err)
     }
 
     /// A line of the step log.
     pub fn note(&mut self, step: usize, tick: u64, text: &str) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::note(self, step, tick, text).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = (step, tick, text);
-            Ok(())
-        }
+        imp::note(self, step, tick, text).map_err(imp::err)
     }
 
     /// What the step did, at `tick` (its end).
     pub fn outcome(&mut self, step: usize, tick: u64, out: &StepOutcome) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            imp::outcome(self, step, tick, out).map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            let _ = (step, tick, out);
-            Ok(())
-        }
+        imp::outcome(self, step, tick, out).map_err(imp::err)
     }
 
     /// Writes what is buffered to the file.
     pub fn flush(&self) -> Result<()> {
-        #[cfg(feature = "rerun")]
-        {
-            self.rec.flush_blocking().map_err(imp::err)
-        }
-        #[cfg(not(feature = "rerun"))]
-        {
-            Ok(())
-        }
+        imp::flush(self).map_err(imp::err)
+    }
+}
+
+/// The default build: no viewer can be created, so the logging calls below are never reached.
+#[cfg(not(feature = "rerun"))]
+mod imp {
+    use super::{StepView, Viewer};
+    use crate::config::Config;
+    use crate::error::{Error, Result};
+    use crate::outcome::StepOutcome;
+    use crate::perception::{camera::Camera, Observation};
+    use crate::plant::BodyFrame;
+    use crate::sim::World;
+    use std::path::Path;
+
+    /// Nothing of a scene is kept without the SDK.
+    #[derive(Clone, Debug, Default)]
+    pub struct SceneState;
+
+    pub fn err(e: Error) -> Error {
+        e
+    }
+
+    pub fn create(path: &Path, _app: &str) -> Result<Viewer> {
+        Err(Error::invalid(
+            format!("--rerun {}", path.display()),
+            "this build has no viewer log: build with `cargo build --release --features rerun`",
+        ))
+    }
+
+    pub fn scene(_: &mut Viewer, _: &World, _: &Config, _: &[Camera], _: u64) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn bodies(_: &mut Viewer, _: &[BodyFrame]) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn decision(_: &mut Viewer, _: &StepView<'_>) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn cameras(_: &mut Viewer, _: usize, _: u64, _: &Observation) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn note(_: &mut Viewer, _: usize, _: u64, _: &str) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn outcome(_: &mut Viewer, _: usize, _: u64, _: &StepOutcome) -> Result<()> {
+        Ok(())
+    }
+
+    pub fn flush(_: &Viewer) -> Result<()> {
+        Ok(())
     }
 }
 
@@ -223,6 +197,25 @@ mod imp {
 
     pub fn err(e: impl std::fmt::Display) -> Error {
         Error::invalid("viewer log", e.to_string())
+    }
+
+    pub fn create(path: &std::path::Path, app: &str) -> crate::error::Result<Viewer> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+        }
+        let rec = rerun::RecordingStreamBuilder::new("pushgrasp")
+            .recording_name(format!("pushgrasp {app}"))
+            .save(path)
+            .map_err(|e| Error::invalid(format!("--rerun {}", path.display()), e.to_string()))?;
+        Ok(Viewer {
+            rec,
+            prefix: "run".into(),
+            scene: SceneState::default(),
+        })
+    }
+
+    pub fn flush(v: &Viewer) -> R<()> {
+        Ok(v.rec.flush_blocking()?)
     }
 
     /// What the scope knows of its scene: time zero, the simulator's step, the objects shown.
