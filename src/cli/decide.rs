@@ -173,19 +173,10 @@ pub fn decide(mut cfg: Config, a: DecideArgs) -> Result<()> {
             }
         }
     };
-    let mut pictures = Vec::new();
-    if let Some(dir) = &a.out {
-        pushgrasp::eval::images::step_images(dir, 0, &obs, &d, policy.q_values())?;
-        let mut found: Vec<PathBuf> = std::fs::read_dir(dir)?
-            .filter_map(|e| e.ok().map(|e| e.path()))
-            .filter(|p| {
-                p.file_name()
-                    .is_some_and(|n| n.to_string_lossy().starts_with("step_000_"))
-            })
-            .collect();
-        found.sort();
-        pictures = found;
-    }
+    let pictures = match &a.out {
+        Some(dir) => pushgrasp::eval::images::step_images(dir, 0, &obs, &d, policy.q_values())?,
+        None => Vec::new(),
+    };
     DecideOutput {
         model: a.model,
         cameras: cameras.len(),

@@ -11,17 +11,18 @@ use crate::perception::images::write_heightmap_color;
 use crate::policy::learned::QValues;
 use crate::policy::{Action, Decision, Observation};
 
-/// Writes step `k`'s pictures under `dir` (created).
+/// Writes step `k`'s pictures under `dir` (created); returns their paths.
 pub fn step_images(
     dir: &Path,
     k: usize,
     obs: &Observation,
     d: &Decision,
     q: Option<&QValues>,
-) -> Result<()> {
+) -> Result<Vec<std::path::PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let name = |what: &str| dir.join(format!("step_{k:03}_{what}.png"));
-    write_heightmap_color(&obs.heightmap, &name("heightmap"))?;
+    let mut written = vec![name("heightmap"), name("candidates")];
+    write_heightmap_color(&obs.heightmap, &written[0])?;
     let (scores, score_name): (Vec<f64>, &str) = match q {
         Some(q) if q.grasp.len() == obs.candidates.len() => {
             (q.grasp.iter().map(|v| *v as f64).collect(), "grasp Q")
@@ -46,21 +47,18 @@ pub fn step_images(
             top: 100,
             title: &title,
         },
-        &name("candidates"),
+        &written[1],
     )?;
     if let Some(q) = q {
         let (pixel, rotation) = match d.action {
             Action::Push { pixel, rotation } => (Some(pixel), rotation),
             _ => q.best_push().map_or((None, 0), |(p, r, _)| (Some(p), r)),
         };
-        push_map(
-            q,
-            rotation,
-            pixel,
-            &name(&format!("push_q_rot{rotation:02}")),
-        )?;
+        let path = name(&format!("push_q_rot{rotation:02}"));
+        push_map(q, rotation, pixel, &path)?;
+        written.push(path);
     }
-    Ok(())
+    Ok(written)
 }
 
 /// A decision in words.
