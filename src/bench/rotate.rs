@@ -58,11 +58,6 @@ fn best(q: &[f32], mask: &[bool], n: usize) -> (usize, usize, f32) {
     b
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
-}
-
 /// Compares the two rotation modes of the model at `path` on `scenes` seeded scenes of
 /// `objects` test-set objects (seeds cfg.seed, cfg.seed + 1, …).
 pub fn compare(cfg: &Config, path: &Path, scenes: usize, objects: usize) -> Result<RotateReport> {
@@ -130,7 +125,8 @@ pub fn compare(cfg: &Config, path: &Path, scenes: usize, objects: usize) -> Resu
             features_ms,
         });
     }
-    let col = |f: &dyn Fn(&SceneCompare) -> f64| median(out.iter().map(f).collect());
+    let col =
+        |f: &dyn Fn(&SceneCompare) -> f64| super::median(&out.iter().map(f).collect::<Vec<_>>());
     Ok(RotateReport {
         model: path.display().to_string(),
         objects,
