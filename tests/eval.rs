@@ -5,34 +5,14 @@ use pushgrasp::config::Config;
 use pushgrasp::eval::{merge, run_eval, EvalOptions, Suite};
 use std::path::{Path, PathBuf};
 
-fn lone_cases(dir: &Path) -> PathBuf {
-    let cases = dir.join("cases");
-    std::fs::create_dir_all(&cases).unwrap();
-    for (name, kind, z) in [
-        ("cube.json", "cube", 0.021),
-        ("cylinder.json", "cylinder", 0.026),
-    ] {
-        let text = format!(
-            r#"{{"format":"pushgrasp-scene","version":1,"objects":[{{"kind":"{kind}","color":[0.8,0.3,0.2],"position":[-0.5,0.0,{z}],"orientation":[0,0,0,1]}}]}}"#
-        );
-        std::fs::write(cases.join(name), text).unwrap();
-    }
-    cases
-}
+mod common;
+use common::lone_cases;
 
 fn opts(cases: &Path, out: PathBuf, workers: usize, shard: (usize, usize)) -> EvalOptions {
     EvalOptions {
-        policy: "geometric".into(),
-        suite: Suite::Cases(cases.to_path_buf()),
-        trials: 2,
         workers,
         shard,
-        out,
-        resume: false,
-        force: false,
-        mesh_dir: ".".into(),
-        save_images: None,
-        viewer: None,
+        ..common::geometric(Suite::Cases(cases.to_path_buf()), 2, out)
     }
 }
 
@@ -263,20 +243,8 @@ fn save_images_writes_each_steps_pictures() {
     let cfg = Config::default();
     let images = tmp.path().join("images");
     let o = EvalOptions {
-        policy: "geometric".into(),
-        suite: Suite::Random {
-            shapes: pushgrasp::sim::ShapeSet::Train,
-            objects: 2,
-        },
-        trials: 1,
-        workers: 1,
-        shard: (1, 1),
-        out: tmp.path().join("out"),
-        resume: false,
-        force: false,
-        mesh_dir: ".".into(),
         save_images: Some(images.clone()),
-        viewer: None,
+        ..common::geometric(common::two_blocks(), 1, tmp.path().join("out"))
     };
     let r = run_eval(&cfg, &o, &|_, _| {}).unwrap();
     let actions = r.trials[0].actions;

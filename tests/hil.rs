@@ -28,15 +28,21 @@ fn program(
     )
 }
 
-#[test]
-fn lockstep_over_udp_repeats_the_in_process_run() {
+/// The reference: seed 4, three objects, the program run in process. Returns the config, the
+/// arm's kinematics, the controller after the run, the program and its outcome.
+fn in_process() -> (
+    Config,
+    pushgrasp::robot::Kinematics,
+    Controller<SimPlant>,
+    primitives::Program,
+    pushgrasp::control::Outcome,
+) {
     let cfg = Config {
         threads: 1,
         seed: 4,
         ..Default::default()
     };
     let (model, kin) = robot_setup(&cfg).unwrap();
-    // In process.
     let world = pushgrasp::bench::settled_scene(&cfg, 3).unwrap();
     let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
     let mut local = Controller::new(plant, kin.clone(), &cfg, &cfg.robot.home);
@@ -46,7 +52,14 @@ fn lockstep_over_udp_repeats_the_in_process_run() {
         &cfg,
         local.gripper_model(),
     );
-    let out_local = local.run(&p).unwrap();
+    let out = local.run(&p).unwrap();
+    (cfg, kin, local, p, out)
+}
+
+#[test]
+fn lockstep_over_udp_repeats_the_in_process_run() {
+    let (cfg, kin, local, p, out_local) = in_process();
+    let model = robot_setup(&cfg).unwrap().0;
     assert!(local.tick > 1000, "{} ticks", local.tick);
 
     // Over the link: the plant on its own thread, the same scene.
@@ -86,22 +99,7 @@ fn lockstep_over_udp_repeats_the_in_process_run() {
 #[test]
 fn a_plant_process_in_lockstep_repeats_the_in_process_run() {
     use pushgrasp::hil::process::{spawn, PlantSpec};
-    let cfg = Config {
-        threads: 1,
-        seed: 4,
-        ..Default::default()
-    };
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let world = pushgrasp::bench::settled_scene(&cfg, 3).unwrap();
-    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-    let mut local = Controller::new(plant, kin.clone(), &cfg, &cfg.robot.home);
-    let p = program(
-        &cfg.robot.home,
-        &local.bin_pose(),
-        &cfg,
-        local.gripper_model(),
-    );
-    local.run(&p).unwrap();
+    let (cfg, kin, local, p, _) = in_process();
     // The plant in its own process (the binary), the controller here: only the link between.
     let tmp = tempfile::tempdir().unwrap();
     let spec = PlantSpec {

@@ -4,22 +4,10 @@
 use pushgrasp::config::Config;
 use pushgrasp::eval::Suite;
 use pushgrasp::report::{self, Cell, CellRun, RunOptions, Study};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn lone_cases(dir: &Path) -> PathBuf {
-    let cases = dir.join("cases");
-    std::fs::create_dir_all(&cases).unwrap();
-    for (name, kind, z) in [
-        ("cube.json", "cube", 0.021),
-        ("cylinder.json", "cylinder", 0.026),
-    ] {
-        let text = format!(
-            r#"{{"format":"pushgrasp-scene","version":1,"objects":[{{"kind":"{kind}","color":[0.8,0.3,0.2],"position":[-0.5,0.0,{z}],"orientation":[0,0,0,1]}}]}}"#
-        );
-        std::fs::write(cases.join(name), text).unwrap();
-    }
-    cases
-}
+mod common;
+use common::lone_cases;
 
 fn opts(shard: (usize, usize)) -> RunOptions {
     RunOptions {

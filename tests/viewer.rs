@@ -6,6 +6,9 @@
 use pushgrasp::viewer::Viewer;
 use std::path::Path;
 
+#[cfg(feature = "rerun")]
+mod common;
+
 #[cfg(not(feature = "rerun"))]
 #[test]
 fn without_the_feature_rerun_is_refused_by_name() {
@@ -19,24 +22,12 @@ fn without_the_feature_rerun_is_refused_by_name() {
 mod with_the_feature {
     use super::*;
     use pushgrasp::config::Config;
-    use pushgrasp::eval::{run_eval, EvalOptions, Suite};
+    use pushgrasp::eval::{run_eval, EvalOptions};
 
     fn two_blocks(out: &Path, viewer: Option<Viewer>) -> EvalOptions {
         EvalOptions {
-            policy: "geometric".into(),
-            suite: Suite::Random {
-                shapes: pushgrasp::sim::ShapeSet::Train,
-                objects: 2,
-            },
-            trials: 1,
-            workers: 1,
-            shard: (1, 1),
-            out: out.into(),
-            resume: false,
-            force: false,
-            mesh_dir: ".".into(),
-            save_images: None,
             viewer,
+            ..common::geometric(common::two_blocks(), 1, out.into())
         }
     }
 
