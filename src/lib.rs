@@ -5,6 +5,7 @@
 
 pub mod assets;
 pub mod bench;
+pub mod cell;
 pub mod config;
 pub mod control;
 pub mod env;

@@ -83,19 +83,23 @@ use serde::Serialize;
 use std::time::Instant;
 
 use crate::bench::percentile;
+use crate::cell::{Cell, Develop, SimCell};
 use crate::config::Config;
 use crate::control::control_loop::{ControlLoop, DecisionMode, DecisionStats, DecisionTask};
 use crate::control::primitives::{self, PrimitiveKind};
+use crate::control::Robot;
 use crate::control::{Controller, Outcome, OutcomeKind};
 use crate::error::Result;
-use crate::perception::{self, camera::Camera, raster};
+use crate::perception::{self, camera::Camera};
 use crate::plant::SimPlant;
 use crate::rng::Seeds;
-use crate::sim::{scene, ShapeSet, World};
+use crate::sim::World;
 
-/// The scripted decider as the loop's decision task: senses the world's geometry as the first
-/// camera sees it, renders and decides (inline or on the worker).
-pub struct ScriptedTask {
+/// The scripted decider as the loop's decision task: the cell's camera triggered at the request
+/// tick, the frame developed and decided on (inline or on the worker).
+pub struct ScriptedTask<C> {
+    /// Where frames (and scenes) come from.
+    pub cell: C,
     camera: Camera,
     workspace: crate::config::Workspace,
     resolution: f64,
@@ -104,16 +108,16 @@ pub struct ScriptedTask {
     pub count: u64,
 }
 
-impl DecisionTask<SimPlant> for ScriptedTask {
-    type Frame = Vec<raster::Item>;
+impl<R: Robot, C: Cell<R> + Send> DecisionTask<R> for ScriptedTask<C> {
+    type Frame = C::Frame;
     type Decision = Option<Action>;
 
-    fn sense(&mut self, ctl: &Controller<SimPlant>) -> Result<Self::Frame> {
-        raster::world_items(&ctl.robot.world)
+    fn sense(&mut self, ctl: &Controller<R>) -> Result<Self::Frame> {
+        self.cell.capture(&ctl.robot)
     }
 
-    fn decide(&mut self, items: Self::Frame) -> Result<Self::Decision> {
-        let img = raster::render(&self.camera, &items);
+    fn decide(&mut self, frame: Self::Frame) -> Result<Self::Decision> {
+        let img = frame.develop()?;
         let cloud = perception::cloud::Cloud::from_rgbd(&self.camera, &img);
         let hm = Heightmap::from_clouds(&[&cloud], &self.workspace, self.resolution)?;
         let action = decide(&hm, self.count, self.width);
@@ -215,26 +219,48 @@ pub struct ControlReport {
     pub outcomes: Vec<Outcome>,
 }
 
-/// Runs the scripted controller for exactly `run.ticks` ticks; `progress(tick, total)` is
-/// called after each primitive.
+/// Runs the scripted controller on the simulated plant in this process for exactly
+/// `run.ticks` ticks; `progress(tick, total)` is called after each primitive.
 pub fn run_control(
     cfg: &Config,
     run: &ControlRun,
     progress: &dyn Fn(u64, u64),
 ) -> Result<ControlReport> {
-    let seeds = Seeds::new(cfg.seed);
     let (model, kin) = crate::plant::robot_setup(cfg)?;
     let mut plant = SimPlant::new(World::new(&cfg.sim)?, &model, cfg, &cfg.robot.home)?;
-    let mut viewer = run.viewer.as_ref().map(|v| v.scoped("control"));
-    if viewer.is_some() {
+    if run.viewer.is_some() {
         plant.record_every = Some(crate::viewer::BODY_FRAME_TICKS);
     }
-    let mut ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
+    let cams = perception::cameras(&cfg.perception)?;
+    let cell = SimCell::new(cams[0], cfg);
+    let ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
+    Ok(run_control_on(cfg, run, ctl, cell, progress)?.0)
+}
+
+/// Runs the scripted controller over any plant and its cell (the simulated one here, or a
+/// plant process over the link) for exactly `run.ticks` ticks; gives the robot back with the
+/// report (a link's counters, its goodbye).
+pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
+    cfg: &Config,
+    run: &ControlRun,
+    mut ctl: Controller<R>,
+    cell: C,
+    progress: &dyn Fn(u64, u64),
+) -> Result<(ControlReport, R)> {
+    let seeds = Seeds::new(cfg.seed);
+    let mut viewer = run.viewer.as_ref().map(|v| v.scoped("control"));
+    if viewer.is_some() && cell.world(&ctl.robot).is_none() {
+        return Err(crate::error::Error::invalid(
+            "viewer",
+            "it draws the simulated world: a run over the link has none in this process",
+        ));
+    }
     ctl.stop_at = Some(run.ticks);
     ctl.enable_timing();
     let mut lp = ControlLoop::new(ctl, cfg.control.latency_ticks, run.mode);
     let cams = perception::cameras(&cfg.perception)?;
     let mut task = ScriptedTask {
+        cell,
         camera: cams[0],
         workspace: cfg.workspace,
         resolution: cfg.perception.heightmap_resolution_m,
@@ -247,12 +273,11 @@ pub fn run_control(
     let mut walls = Vec::new();
     let mut scenes = 0u64;
     while !lp.ctl.out_of_ticks() {
-        if lp.ctl.robot.world.is_empty() {
+        if task.cell.objects(&mut lp.ctl.robot)? == 0 {
             // A fresh seeded scene, dropped with the arm parked.
-            let scene_seeds = seeds.child("control_scene", scenes);
-            let drops = scene::plan_drops(ShapeSet::Test, run.objects, &scene_seeds, cfg)?;
-            for d in &drops {
-                scene::add_drop(&mut lp.ctl.robot.world, d, cfg)?;
+            for index in 0..run.objects {
+                task.cell
+                    .drop_object(&mut lp.ctl.robot, scenes, index, run.objects)?;
                 lp.ctl.hold((cfg.scene.drop_interval_s * hz) as u64)?;
                 if lp.ctl.out_of_ticks() {
                     break;
@@ -260,14 +285,15 @@ pub fn run_control(
             }
             scenes += 1;
             if let Some(v) = &mut viewer {
-                let w = &lp.ctl.robot.world;
+                let frames = task.cell.take_frames(&mut lp.ctl.robot);
+                let w = task.cell.world(&lp.ctl.robot).expect("checked above");
                 v.scene(w, cfg, &cams, w.tick())?;
-                v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+                v.bodies(&frames)?;
             }
             continue;
         }
         if let Some(v) = &mut viewer {
-            let w = &lp.ctl.robot.world;
+            let w = task.cell.world(&lp.ctl.robot).expect("checked above");
             let view = perception::observe(w, &cams, cfg, &seeds.child("viewer", lp.tick()))?;
             v.cameras(outcomes.len(), lp.tick(), &view)?;
         }
@@ -276,10 +302,7 @@ pub fn run_control(
         };
         let Some(action) = decided.decision else {
             // Nothing left in view (objects outside the workspace): start a new scene.
-            lp.ctl
-                .robot
-                .world
-                .clear(crate::sim::RemovalReason::SceneReset)?;
+            task.cell.clear(&mut lp.ctl.robot)?;
             continue;
         };
         let ctl = &lp.ctl;
@@ -312,13 +335,13 @@ pub fn run_control(
         };
         let t = Instant::now();
         if let Some(v) = &mut viewer {
-            v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+            v.bodies(&task.cell.take_frames(&mut lp.ctl.robot))?;
             v.note(outcomes.len(), lp.tick(), &format!("{action:?}"))?;
         }
         let out = lp.execute(&program)?;
         walls.push(t.elapsed().as_secs_f64() * 1e3);
         if let Some(v) = &mut viewer {
-            v.bodies(&std::mem::take(&mut lp.ctl.robot.frames))?;
+            v.bodies(&task.cell.take_frames(&mut lp.ctl.robot))?;
             let held = out.grasped.map_or(String::new(), |g| {
                 if g { ", held" } else { ", missed" }.into()
             });
@@ -349,7 +372,8 @@ pub fn run_control(
     let DecisionStats {
         decisions, late, ..
     } = lp.stats;
-    Ok(ControlReport {
+    let binned = task.cell.binned(&mut lp.ctl.robot)?;
+    let report = ControlReport {
         hz,
         realtime,
         mode: run.mode,
@@ -367,9 +391,10 @@ pub fn run_control(
         decisions,
         late_decisions: late,
         scenes,
-        binned: lp.ctl.robot.binned.len(),
+        binned,
         trajectory_hash: format!("{:016x}", lp.ctl.trajectory_hash),
         primitives: PrimitiveStats::of(&outcomes, &walls),
         outcomes,
-    })
+    };
+    Ok((report, lp.ctl.robot))
 }

@@ -215,3 +215,121 @@ fn a_stalled_link_holds_the_arm_and_the_run_goes_on() {
     assert_eq!(r.limit_violations, 0);
     assert!(r.plant.bye, "the run did not end cleanly");
 }
+
+/// A plant process with an empty table, in lockstep, for the cell-channel tests.
+fn empty_plant(cfg: &Config, tmp: &std::path::Path) -> pushgrasp::hil::process::PlantProcess {
+    use pushgrasp::hil::process::{spawn, PlantSpec};
+    let spec = PlantSpec {
+        objects: 0,
+        lockstep: true,
+        timeout_periods: 20,
+        seconds: 10.0,
+        faults: Default::default(),
+        realtime: false,
+    };
+    spawn(
+        std::path::Path::new(env!("CARGO_BIN_EXE_pushgrasp")),
+        cfg,
+        &spec,
+        tmp,
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_scripted_run_over_the_link_is_the_in_process_run() {
+    // `control --robot udp://` holds no world: scenes are set up by the plant's operator and
+    // every frame comes from its cameras over the cell channel. In lockstep it repeats the
+    // in-process run bit for bit.
+    let cfg = Config {
+        seed: 5,
+        ..Default::default()
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let child = empty_plant(&cfg, tmp.path());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pushgrasp"))
+        .args([
+            "control",
+            "--seconds",
+            "8",
+            "--objects",
+            "3",
+            "--seed",
+            "5",
+            "--json",
+        ])
+        .arg("--robot")
+        .arg(format!("udp://{}", child.addr))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let remote: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    let plant = child.finish().unwrap();
+    assert!(plant.lockstep_report.expect("lockstep").bye);
+    let run = pushgrasp::scripted::ControlRun {
+        ticks: 8000,
+        objects: 3,
+        mode: Default::default(),
+        viewer: None,
+    };
+    let local = pushgrasp::scripted::run_control(&cfg, &run, &|_, _| {}).unwrap();
+    assert!(local.decisions >= 1 && local.scenes >= 1);
+    assert_eq!(remote["link"]["lockstep"], true);
+    assert_eq!(remote["decisions"], local.decisions);
+    assert_eq!(remote["binned"], local.binned);
+    assert_eq!(
+        remote["trajectory_hash"],
+        local.trajectory_hash.as_str(),
+        "the run over the link differs from the in-process one"
+    );
+}
+
+#[test]
+fn the_cell_channel_refuses_what_it_cannot_do_and_goes_on() {
+    use std::io::{BufRead, BufReader, Write};
+    let cfg = Config::default();
+    let tmp = tempfile::tempdir().unwrap();
+    let child = empty_plant(&cfg, tmp.path());
+    let stream = std::net::TcpStream::connect(child.addr).unwrap();
+    let mut out = stream.try_clone().unwrap();
+    let mut input = BufReader::new(stream);
+    let mut ask = |line: &str| -> serde_json::Value {
+        out.write_all(line.as_bytes()).unwrap();
+        out.write_all(b"\n").unwrap();
+        let mut reply = String::new();
+        input.read_line(&mut reply).unwrap();
+        serde_json::from_str(&reply).unwrap()
+    };
+    let bad = ask("{\"op\": \"teleport\"}");
+    assert!(
+        bad["error"].as_str().unwrap().contains("malformed request"),
+        "{bad}"
+    );
+    let bad = ask("not json");
+    assert!(
+        bad["error"].as_str().unwrap().contains("malformed request"),
+        "{bad}"
+    );
+    let bad = ask("{\"op\": \"capture\", \"cameras\": [9]}");
+    assert!(bad["error"].as_str().unwrap().contains("camera 9"), "{bad}");
+    let bad = ask("{\"op\": \"drop\", \"scene\": 0, \"index\": 5, \"objects\": 2}");
+    assert!(bad["error"].as_str().unwrap().contains("object 5"), "{bad}");
+    let info = ask("{\"op\": \"info\"}");
+    assert_eq!(info["lockstep"], true);
+    assert_eq!(
+        info["cameras"].as_array().unwrap().len(),
+        cfg.perception.cameras.len()
+    );
+    let status = ask("{\"op\": \"drop\", \"scene\": 0, \"index\": 0, \"objects\": 2}");
+    assert_eq!(status["objects"], 1, "{status}");
+    let status = ask("{\"op\": \"clear\"}");
+    assert_eq!(status["objects"], 0, "{status}");
+    let mut robot = UdpRobot::connect(child.addr, Duration::from_secs(10)).unwrap();
+    robot.bye().unwrap();
+    assert!(child.finish().unwrap().lockstep_report.unwrap().bye);
+}

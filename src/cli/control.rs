@@ -1,29 +1,45 @@
-//! `control`: the fixed-rate control loop on the simulated plant with the scripted decider.
+//! `control`: the fixed-rate control loop with the scripted decider, on the simulated plant in
+//! this process or on a plant process over the link.
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use clap::Args;
+use serde::Serialize;
+use std::net::SocketAddr;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use super::{apply_seed, Report};
+use pushgrasp::bench::percentile;
 use pushgrasp::config::Config;
-use pushgrasp::control::DecisionMode;
-use pushgrasp::scripted::{run_control, ControlReport, ControlRun};
+use pushgrasp::control::{Controller, DecisionMode};
+use pushgrasp::hil::cell::LinkCell;
+use pushgrasp::hil::link::{FreeRobot, UdpRobot};
+use pushgrasp::hil::rt::{try_realtime, RealTime};
+use pushgrasp::hil::wire::Dropped;
+use pushgrasp::scripted::{run_control, run_control_on, ControlReport, ControlRun};
 
 #[derive(Args)]
 pub struct ControlArgs {
+    /// The plant: `sim` (simulated in this process) or `udp://HOST:PORT`, a `pushgrasp plant`
+    /// process (the servo link over UDP; its cameras and scene operator over TCP on the same
+    /// address — this process then holds no world of its own).
+    #[arg(long, default_value = "sim", value_name = "sim|udp://HOST:PORT")]
+    robot: String,
     /// Servo rate, Hz (the physics steps at the same rate).
     #[arg(long, default_value_t = 1000.0)]
     hz: f64,
     /// Run exactly seconds·hz ticks.
     #[arg(long, default_value_t = 10.0)]
     seconds: f64,
-    /// Objects per scene (test set).
+    /// Objects per scene (test set; over the link the plant sets them up with its seed).
     #[arg(long, default_value_t = 10)]
     objects: usize,
     /// Master seed (overrides the config's `seed`).
     #[arg(long)]
     seed: Option<u64>,
     /// Pace ticks to real time (sleep/spin to each deadline) and run decisions on a worker thread.
+    /// Over the link the plant paces the ticks: this asks the OS for SCHED_FIFO, locked memory
+    /// and a pinned CPU for the servo thread.
     #[arg(long)]
     realtime: bool,
     /// Run decisions on a worker thread while the arm holds (simulated time; same trajectory).
@@ -37,6 +53,51 @@ pub struct ControlArgs {
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
+}
+
+/// The link as the controller saw it (runs over `udp://`).
+#[derive(Serialize)]
+struct LinkSide {
+    plant: String,
+    lockstep: bool,
+    /// Free-running: plant periods whose state never arrived, states over 1.5 periods apart,
+    /// waits over 20 periods.
+    missed_periods: u64,
+    late_periods: u64,
+    stalls: u64,
+    dropped: Dropped,
+    rtt_us_p50: f64,
+    rtt_us_p99: f64,
+    /// What the OS allowed the servo thread (`--realtime`).
+    realtime: RealTime,
+}
+
+/// A control run, with the link when it ran over one.
+#[derive(Serialize)]
+struct ControlOutput {
+    robot: String,
+    #[serde(flatten)]
+    run: ControlReport,
+    link: Option<LinkSide>,
+}
+
+impl Report for ControlOutput {
+    fn print(&self) {
+        self.run.print();
+        if let Some(l) = &self.link {
+            println!(
+                "  link to {} ({}): round trip p50 {:.0} µs, p99 {:.0} µs; missed periods {}, late {}, stalls {}, dropped {}",
+                l.plant,
+                if l.lockstep { "lockstep" } else { "free-running" },
+                l.rtt_us_p50,
+                l.rtt_us_p99,
+                l.missed_periods,
+                l.late_periods,
+                l.stalls,
+                l.dropped.total()
+            );
+        }
+    }
 }
 
 impl Report for ControlReport {
@@ -113,5 +174,125 @@ pub fn control(mut cfg: Config, a: ControlArgs) -> Result<()> {
         }
         last.set(tick);
     };
-    run_control(&cfg, &run, &progress)?.emit(a.json)
+    if a.robot == "sim" {
+        let run = run_control(&cfg, &run, &progress)?;
+        return ControlOutput {
+            robot: a.robot,
+            run,
+            link: None,
+        }
+        .emit(a.json);
+    }
+    let addr = plant_address(&a.robot)?;
+    if run.viewer.is_some() {
+        bail!(
+            "--rerun draws the simulated world: use it with --robot sim (or on the plant's side)"
+        );
+    }
+    over_link(&cfg, addr, a, run, &progress)
+}
+
+/// `udp://HOST:PORT` → the plant's address.
+fn plant_address(robot: &str) -> Result<SocketAddr> {
+    use std::net::ToSocketAddrs;
+    let Some(rest) = robot.strip_prefix("udp://") else {
+        bail!("--robot must be sim or udp://HOST:PORT, got '{robot}'");
+    };
+    rest.to_socket_addrs()
+        .with_context(|| format!("--robot {robot}"))?
+        .next()
+        .with_context(|| format!("--robot {robot}: no address"))
+}
+
+/// The scripted run against a plant process: its cell channel first (how it runs, its
+/// cameras), then the servo link — lockstep or free-running, as the plant runs.
+fn over_link(
+    cfg: &Config,
+    addr: SocketAddr,
+    a: ControlArgs,
+    mut run: ControlRun,
+    progress: &dyn Fn(u64, u64),
+) -> Result<()> {
+    let cell = LinkCell::connect(addr, Duration::from_secs(5), 0).with_context(|| {
+        format!(
+            "the plant's cell channel at {addr} (is `pushgrasp plant --listen {addr}` running?)"
+        )
+    })?;
+    let info = cell.info.clone();
+    if (info.dt_s - cfg.sim.dt_s).abs() > 1e-12 {
+        bail!(
+            "the plant at {addr} steps at {} Hz; --hz asks for {}",
+            1.0 / info.dt_s,
+            1.0 / cfg.sim.dt_s
+        );
+    }
+    let (_, kin) = pushgrasp::plant::robot_setup(cfg)?;
+    let home = cfg.robot.home.clone();
+    let period = Duration::from_secs_f64(cfg.sim.dt_s);
+    let realtime = if a.realtime {
+        try_realtime(70, Some(0))
+    } else {
+        RealTime::default()
+    };
+    // The plant paces a free-running link; decisions then run on the worker while the arm
+    // holds (inline, the servo would wait for them).
+    if !info.lockstep {
+        run.mode = DecisionMode::Worker;
+    }
+    let side = |rtt: &[f64]| {
+        let mut v = rtt.to_vec();
+        v.sort_by(f64::total_cmp);
+        (percentile(&v, 0.5), percentile(&v, 0.99))
+    };
+    let (report, link) = if info.lockstep {
+        let robot = UdpRobot::connect(addr, Duration::from_secs(5))?;
+        let ctl = Controller::new(robot, kin, cfg, &home);
+        let (report, mut robot) = run_control_on(cfg, &run, ctl, cell, progress)?;
+        robot.bye()?;
+        let (p50, p99) = side(&robot.rtt_us);
+        let link = LinkSide {
+            plant: addr.to_string(),
+            lockstep: true,
+            missed_periods: 0,
+            late_periods: 0,
+            stalls: 0,
+            dropped: robot.dropped,
+            rtt_us_p50: p50,
+            rtt_us_p99: p99,
+            realtime,
+        };
+        (report, link)
+    } else {
+        let robot = FreeRobot::connect(
+            addr,
+            period,
+            Duration::from_secs(5),
+            Default::default(),
+            cfg.seed,
+            period * run.ticks as u32,
+        )?;
+        let ctl = Controller::new(robot, kin, cfg, &home);
+        let (report, mut robot) = run_control_on(cfg, &run, ctl, cell, progress)?;
+        robot.bye()?;
+        let rtt: Vec<f64> = robot.rtt_us.iter().map(|x| x.1).collect();
+        let (p50, p99) = side(&rtt);
+        let link = LinkSide {
+            plant: addr.to_string(),
+            lockstep: false,
+            missed_periods: robot.missed_periods,
+            late_periods: robot.late_periods,
+            stalls: robot.stalls,
+            dropped: robot.dropped,
+            rtt_us_p50: p50,
+            rtt_us_p99: p99,
+            realtime,
+        };
+        (report, link)
+    };
+    ControlOutput {
+        robot: a.robot,
+        run: report,
+        link: Some(link),
+    }
+    .emit(a.json)
 }

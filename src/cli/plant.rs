@@ -14,7 +14,8 @@ pub struct PlantArgs {
     /// Address to serve the link on (port 0: any free one; the first line of stdout names it).
     #[arg(long, value_name = "ADDR", default_value = "127.0.0.1:30200")]
     listen: String,
-    /// Objects of the seeded test-set scene.
+    /// Objects of the seeded test-set scene it starts with (0: an empty table; a controller
+    /// sets scenes up over the cell channel, as `control --robot udp://` does).
     #[arg(long, default_value_t = 5)]
     objects: usize,
     /// Master seed (overrides the config's `seed`): the scene and the faults' moments.

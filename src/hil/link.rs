@@ -96,6 +96,17 @@ pub fn serve_lockstep<R: Robot>(
     sock: &UdpSocket,
     idle: Duration,
 ) -> Result<PlantReport> {
+    serve_lockstep_with(robot, sock, idle, &mut |_| Ok(()))
+}
+
+/// As [`serve_lockstep`], with `between(robot)` run whenever the plant waits for a command
+/// (the cell channel's requests are answered there, between two ticks).
+pub fn serve_lockstep_with<R: Robot>(
+    robot: &mut R,
+    sock: &UdpSocket,
+    idle: Duration,
+    between: &mut dyn FnMut(&mut R) -> Result<()>,
+) -> Result<PlantReport> {
     let dof = robot.dof();
     if dof > MAX_DOF {
         return Err(Error::invalid(
@@ -124,7 +135,15 @@ pub fn serve_lockstep<R: Robot>(
     let (mut inbuf, mut outbuf) = ([0u8; 2 * COMMAND_LEN], [0u8; STATE_LEN]);
     let mut seq = 0u64;
     let mut link = LinkState::Monitoring;
+    let mut waiting_since = Instant::now();
     loop {
+        between(robot)?;
+        if !wait_readable(sock, Duration::from_millis(1)) {
+            if waiting_since.elapsed() > idle {
+                return Ok(rep);
+            }
+            continue;
+        }
         let (n, from) = match sock.recv_from(&mut inbuf) {
             Ok(x) => x,
             Err(e)
@@ -133,7 +152,7 @@ pub fn serve_lockstep<R: Robot>(
                     std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
                 ) =>
             {
-                return Ok(rep);
+                continue;
             }
             Err(e) => return Err(net("receive", e)),
         };
@@ -145,6 +164,7 @@ pub fn serve_lockstep<R: Robot>(
                 continue;
             }
         };
+        waiting_since = Instant::now();
         if m.flags & BYE != 0 {
             rep.bye = true;
             return Ok(rep);
@@ -342,11 +362,13 @@ pub struct RealtimeReport {
 
 /// Serves `robot` free-running: every period it applies the newest valid command (holding the
 /// arm where it is once commands stop for `timeout_periods`), steps one tick, and sends the
-/// measured state to the controller that said hello, through the injected faults.
+/// measured state to the controller that said hello, through the injected faults;
+/// `between(robot)` runs once a period before the step (the cell channel's requests).
 pub fn serve_realtime<R: Robot>(
     robot: &mut R,
     sock: &UdpSocket,
     opts: &PlantOptions,
+    between: &mut dyn FnMut(&mut R) -> Result<()>,
 ) -> Result<RealtimeReport> {
     let dof = robot.dof();
     if dof > MAX_DOF || opts.limits.len() != dof {
@@ -471,6 +493,7 @@ pub fn serve_realtime<R: Robot>(
                 "no command: the plant holds the arm"
             );
         }
+        between(robot)?;
         if link == LinkState::Holding {
             rep.hold_ticks += 1;
             robot.write(&hold)?;

@@ -3,6 +3,7 @@
 //! networked `Robot` backend the controller drives), and the plant as a process of its own
 //! (`process`).
 
+pub mod cell;
 pub mod faults;
 pub mod link;
 pub mod process;

@@ -1,6 +1,7 @@
 //! The plant as a process of its own (`pushgrasp plant --listen ADDR`): the simulated iiwa in a
 //! seeded scene behind the UDP link, free-running at real time or in lockstep, ending on the
-//! controller's goodbye (or its tick bound, or an idle link). It announces its address as the
+//! controller's goodbye (or its tick bound, or an idle link), with its cameras and operator on
+//! the cell channel (TCP, the same address: `hil::cell`). It announces its address as the
 //! first line of stdout (`{"listening": "127.0.0.1:PORT"}`) and ends with one JSON line of what
 //! it saw ([`PlantRun`]); [`spawn`] and [`PlantProcess::finish`] are the controller's side.
 
@@ -12,7 +13,7 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::Duration;
 
 use super::faults::FaultConfig;
-use super::link::{serve_lockstep, serve_realtime, PlantOptions, PlantReport, RealtimeReport};
+use super::link::{serve_lockstep_with, serve_realtime, PlantOptions, PlantReport, RealtimeReport};
 use super::rt::{try_realtime, RealTime};
 use crate::config::Config;
 use crate::error::{Error, Result};
@@ -21,7 +22,8 @@ use crate::plant::{robot_setup, SimPlant};
 /// How the plant process runs.
 #[derive(Clone, Debug)]
 pub struct PlantSpec {
-    /// Objects of the seeded test-set scene (the config's master seed).
+    /// Objects of the seeded test-set scene (the config's master seed); 0: an empty table
+    /// (the controller sets scenes up over the cell channel).
     pub objects: usize,
     /// One tick per command received (reproducible), instead of free-running at real time.
     pub lockstep: bool,
@@ -61,11 +63,18 @@ pub fn serve(
 ) -> Result<PlantRun> {
     spec.faults.validate()?;
     let (model, _) = robot_setup(cfg)?;
-    let world = crate::bench::settled_scene(cfg, spec.objects)?;
+    let world = if spec.objects == 0 {
+        crate::sim::World::new(&cfg.sim)?
+    } else {
+        crate::bench::settled_scene(cfg, spec.objects)?
+    };
     let mut plant = SimPlant::new(world, &model, cfg, &cfg.robot.home)?;
     let addr = sock
         .local_addr()
         .map_err(|e| Error::invalid("plant", e.to_string()))?;
+    // The cell channel (cameras, operator) on the same address, over TCP.
+    let (_cell, mut jobs) = super::cell::open(addr, cfg, spec.lockstep)?;
+    let mut between = |p: &mut SimPlant| jobs.serve(p);
     announce(addr);
     let mut run = PlantRun {
         listen: addr.to_string(),
@@ -73,7 +82,12 @@ pub fn serve(
         ..Default::default()
     };
     if spec.lockstep {
-        run.lockstep_report = Some(serve_lockstep(&mut plant, sock, Duration::from_secs(20))?);
+        run.lockstep_report = Some(serve_lockstep_with(
+            &mut plant,
+            sock,
+            Duration::from_secs(20),
+            &mut between,
+        )?);
         return Ok(run);
     }
     run.realtime = if spec.realtime {
@@ -92,7 +106,7 @@ pub fn serve(
         seed: cfg.seed,
         limits: model.arm_limits(),
     };
-    let rep = serve_realtime(&mut plant, sock, &opts)?;
+    let rep = serve_realtime(&mut plant, sock, &opts, &mut between)?;
     let mut rtt: Vec<f64> = rep.rtt_us.iter().map(|x| x.1).collect();
     rtt.sort_by(f64::total_cmp);
     run.rtt_us_p50 = crate::bench::percentile(&rtt, 0.5);
