@@ -1,9 +1,10 @@
-//! `bench hil`: the plant (the simulated iiwa in a seeded scene) and the controller on two
-//! threads, talking only over a free-running UDP link on loopback, with faults injected on both
-//! sides. The controller runs top-down grasps and pushes at the scene's objects (their places
-//! read once from the scene before the plant takes it: the controller holds no world) until the
-//! run's ticks are spent, and reports the link's latency, jitter, missed and late periods,
-//! drops, guard stops, the primitives completed and any joint beyond its limits.
+//! `bench hil`: the plant (the simulated iiwa and its cell) as a process of its own (or a
+//! thread) and the controller, talking only over a free-running UDP link on loopback, with
+//! faults injected on both sides, and the cell channel beside it. The controller runs the
+//! scripted `control` run — seeded scenes set up by the plant's operator, decisions on the
+//! plant's camera frames: it holds no world — until the run's ticks are spent, and reports the
+//! link's latency, jitter, missed and late periods, drops, guard stops, the primitives
+//! completed and any joint beyond its limits.
 
 use serde::Serialize;
 use std::net::{SocketAddr, UdpSocket};
@@ -11,15 +12,17 @@ use std::time::Duration;
 
 use super::percentile;
 use crate::config::Config;
+use crate::control::control_loop::DecisionMode;
 use crate::control::{primitives, Controller, OutcomeKind};
 use crate::error::{Error, Result};
+use crate::hil::cell::LinkCell;
 use crate::hil::faults::FaultConfig;
 use crate::hil::link::{FreeRobot, RealtimeReport};
 use crate::hil::process::{serve, spawn, PlantRun, PlantSpec};
 use crate::hil::rt::{try_realtime, RealTime};
 use crate::hil::wire::Dropped;
 use crate::plant::robot_setup;
-use crate::robot::reach::top_down;
+use crate::scripted::{run_control_on, ControlRun};
 
 /// How to run.
 #[derive(Clone, Debug)]
@@ -90,21 +93,9 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
     let period = Duration::from_secs_f64(cfg.sim.dt_s);
     let ticks = (o.seconds / cfg.sim.dt_s).round() as u64;
     let (_, kin) = robot_setup(cfg)?;
-    let world = super::settled_scene(cfg, o.objects)?;
-    let targets: Vec<[f64; 3]> = world
-        .objects()
-        .filter_map(|(id, _)| world.centre_of_mass(id).ok())
-        .filter(|c| cfg.workspace.contains_xy((*c).into()))
-        .map(|c| [c.x, c.y, c.z])
-        .collect();
-    if targets.is_empty() {
-        return Err(Error::invalid(
-            "bench hil",
-            "the scene has no object in the workspace",
-        ));
-    }
+    // An empty table: the controller's run sets its scenes up through the cell channel.
     let spec = PlantSpec {
-        objects: o.objects,
+        objects: 0,
         lockstep: false,
         timeout_periods: o.timeout_periods,
         seconds: o.seconds,
@@ -121,16 +112,23 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
         let addr = sock
             .local_addr()
             .map_err(|e| Error::invalid("bench hil", e.to_string()))?;
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
         let (cfg2, spec2) = (cfg.clone(), spec.clone());
-        let t = std::thread::spawn(move || serve(&cfg2, &spec2, &sock, &mut |_| {}));
+        let t = std::thread::spawn(move || {
+            serve(&cfg2, &spec2, &sock, &mut |_| {
+                let _ = ready_tx.send(());
+            })
+        });
+        // The cell channel opens before the announcement.
+        let _ = ready_rx.recv_timeout(Duration::from_secs(30));
         (addr, PlantEnd::Thread(t))
     };
-    drop(world);
     let controller_rt = if o.realtime {
         try_realtime(70, Some(0))
     } else {
         RealTime::default()
     };
+    let cell = LinkCell::connect(addr, Duration::from_secs(5), 0)?;
     let robot = FreeRobot::connect(
         addr,
         period,
@@ -139,55 +137,37 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
         cfg.seed,
         period * ticks as u32,
     )?;
-    let mut ctl = Controller::new(robot, kin, cfg, &cfg.robot.home);
-    ctl.stop_at = Some(ticks);
-    let (mut started, mut grasps, mut pushes, mut guard_stops) = (0u64, 0u64, 0u64, 0u64);
-    let home = cfg.robot.home.clone();
-    let mut k = 0usize;
-    let result = (|| -> Result<()> {
-        while !ctl.out_of_ticks() {
-            let t = targets[k % targets.len()];
-            let program = if k.is_multiple_of(2) {
-                primitives::grasp(
-                    &top_down([t[0], t[1], t[2].max(0.02)], 0.4 * k as f64),
-                    0.05,
-                    &home,
-                    &ctl.bin_pose(),
-                    &ctl.gripper_model(),
-                    &cfg.control,
-                )
-            } else {
-                let start = primitives::PushStart {
-                    x: t[0] - 0.06,
-                    y: t[1],
-                    theta: 0.0,
-                    surface: 0.0,
-                };
-                primitives::push(
-                    &start,
-                    cfg.grasp_search().hand.centre_from_tip,
-                    &home,
-                    &ctl.natural_closing(),
-                    &cfg.control,
-                )
-            };
-            k += 1;
-            started += 1;
-            let out = ctl.run(&program)?;
-            match out.kind {
-                OutcomeKind::GuardStop => guard_stops += 1,
-                OutcomeKind::Executed | OutcomeKind::TableCollision
-                    if out.primitive == primitives::PrimitiveKind::Grasp =>
-                {
-                    grasps += 1
-                }
-                OutcomeKind::Executed | OutcomeKind::TableCollision => pushes += 1,
-                _ => {}
-            }
+    let ctl = Controller::new(robot, kin, cfg, &cfg.robot.home);
+    let control = ControlRun {
+        ticks,
+        objects: o.objects,
+        mode: DecisionMode::Worker,
+        viewer: None,
+    };
+    let result = run_control_on(cfg, &control, ctl, cell, &|_, _| {});
+    let (report, mut robot) = match result {
+        Ok(x) => x,
+        Err(e) => {
+            // The plant ends on its own (its tick bound); say why the controller stopped.
+            let _ = std::fs::remove_dir_all(&scratch);
+            return Err(e);
         }
-        Ok(())
-    })();
-    ctl.robot.bye()?;
+    };
+    let (mut grasps, mut pushes, mut guard_stops) = (0u64, 0u64, 0u64);
+    for out in &report.outcomes {
+        match out.kind {
+            OutcomeKind::GuardStop => guard_stops += 1,
+            OutcomeKind::Executed | OutcomeKind::TableCollision
+                if out.primitive == primitives::PrimitiveKind::Grasp =>
+            {
+                grasps += 1
+            }
+            OutcomeKind::Executed | OutcomeKind::TableCollision => pushes += 1,
+            _ => {}
+        }
+    }
+    let started = report.outcomes.len() as u64;
+    robot.bye()?;
     let run = match plant {
         PlantEnd::Process(child) => child.finish()?,
         PlantEnd::Thread(t) => t
@@ -195,11 +175,10 @@ pub fn run(cfg: &Config, o: &HilOptions) -> Result<HilReport> {
             .map_err(|_| Error::invalid("bench hil", "the plant thread panicked"))??,
     };
     let _ = std::fs::remove_dir_all(&scratch);
-    result?;
     let plant_rep = run
         .realtime_report
         .ok_or_else(|| Error::invalid("bench hil", "the plant ran in lockstep"))?;
-    let r = &ctl.robot;
+    let r = &robot;
     let mut jit = r.jitter_us.clone();
     jit.sort_by(f64::total_cmp);
     let stall_s = r

@@ -90,11 +90,12 @@ impl Report for pushgrasp::bench::rotate::RotateReport {
 
 #[derive(Args)]
 pub struct BenchHilArgs {
-    /// Seconds of controller ticks.
-    #[arg(long, default_value_t = 10.0)]
+    /// Seconds of controller ticks (a scripted grasp takes 5–20 simulated seconds: the bars
+    /// are read over 60).
+    #[arg(long, default_value_t = 30.0)]
     seconds: f64,
-    /// Objects in the scene (test set).
-    #[arg(long, default_value_t = 5)]
+    /// Objects per scene (test set), set up by the plant's operator one by one.
+    #[arg(long, default_value_t = 3)]
     objects: usize,
     /// The plant holds the arm after this many periods without a valid command.
     #[arg(long, default_value_t = 20)]
