@@ -122,7 +122,17 @@ fn lines_the_joints_cannot_follow_at_full_speed_are_slowed_down() {
     ] {
         let from = kin.ik(&top_down(a, 0.0), &Default::default()).unwrap();
         let to = top_down(b, 0.0);
-        let line = Trajectory::line(&kin, &from, &to, speed, accel, &limits, dt).unwrap();
+        let line = Trajectory::line(
+            &kin,
+            &from,
+            &to,
+            speed,
+            accel,
+            &limits,
+            Default::default(),
+            dt,
+        )
+        .unwrap();
         let dist = (Vector3::from(b) - Vector3::from(a)).norm();
         let nominal = (1.875 * dist / speed).max((5.774 * dist / accel).sqrt()) / dt;
         if line.len() as f64 > nominal * 1.1 {
@@ -149,4 +159,49 @@ fn lines_the_joints_cannot_follow_at_full_speed_are_slowed_down() {
         slowed > 0,
         "at least one of these lines needed slowing down"
     );
+}
+
+#[test]
+fn every_profile_keeps_each_joint_within_its_limits_and_the_trapezoid_is_shorter() {
+    use pushgrasp::control::trajectory::Profile;
+    let dt = 0.001;
+    let from = [0.0, 0.3, -0.2, -1.2, 0.0, 0.8, 0.1];
+    let to = [1.6, -0.2, 0.4, -0.4, 0.9, -0.3, 2.0];
+    let speed = [1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36];
+    let accel = [10.0; 7];
+    let mut ticks = vec![];
+    for profile in [Profile::Quintic, Profile::Trapezoid] {
+        for scale in [0.2, 0.6, 1.0] {
+            let t = Trajectory::joint_move(&from, &to, (&speed, &accel), scale, profile, dt);
+            let n = t.len();
+            let end = t.last().unwrap();
+            assert!(
+                end.iter().zip(&to).all(|(a, b)| (a - b).abs() < 1e-12),
+                "{profile:?} ends at the goal"
+            );
+            let q = |i: usize, j: usize| if i == 0 { from[j] } else { t.sample(i - 1)[j] };
+            for j in 0..7 {
+                for i in 1..=n {
+                    let v = (q(i, j) - q(i - 1, j)) / dt;
+                    assert!(
+                        v.abs() <= speed[j] * scale * 1.001,
+                        "{profile:?} joint {j} speed {v}"
+                    );
+                    if i >= 2 {
+                        let a = (q(i, j) - 2.0 * q(i - 1, j) + q(i - 2, j)) / (dt * dt);
+                        assert!(
+                            a.abs() <= accel[j] * scale * 1.01,
+                            "{profile:?} joint {j} accel {a}"
+                        );
+                    }
+                }
+            }
+            ticks.push(n);
+        }
+    }
+    // Speed-limited at every scale here: the trapezoid takes 1.25 / 1.875 of the quintic's time.
+    for k in 0..3 {
+        let r = ticks[3 + k] as f64 / ticks[k] as f64;
+        assert!((r - 1.25 / 1.875).abs() < 0.01, "trapezoid / quintic = {r}");
+    }
 }

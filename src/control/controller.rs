@@ -293,37 +293,14 @@ impl<R: Robot> Controller<R> {
                 } else {
                     1.0
                 };
-                Some(Trajectory::joint_move(
-                    &self.q_target,
-                    &q,
-                    &self.speed,
-                    &self.accel,
-                    scale * f,
-                    self.dt,
-                ))
+                Some(self.joint_move(&q, scale * f))
             }
-            Step::JointTo(q) => Some(Trajectory::joint_move(
-                &self.q_target,
-                q,
-                &self.speed,
-                &self.accel,
-                scale,
-                self.dt,
-            )),
+            Step::JointTo(q) => Some(self.joint_move(q, scale)),
             Step::JointToFirst(poses) => {
                 let mut last = None;
                 for p in poses {
                     match self.kin.ik(p, &opts) {
-                        Ok(q) => {
-                            return Ok(Some(Trajectory::joint_move(
-                                &self.q_target,
-                                &q,
-                                &self.speed,
-                                &self.accel,
-                                scale,
-                                self.dt,
-                            )))
-                        }
+                        Ok(q) => return Ok(Some(self.joint_move(&q, scale))),
                         Err(e) => last = Some(e),
                     }
                 }
@@ -335,16 +312,8 @@ impl<R: Robot> Controller<R> {
             Step::RiseTo { lines, joints } => self.first_line(lines).or_else(|| {
                 joints.iter().find_map(|p| {
                     let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
-                    self.rises(&q).then(|| {
-                        Trajectory::joint_move(
-                            &self.q_target,
-                            &q,
-                            &self.speed,
-                            &self.accel,
-                            scale * self.cfg.control.carry_speed_scale,
-                            self.dt,
-                        )
-                    })
+                    self.rises(&q)
+                        .then(|| self.joint_move(&q, scale * self.cfg.control.carry_speed_scale))
                 })
             }),
             Step::LineTo(p) => Some(self.line_to(p)?),
@@ -404,14 +373,7 @@ impl<R: Robot> Controller<R> {
                         out.kind = OutcomeKind::Unreachable;
                         out.detail = Some(e.to_string());
                         self.retreat()?;
-                        let home = Trajectory::joint_move(
-                            &self.q_target,
-                            &self.home,
-                            &self.speed,
-                            &self.accel,
-                            self.cfg.robot.speed_scale,
-                            self.dt,
-                        );
+                        let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
                         self.follow(&home)?;
                         break;
                     }
@@ -452,6 +414,19 @@ impl<R: Robot> Controller<R> {
 
     /// A Cartesian line of the tool from the current target to `p`, at the configured line
     /// speed within the scaled joint speed limits.
+    /// A joint move from the current target to `to` at `scale` of the speed limits, timed by
+    /// `control.profile`.
+    fn joint_move(&self, to: &[f64], scale: f64) -> Trajectory {
+        Trajectory::joint_move(
+            &self.q_target,
+            to,
+            (&self.speed, &self.accel),
+            scale,
+            self.cfg.control.profile,
+            self.dt,
+        )
+    }
+
     fn line_to(&self, p: &Isometry3<f64>) -> Result<Trajectory> {
         let c = &self.cfg.control;
         let speeds: Vec<f64> = self
@@ -466,6 +441,7 @@ impl<R: Robot> Controller<R> {
             c.line_speed_m_s,
             c.line_accel_m_s2,
             &speeds,
+            c.profile,
             self.dt,
         )
     }

@@ -30,6 +30,10 @@ pub struct ControlConfig {
     pub transfer_height_m: f64,
     /// Fraction of the planned joint speed used while carrying an object. Default 0.2.
     pub carry_speed_scale: f64,
+    /// How joint moves and lines are timed: "quintic" (default; zero acceleration at both
+    /// ends) or "trapezoid" (constant acceleration for a fifth of the move at each end: a
+    /// speed-limited move takes two thirds of the time).
+    pub profile: super::trajectory::Profile,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
@@ -63,6 +67,7 @@ impl Default for ControlConfig {
             lift_m: 0.15,
             transfer_height_m: 0.30,
             carry_speed_scale: 0.2,
+            profile: Default::default(),
             close_ticks: 500,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],

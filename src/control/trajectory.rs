@@ -1,4 +1,5 @@
-//! Joint trajectories sampled once per tick: synchronised quintic joint moves and straight
+//! Joint trajectories sampled once per tick: synchronised joint moves (quintic or trapezoid
+//! timing, `control.profile`) and straight
 //! Cartesian lines of the tool (IK every 10 ticks, joints interpolated between).
 
 use nalgebra::Isometry3;
@@ -13,16 +14,51 @@ pub struct Trajectory {
     pub samples: Vec<f64>,
 }
 
-/// Quintic time scaling s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero speed and acceleration at both ends;
-/// peak speed 1.875/T, peak acceleration 5.774/T² per unit distance.
-fn quintic(tau: f64) -> f64 {
-    let t = tau.clamp(0.0, 1.0);
-    t * t * t * (10.0 + t * (-15.0 + 6.0 * t))
+/// How a move is timed along its path.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Profile {
+    /// s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero speed and acceleration at both ends; peak speed
+    /// 1.875/T, peak acceleration 5.774/T² per unit distance.
+    #[default]
+    Quintic,
+    /// Constant acceleration over the first and last [`BLEND`] of the move, constant speed
+    /// between: peak speed 1.25/T, acceleration 6.25/T² per unit distance — a speed-limited move
+    /// takes two thirds of the quintic's time.
+    Trapezoid,
 }
 
-/// Duration (s) that keeps a quintic move of `distance` within `speed` and `accel`.
-fn quintic_time(distance: f64, speed: f64, accel: f64) -> f64 {
-    (1.875 * distance.abs() / speed).max((5.774 * distance.abs() / accel).sqrt())
+/// The trapezoid's acceleration (and deceleration) fraction of the move.
+pub const BLEND: f64 = 0.2;
+
+impl Profile {
+    /// Progress s ∈ [0, 1] at normalised time τ ∈ [0, 1].
+    pub fn s(self, tau: f64) -> f64 {
+        let t = tau.clamp(0.0, 1.0);
+        match self {
+            Profile::Quintic => t * t * t * (10.0 + t * (-15.0 + 6.0 * t)),
+            Profile::Trapezoid => {
+                let k = 2.0 * BLEND * (1.0 - BLEND);
+                if t < BLEND {
+                    t * t / k
+                } else if t <= 1.0 - BLEND {
+                    (t - BLEND / 2.0) / (1.0 - BLEND)
+                } else {
+                    1.0 - (1.0 - t) * (1.0 - t) / k
+                }
+            }
+        }
+    }
+
+    /// Duration (s) that keeps a move of `distance` within `speed` and `accel`.
+    pub fn time(self, distance: f64, speed: f64, accel: f64) -> f64 {
+        let d = distance.abs();
+        let (v, a) = match self {
+            Profile::Quintic => (1.875, 5.774),
+            Profile::Trapezoid => (1.0 / (1.0 - BLEND), 1.0 / (BLEND * (1.0 - BLEND))),
+        };
+        (v * d / speed).max((a * d / accel).sqrt())
+    }
 }
 
 impl Trajectory {
@@ -44,23 +80,25 @@ impl Trajectory {
     }
 
     /// A synchronised joint move from `from` to `to` within per-joint speed and acceleration
-    /// limits scaled by `scale` ∈ (0, 1].
+    /// limits scaled by `scale` ∈ (0, 1], timed by `profile` (every joint on the same s(τ), so
+    /// each stays within its own limits).
     pub fn joint_move(
         from: &[f64],
         to: &[f64],
-        speed: &[f64],
-        accel: &[f64],
+        limits: (&[f64], &[f64]),
         scale: f64,
+        profile: Profile,
         dt: f64,
     ) -> Self {
+        let (speed, accel) = limits;
         let dof = from.len();
         let t = (0..dof)
-            .map(|j| quintic_time(to[j] - from[j], speed[j] * scale, accel[j] * scale))
+            .map(|j| profile.time(to[j] - from[j], speed[j] * scale, accel[j] * scale))
             .fold(0.0, f64::max);
         let ticks = ((t / dt).ceil() as usize).max(1);
         let mut samples = Vec::with_capacity(ticks * dof);
         for i in 1..=ticks {
-            let s = quintic(i as f64 / ticks as f64);
+            let s = profile.s(i as f64 / ticks as f64);
             samples.extend((0..dof).map(|j| from[j] + (to[j] - from[j]) * s));
         }
         Self { dof, samples }
@@ -83,6 +121,7 @@ impl Trajectory {
     /// the joints cannot follow that speed (a line passing near the base axis turns joint 0 fast)
     /// the line is slowed down, by up to [`MAX_LINE_SLOWDOWN`]; beyond that the IK branch jumped
     /// (a singularity) and the line is an error.
+    #[allow(clippy::too_many_arguments)]
     pub fn line(
         kin: &Kinematics,
         from: &[f64],
@@ -90,15 +129,22 @@ impl Trajectory {
         speed: f64,
         accel: f64,
         joint_speed: &[f64],
+        profile: Profile,
         dt: f64,
     ) -> Result<Self> {
         let start = kin.fk(from);
         let dist = (to.translation.vector - start.translation.vector).norm();
         let angle = start.rotation.angle_to(&to.rotation);
-        let t = quintic_time(dist, speed, accel)
-            .max(quintic_time(angle, 1.0, 4.0))
+        let t = profile
+            .time(dist, speed, accel)
+            .max(profile.time(angle, 1.0, 4.0))
             .max(dt);
-        let (knots, excess, j) = line_knots(kin, from, &start, to, t, joint_speed, dt)?;
+        let line = LinePlan {
+            start,
+            to: *to,
+            profile,
+        };
+        let (knots, excess, j) = line_knots(kin, from, &line, t, joint_speed, dt)?;
         let knots = if excess > 1.0 {
             if excess > MAX_LINE_SLOWDOWN {
                 return Err(Error::invalid(
@@ -109,7 +155,7 @@ impl Trajectory {
                     ),
                 ));
             }
-            let (k, e, j) = line_knots(kin, from, &start, to, t * excess * 1.05, joint_speed, dt)?;
+            let (k, e, j) = line_knots(kin, from, &line, t * excess * 1.05, joint_speed, dt)?;
             if e > 1.0 {
                 return Err(Error::invalid(
                     "Cartesian line",
@@ -162,13 +208,19 @@ pub const MAX_LINE_SLOWDOWN: f64 = 8.0;
 /// (tick, joint values) knots of a line.
 type Knots = Vec<(usize, Vec<f64>)>;
 
+/// A line's ends and timing.
+struct LinePlan {
+    start: Isometry3<f64>,
+    to: Isometry3<f64>,
+    profile: Profile,
+}
+
 /// IK knots every 10 ticks along a line of duration `t`, the largest ratio of a joint's speed
 /// between knots to its limit, and that joint.
 fn line_knots(
     kin: &Kinematics,
     from: &[f64],
-    start: &Isometry3<f64>,
-    to: &Isometry3<f64>,
+    line: &LinePlan,
     t: f64,
     joint_speed: &[f64],
     dt: f64,
@@ -186,8 +238,8 @@ fn line_knots(
     let (mut excess, mut worst) = (0.0f64, 0);
     let mut i = every.min(ticks);
     loop {
-        let s = quintic(i as f64 / ticks as f64);
-        let pose = start.lerp_slerp(to, s);
+        let s = line.profile.s(i as f64 / ticks as f64);
+        let pose = line.start.lerp_slerp(&line.to, s);
         q = kin.ik_from(&pose, &q, &opts).map_err(|e| {
             Error::invalid(
                 "Cartesian line",
