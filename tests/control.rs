@@ -225,3 +225,36 @@ fn the_servo_tick_allocates_nothing() {
     });
     assert_eq!(n, 0, "the servo tick allocated {n} times in 1000 ticks");
 }
+
+#[test]
+fn the_arm_over_the_bin_is_out_of_every_camera_view_of_the_workspace() {
+    // A grasp may end with the arm waiting over the bin (`control.home_after_grasp = false`):
+    // the next decision's observation must be the one it would have with the arm at home.
+    use pushgrasp::config::Config;
+    use pushgrasp::plant::{robot_setup, SimPlant};
+    use pushgrasp::rng::Seeds;
+    let cfg = Config::default();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let bin = pushgrasp::robot::reach::top_down(cfg.control.bin, 0.0);
+    let q_bin = kin.ik(&bin, &kin.ik).expect("the bin pose is reachable");
+    let cams = pushgrasp::perception::cameras(&cfg.perception).unwrap();
+    let seen = |q: &[f64]| {
+        let world = pushgrasp::bench::settled_scene(&cfg, 10).unwrap();
+        let plant = SimPlant::new(world, &model, &cfg, q).unwrap();
+        let seeds = Seeds::new(cfg.seed).child("observation", 0);
+        pushgrasp::perception::observe(&plant.world, &cams, &cfg, &seeds).unwrap()
+    };
+    let (home, over_bin) = (seen(&cfg.robot.home), seen(&q_bin));
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    let differ = |a: &[u32], b: &[u32]| a.iter().zip(b).filter(|(x, y)| x != y).count();
+    let (h0, h1) = (bits(&home.heightmap.heights), bits(&over_bin.heightmap.heights));
+    assert_eq!(h0.len(), h1.len());
+    let d = differ(&h0, &h1);
+    assert_eq!(d, 0, "{d} heightmap cells differ with the arm over the bin");
+    let c = (home.heightmap.colors.iter())
+        .zip(&over_bin.heightmap.colors)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert_eq!(c, 0, "{c} colour cells differ with the arm over the bin");
+    assert_eq!(home.cloud.points.len(), over_bin.cloud.points.len(), "cloud sizes");
+}

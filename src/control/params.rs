@@ -34,6 +34,9 @@ pub struct ControlConfig {
     /// ends) or "trapezoid" (constant acceleration for a fifth of the move at each end: a
     /// speed-limited move takes two thirds of the time).
     pub profile: super::trajectory::Profile,
+    /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
+    /// cameras' view of the workspace, and the next primitive starts from there). Default true.
+    pub home_after_grasp: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
@@ -68,6 +71,7 @@ impl Default for ControlConfig {
             transfer_height_m: 0.30,
             carry_speed_scale: 0.2,
             profile: Default::default(),
+            home_after_grasp: true,
             close_ticks: 500,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],

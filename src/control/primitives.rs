@@ -232,8 +232,10 @@ pub fn grasp(
             rise,
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, 300),
-            Step::JointTo(home.to_vec()),
-        ],
+        ]
+        .into_iter()
+        .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))
+        .collect(),
         on_failure: vec![
             Step::Gripper(GripperCommand::OPEN, 200),
             Step::LineToFirst(transfer),
