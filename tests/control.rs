@@ -247,7 +247,10 @@ fn the_arm_over_the_bin_is_out_of_every_camera_view_of_the_workspace() {
     let (home, over_bin) = (seen(&cfg.robot.home), seen(&q_bin));
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
     let differ = |a: &[u32], b: &[u32]| a.iter().zip(b).filter(|(x, y)| x != y).count();
-    let (h0, h1) = (bits(&home.heightmap.heights), bits(&over_bin.heightmap.heights));
+    let (h0, h1) = (
+        bits(&home.heightmap.heights),
+        bits(&over_bin.heightmap.heights),
+    );
     assert_eq!(h0.len(), h1.len());
     let d = differ(&h0, &h1);
     assert_eq!(d, 0, "{d} heightmap cells differ with the arm over the bin");
@@ -256,5 +259,9 @@ fn the_arm_over_the_bin_is_out_of_every_camera_view_of_the_workspace() {
         .filter(|(a, b)| a != b)
         .count();
     assert_eq!(c, 0, "{c} colour cells differ with the arm over the bin");
-    assert_eq!(home.cloud.points.len(), over_bin.cloud.points.len(), "cloud sizes");
+    assert_eq!(
+        home.cloud.points.len(),
+        over_bin.cloud.points.len(),
+        "cloud sizes"
+    );
 }

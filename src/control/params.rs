@@ -13,7 +13,7 @@ pub struct ControlConfig {
     pub latency_ticks: u64,
     /// Tool speed on straight lines, m/s. Default 0.25.
     pub line_speed_m_s: f64,
-    /// Tool acceleration on straight lines, m/s². Default 1.5.
+    /// Tool acceleration on straight lines, m/s². Default 3.0.
     pub line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
     pub push_length_m: f64,
@@ -28,11 +28,13 @@ pub struct ControlConfig {
     /// Tool height the arm rises to before moving across the table (to the bin, or onto a
     /// pre-grasp), m. Default 0.30.
     pub transfer_height_m: f64,
-    /// Fraction of the planned joint speed used while carrying an object. Default 0.2.
+    /// Fraction of the planned joint speed used while carrying an object. Default 1.0 (a held
+    /// object slips with time more than with speed: docs/decisions.md "Primitive timing").
     pub carry_speed_scale: f64,
     /// How joint moves and lines are timed: "quintic" (default; zero acceleration at both
     /// ends) or "trapezoid" (constant acceleration for a fifth of the move at each end: a
-    /// speed-limited move takes two thirds of the time).
+    /// speed-limited move takes two thirds of the time; a lone chips can or cone is thrown out
+    /// of the grasp).
     pub profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
     /// cameras' view of the workspace, and the next primitive starts from there). Default true.
@@ -62,14 +64,14 @@ impl Default for ControlConfig {
         Self {
             latency_ticks: 250,
             line_speed_m_s: 0.25,
-            line_accel_m_s2: 1.5,
+            line_accel_m_s2: 3.0,
             push_length_m: 0.10,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
-            carry_speed_scale: 0.2,
+            carry_speed_scale: 1.0,
             profile: Default::default(),
             home_after_grasp: true,
             close_ticks: 500,

@@ -19,12 +19,13 @@ pub struct Trajectory {
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero speed and acceleration at both ends; peak speed
-    /// 1.875/T, peak acceleration 5.774/T² per unit distance.
+    /// 1.875/T, peak acceleration 5.774/T² per unit distance. The default.
     #[default]
     Quintic,
     /// Constant acceleration over the first and last [`BLEND`] of the move, constant speed
     /// between: peak speed 1.25/T, acceleration 6.25/T² per unit distance — a speed-limited move
-    /// takes two thirds of the quintic's time.
+    /// takes two thirds of the quintic's time, but its sudden accelerations throw tall objects
+    /// out of the grasp (docs/decisions.md "Primitive timing").
     Trapezoid,
 }
 

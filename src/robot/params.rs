@@ -25,7 +25,7 @@ pub struct RobotConfig {
     /// Joint acceleration limit of the guard, rad/s² (the datasheet gives none). Default 10;
     /// planned joint moves use `speed_scale` of it.
     pub accel_limit: f64,
-    /// Fraction of the speed limits that planned moves use. Default 0.6.
+    /// Fraction of the speed limits that planned moves use. Default 0.9.
     pub speed_scale: f64,
     /// Motor position gain (Bullet's joint-motor kp). Default 0.3.
     pub kp: f64,
@@ -53,7 +53,7 @@ impl Default for RobotConfig {
             home: vec![0.0, 0.35, 0.0, -0.3, 0.0, 0.5, 0.0],
             rest: vec![0.0, -0.5, 0.0, 1.6, 0.0, -1.04, 0.0],
             accel_limit: 10.0,
-            speed_scale: 0.6,
+            speed_scale: 0.9,
             kp: 0.3,
             kd: 1.0,
             finger_friction: 3.0,
