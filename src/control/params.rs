@@ -13,7 +13,7 @@ pub struct ControlConfig {
     pub latency_ticks: u64,
     /// Tool speed on straight lines, m/s. Default 0.25.
     pub line_speed_m_s: f64,
-    /// Tool acceleration on straight lines, m/s². Default 3.0.
+    /// Tool acceleration on straight lines, m/s². Default 1.5.
     pub line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
     pub push_length_m: f64,
@@ -64,7 +64,7 @@ impl Default for ControlConfig {
         Self {
             latency_ticks: 250,
             line_speed_m_s: 0.25,
-            line_accel_m_s2: 3.0,
+            line_accel_m_s2: 1.5,
             push_length_m: 0.10,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
