@@ -333,3 +333,92 @@ fn the_cell_channel_refuses_what_it_cannot_do_and_goes_on() {
     robot.bye().unwrap();
     assert!(child.finish().unwrap().lockstep_report.unwrap().bye);
 }
+
+#[test]
+fn a_controller_counts_and_ignores_malformed_states() {
+    // The controller's end of the link under 10⁵ malformed states (truncated, a flipped bit,
+    // noise, one byte too many, and a well-formed state carrying a NaN), each burst followed by
+    // the one valid answer: it reads only the valid states and counts what it dropped.
+    use pushgrasp::control::{Command, Robot, RobotState};
+    use pushgrasp::hil::wire::{CommandMsg, StateMsg, COMMAND_LEN, STATE_LEN};
+    use rand::{Rng, SeedableRng};
+    let plant = UdpSocket::bind("127.0.0.1:0").unwrap();
+    let addr = plant.local_addr().unwrap();
+    let (rounds, burst) = (400u64, 250u64);
+    let fake = std::thread::spawn(move || {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let (mut inbuf, mut out) = ([0u8; 2 * COMMAND_LEN], vec![0u8; STATE_LEN]);
+        let mut seq = 0u64;
+        // The hello, then `rounds` commands.
+        for r in 0..=rounds {
+            let (n, from) = plant.recv_from(&mut inbuf).unwrap();
+            let cmd = CommandMsg::decode(&inbuf[..n]).unwrap();
+            let valid = |seq: u64| StateMsg {
+                seq,
+                tick: r,
+                echo: cmd.seq,
+                dof: 7,
+                fingers: 2,
+                q: [r as f64 * 1e-3; 7],
+                ..Default::default()
+            };
+            if r > 0 {
+                for k in 0..burst {
+                    let mut b = vec![0u8; STATE_LEN];
+                    valid(seq + 1).encode(&mut b);
+                    match k % 5 {
+                        0 => b.truncate(rng.gen_range(0..STATE_LEN)),
+                        1 => b[rng.gen_range(0..STATE_LEN)] ^= 0x04,
+                        2 => rng.fill(&mut b[..]),
+                        3 => b.push(0),
+                        _ => {
+                            let mut m = valid(seq + 1);
+                            m.q[3] = f64::NAN;
+                            m.encode(&mut b);
+                        }
+                    }
+                    plant.send_to(&b, from).unwrap();
+                    if k % 50 == 0 {
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
+                }
+            }
+            seq += 1;
+            let len = valid(seq).encode(&mut out);
+            plant.send_to(&out[..len], from).unwrap();
+        }
+    });
+    let mut robot = UdpRobot::connect(addr, Duration::from_secs(10)).unwrap();
+    let mut state = RobotState {
+        q: vec![0.0; 7],
+        qd: vec![0.0; 7],
+        fingers: vec![0.0; 2],
+        ..Default::default()
+    };
+    let cmd = Command {
+        q: vec![0.0; 7],
+        qd: vec![0.0; 7],
+        finger_target: 0.0,
+        finger_force: 0.0,
+    };
+    for r in 1..=rounds {
+        robot.write(&cmd).unwrap();
+        robot.tick().unwrap();
+        robot.read(&mut state).unwrap();
+        assert!(
+            state.q.iter().all(|q| q.is_finite()),
+            "a malformed state was read"
+        );
+        assert_eq!(state.q[0], r as f64 * 1e-3, "round {r} read another state");
+    }
+    fake.join().unwrap();
+    let n = rounds * burst;
+    // UDP on loopback may drop under a burst: every datagram that arrived was counted.
+    let dropped = robot.dropped;
+    assert!(dropped.total() > n / 2, "{dropped:?}");
+    assert!(dropped.total() <= n, "{dropped:?}");
+    assert!(
+        dropped.non_finite > 0 && dropped.size > 0 && dropped.checksum > 0,
+        "{dropped:?}"
+    );
+}
