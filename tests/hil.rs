@@ -329,6 +329,25 @@ fn the_cell_channel_refuses_what_it_cannot_do_and_goes_on() {
     assert_eq!(status["objects"], 1, "{status}");
     let status = ask("{\"op\": \"clear\"}");
     assert_eq!(status["objects"], 0, "{status}");
+    // The operator sets out an arrangement (VPG's format, its meshes), and names a bad file.
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let arrange = |case: &std::path::Path| {
+        serde_json::json!({
+            "op": "arrange",
+            "path": case,
+            "mesh_dir": data.join("vpg-blocks"),
+        })
+        .to_string()
+    };
+    let status = ask(&arrange(&data.join("vpg-arrangements/touching-3.txt")));
+    assert_eq!(status["objects"], 3, "{status}");
+    let bad = tmp.path().join("bad.txt");
+    std::fs::write(&bad, "not an arrangement\n").unwrap();
+    let reply = ask(&arrange(&bad));
+    assert!(
+        reply["error"].as_str().unwrap().contains("bad.txt"),
+        "{reply}"
+    );
     let mut robot = UdpRobot::connect(child.addr, Duration::from_secs(10)).unwrap();
     robot.bye().unwrap();
     assert!(child.finish().unwrap().lockstep_report.unwrap().bye);

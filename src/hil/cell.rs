@@ -1,6 +1,6 @@
 //! The cell's second channel, beside the UDP servo link: the plant process's cameras and its
-//! operator, over TCP on the same address. One JSON request per line, one JSON reply per line;
-//! a capture is answered twice — at once with the tick its camera fired at, then, rendered,
+//! operator, over TCP on the same address. One JSON request per line (`info`, `status`, `drop`,
+//! `clear`, `arrange`, `capture`), one JSON reply per line; a capture is answered twice — at once with the tick its camera fired at, then, rendered,
 //! with a header line and the images' bytes (per camera: RGB, 3 bytes a pixel; then camera-frame
 //! depth, little-endian f32 metres, in whole depth units, 0 = no return).
 //!
@@ -44,6 +44,13 @@ pub enum Request {
     },
     /// Clear the table.
     Clear,
+    /// Clear the table and set out an arrangement file on the plant's side (`.json`, or VPG's
+    /// `.txt` with its meshes under `mesh_dir`, default the file's directory), settled.
+    Arrange {
+        path: String,
+        #[serde(default)]
+        mesh_dir: Option<String>,
+    },
     /// Trigger the cameras (all when `cameras` is empty).
     Capture {
         #[serde(default)]
@@ -102,6 +109,7 @@ enum Job {
         objects: usize,
     },
     Clear,
+    Arrange(std::path::PathBuf, std::path::PathBuf),
     Capture,
 }
 
@@ -136,6 +144,14 @@ impl CellJobs {
                     .ops
                     .drop_object(&mut plant.world, &self.cfg, scene, index, objects),
                 Job::Clear => plant.world.clear(RemovalReason::SceneReset),
+                Job::Arrange(path, meshes) => plant
+                    .world
+                    .clear(RemovalReason::SceneReset)
+                    .and_then(|_| crate::sim::scene::load_arrangement(&path, &meshes, &self.cfg))
+                    .and_then(|a| {
+                        crate::sim::scene::place_and_settle(&mut plant.world, &a, &self.cfg)
+                    })
+                    .map(|_| ()),
                 Job::Capture => raster::world_items(&plant.world).map(|i| items = Some(i)),
             };
             let reply = Reply {
@@ -299,6 +315,15 @@ fn session(
                 vec![],
             ),
             Request::Clear => (Job::Clear, vec![]),
+            Request::Arrange { path, mesh_dir } => {
+                let path = std::path::PathBuf::from(path);
+                let meshes = mesh_dir.map(std::path::PathBuf::from).unwrap_or_else(|| {
+                    path.parent()
+                        .map(std::path::Path::to_path_buf)
+                        .unwrap_or_default()
+                });
+                (Job::Arrange(path, meshes), vec![])
+            }
             Request::Capture { cameras } => {
                 let wanted = if cameras.is_empty() {
                     (0..cams.len()).collect()
