@@ -239,29 +239,28 @@ fn over_link(
     if !info.lockstep {
         run.mode = DecisionMode::Worker;
     }
-    let side = |rtt: &[f64]| {
-        let mut v = rtt.to_vec();
-        v.sort_by(f64::total_cmp);
-        (percentile(&v, 0.5), percentile(&v, 0.99))
+    // What the controller saw of the link: (missed, late, stalls) periods, drops, round trips.
+    let side = |counts: (u64, u64, u64), dropped: Dropped, mut rtt: Vec<f64>| {
+        rtt.sort_by(f64::total_cmp);
+        LinkSide {
+            plant: addr.to_string(),
+            lockstep: info.lockstep,
+            missed_periods: counts.0,
+            late_periods: counts.1,
+            stalls: counts.2,
+            dropped,
+            rtt_us_p50: percentile(&rtt, 0.5),
+            rtt_us_p99: percentile(&rtt, 0.99),
+            realtime,
+        }
     };
     let (report, link) = if info.lockstep {
         let robot = UdpRobot::connect(addr, Duration::from_secs(5))?;
         let ctl = Controller::new(robot, kin, cfg, &home);
         let (report, mut robot) = run_control_on(cfg, &run, ctl, cell, progress)?;
         robot.bye()?;
-        let (p50, p99) = side(&robot.rtt_us);
-        let link = LinkSide {
-            plant: addr.to_string(),
-            lockstep: true,
-            missed_periods: 0,
-            late_periods: 0,
-            stalls: 0,
-            dropped: robot.dropped,
-            rtt_us_p50: p50,
-            rtt_us_p99: p99,
-            realtime,
-        };
-        (report, link)
+        let rtt = std::mem::take(&mut robot.rtt_us);
+        (report, side((0, 0, 0), robot.dropped, rtt))
     } else {
         let robot = FreeRobot::connect(
             addr,
@@ -274,20 +273,9 @@ fn over_link(
         let ctl = Controller::new(robot, kin, cfg, &home);
         let (report, mut robot) = run_control_on(cfg, &run, ctl, cell, progress)?;
         robot.bye()?;
-        let rtt: Vec<f64> = robot.rtt_us.iter().map(|x| x.1).collect();
-        let (p50, p99) = side(&rtt);
-        let link = LinkSide {
-            plant: addr.to_string(),
-            lockstep: false,
-            missed_periods: robot.missed_periods,
-            late_periods: robot.late_periods,
-            stalls: robot.stalls,
-            dropped: robot.dropped,
-            rtt_us_p50: p50,
-            rtt_us_p99: p99,
-            realtime,
-        };
-        (report, link)
+        let rtt = robot.rtt_us.iter().map(|x| x.1).collect();
+        let counts = (robot.missed_periods, robot.late_periods, robot.stalls);
+        (report, side(counts, robot.dropped, rtt))
     };
     ControlOutput {
         robot: a.robot,
