@@ -256,9 +256,11 @@ fn session(
     jobs: &mpsc::Sender<Sent>,
     stop: &AtomicBool,
 ) -> Result<()> {
+    // A controller that stops reading must not hold the plant's shutdown: writes time out.
     stream
         .set_nonblocking(false)
         .and_then(|_| stream.set_read_timeout(Some(Duration::from_millis(100))))
+        .and_then(|_| stream.set_write_timeout(Some(Duration::from_secs(5))))
         .and_then(|_| stream.set_nodelay(true))
         .map_err(|e| net("socket", e))?;
     let mut out = std::io::BufWriter::new(stream.try_clone().map_err(|e| net("clone", e))?);
