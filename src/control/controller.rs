@@ -316,7 +316,8 @@ impl<R: Robot> Controller<R> {
                         .then(|| self.joint_move(&q, scale * self.cfg.control.carry_speed_scale))
                 })
             }),
-            Step::LineTo(p) => Some(self.line_to(p)?),
+            Step::LineTo(p) => Some(self.line_to(p, self.cfg.control.line_speed_m_s)?),
+            Step::LineAbove(p) => Some(self.line_to(p, self.cfg.control.free_line_speed_m_s)?),
             _ => None,
         })
     }
@@ -427,7 +428,7 @@ impl<R: Robot> Controller<R> {
         )
     }
 
-    fn line_to(&self, p: &Isometry3<f64>) -> Result<Trajectory> {
+    fn line_to(&self, p: &Isometry3<f64>, speed: f64) -> Result<Trajectory> {
         let c = &self.cfg.control;
         let speeds: Vec<f64> = self
             .speed
@@ -438,7 +439,7 @@ impl<R: Robot> Controller<R> {
             &self.kin,
             &self.q_target,
             p,
-            c.line_speed_m_s,
+            speed,
             c.line_accel_m_s2,
             &speeds,
             c.profile,
@@ -449,7 +450,7 @@ impl<R: Robot> Controller<R> {
     /// The line to the first of `poses` the tool can reach by one; `None` when none can.
     fn first_line(&self, poses: &[Isometry3<f64>]) -> Option<Trajectory> {
         poses.iter().find_map(|p| {
-            self.line_to(p)
+            self.line_to(p, self.cfg.control.line_speed_m_s)
                 .map_err(|e| tracing::trace!(error = %e, "waypoint skipped"))
                 .ok()
         })

@@ -13,6 +13,9 @@ pub struct ControlConfig {
     pub latency_ticks: u64,
     /// Tool speed on straight lines, m/s. Default 0.25.
     pub line_speed_m_s: f64,
+    /// Tool speed on the lines in free space above the clutter (the descent onto a pre-grasp),
+    /// m/s. Default 0.25.
+    pub free_line_speed_m_s: f64,
     /// Tool acceleration on straight lines, m/s². Default 1.5.
     pub line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
@@ -64,6 +67,7 @@ impl Default for ControlConfig {
         Self {
             latency_ticks: 250,
             line_speed_m_s: 0.25,
+            free_line_speed_m_s: 0.25,
             line_accel_m_s2: 1.5,
             push_length_m: 0.10,
             push_approach_m: 0.10,
@@ -92,6 +96,7 @@ impl ControlConfig {
             "control",
             &[
                 ("line_speed_m_s", c.line_speed_m_s),
+                ("free_line_speed_m_s", c.free_line_speed_m_s),
                 ("line_accel_m_s2", c.line_accel_m_s2),
                 ("push_length_m", c.push_length_m),
                 ("push_approach_m", c.push_approach_m),

@@ -17,6 +17,9 @@ pub enum Step {
     JointTo(Vec<f64>),
     /// Straight line of the tool.
     LineTo(Isometry3<f64>),
+    /// A straight line in free space above the clutter (the descent onto a pre-grasp), at
+    /// `control.free_line_speed_m_s`.
+    LineAbove(Isometry3<f64>),
     /// Joint move to the first reachable of these poses (high waypoints first).
     JointToFirst(Vec<Isometry3<f64>>),
     /// Straight line to the first reachable of these poses; none reachable = stay.
@@ -224,7 +227,7 @@ pub fn grasp(
         steps: vec![
             Step::Gripper(open, 150),
             Step::JointToFirst(above_pre),
-            Step::LineTo(pre),
+            Step::LineAbove(pre),
             Step::LineTo(*pose),
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
             Step::LineToFirst(lifts),
