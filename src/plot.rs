@@ -101,10 +101,24 @@ pub fn lines(
         .y_label_area_size(60)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(path, e))?;
+    // Whole numbers on a wide axis ("3500", not "3500.0"), so the labels leave room for the
+    // axis' name.
+    let whole = |span: f64| {
+        move |v: &f64| {
+            if span >= 10.0 {
+                format!("{v:.0}")
+            } else {
+                format!("{v:.2}")
+            }
+        }
+    };
+    let (x_fmt, y_fmt) = (whole(x1 - x0), whole(y1 - y0));
     chart
         .configure_mesh()
         .x_desc(labels.x)
         .y_desc(labels.y)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt)
         .label_style((FAMILY, 14))
         .axis_desc_style((FAMILY, 16))
         .light_line_style(RGBColor(235, 235, 235))
