@@ -100,26 +100,14 @@ pub struct Frames {
     pub error: Option<String>,
 }
 
-/// What the plant's loop does for the channel, between two ticks.
-enum Job {
-    Status,
-    Drop {
-        scene: u64,
-        index: usize,
-        objects: usize,
-    },
-    Clear,
-    Arrange(std::path::PathBuf, std::path::PathBuf),
-    Capture,
-}
-
 /// The loop's answer: the reply, and for a capture the geometry at that tick.
 struct Done {
     reply: Reply,
     items: Option<Vec<raster::Item>>,
 }
 
-type Sent = (Job, mpsc::Sender<Done>);
+/// A request handed to the plant's loop (never `info`: the channel's thread answers that).
+type Sent = (Request, mpsc::Sender<Done>);
 
 /// The plant loop's side of the channel: requests waiting for the next tick boundary.
 pub struct CellJobs {
@@ -135,24 +123,36 @@ impl CellJobs {
         while let Ok((job, tx)) = self.rx.try_recv() {
             let mut items = None;
             let r: Result<()> = match job {
-                Job::Status => Ok(()),
-                Job::Drop {
+                Request::Info | Request::Status => Ok(()),
+                Request::Drop {
                     scene,
                     index,
                     objects,
                 } => self
                     .ops
                     .drop_object(&mut plant.world, &self.cfg, scene, index, objects),
-                Job::Clear => plant.world.clear(RemovalReason::SceneReset),
-                Job::Arrange(path, meshes) => plant
-                    .world
-                    .clear(RemovalReason::SceneReset)
-                    .and_then(|_| crate::sim::scene::load_arrangement(&path, &meshes, &self.cfg))
-                    .and_then(|a| {
-                        crate::sim::scene::place_and_settle(&mut plant.world, &a, &self.cfg)
-                    })
-                    .map(|_| ()),
-                Job::Capture => raster::world_items(&plant.world).map(|i| items = Some(i)),
+                Request::Clear => plant.world.clear(RemovalReason::SceneReset),
+                Request::Arrange { path, mesh_dir } => {
+                    let path = std::path::PathBuf::from(path);
+                    let meshes = mesh_dir.map(std::path::PathBuf::from).unwrap_or_else(|| {
+                        path.parent()
+                            .map(std::path::Path::to_path_buf)
+                            .unwrap_or_default()
+                    });
+                    plant
+                        .world
+                        .clear(RemovalReason::SceneReset)
+                        .and_then(|_| {
+                            crate::sim::scene::load_arrangement(&path, &meshes, &self.cfg)
+                        })
+                        .and_then(|a| {
+                            crate::sim::scene::place_and_settle(&mut plant.world, &a, &self.cfg)
+                        })
+                        .map(|_| ())
+                }
+                Request::Capture { .. } => {
+                    raster::world_items(&plant.world).map(|i| items = Some(i))
+                }
             };
             let reply = Reply {
                 tick: plant.world.tick(),
@@ -247,6 +247,12 @@ fn send_line(w: &mut impl Write, v: &impl Serialize) -> Result<()> {
     w.write_all(&line).map_err(|e| net("send", e))
 }
 
+/// Writes one JSON line and sends it now.
+fn reply(out: &mut impl Write, v: &impl Serialize) -> Result<()> {
+    send_line(out, v)?;
+    out.flush().map_err(|e| net("send", e))
+}
+
 /// Serves one controller until it hangs up (or the plant stops).
 fn session(
     stream: TcpStream,
@@ -274,80 +280,41 @@ fn session(
             Ok(0) => return Ok(()),
             Ok(_) if !line.ends_with('\n') => continue, // the rest of the line is on its way
             Ok(_) => {}
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                continue;
-            }
+            Err(e) if super::link::nothing_yet(&e) => continue,
             Err(e) => return Err(net("receive", e)),
         }
         let text = std::mem::take(&mut line);
         let req = match serde_json::from_str::<Request>(text.trim()) {
             Ok(r) => r,
             Err(e) => {
-                let reply = Reply {
+                let r = Reply {
                     error: Some(format!("malformed request {:?}: {e}", text.trim())),
                     ..Default::default()
                 };
-                send_line(&mut out, &reply)?;
-                out.flush().map_err(|e| net("send", e))?;
+                reply(&mut out, &r)?;
                 continue;
             }
         };
-        let (job, wanted) = match req {
+        let wanted: Vec<usize> = match &req {
             Request::Info => {
-                send_line(&mut out, info)?;
-                out.flush().map_err(|e| net("send", e))?;
+                reply(&mut out, info)?;
                 continue;
             }
-            Request::Status => (Job::Status, vec![]),
-            Request::Drop {
-                scene,
-                index,
-                objects,
-            } => (
-                Job::Drop {
-                    scene,
-                    index,
-                    objects,
-                },
-                vec![],
-            ),
-            Request::Clear => (Job::Clear, vec![]),
-            Request::Arrange { path, mesh_dir } => {
-                let path = std::path::PathBuf::from(path);
-                let meshes = mesh_dir.map(std::path::PathBuf::from).unwrap_or_else(|| {
-                    path.parent()
-                        .map(std::path::Path::to_path_buf)
-                        .unwrap_or_default()
-                });
-                (Job::Arrange(path, meshes), vec![])
-            }
-            Request::Capture { cameras } => {
-                let wanted = if cameras.is_empty() {
-                    (0..cams.len()).collect()
-                } else {
-                    cameras
-                };
-                (Job::Capture, wanted)
-            }
+            Request::Capture { cameras } if cameras.is_empty() => (0..cams.len()).collect(),
+            Request::Capture { cameras } => cameras.clone(),
+            _ => vec![],
         };
-        let capture = matches!(job, Job::Capture);
-        let bad_camera = wanted.iter().find(|c| **c >= cams.len()).copied();
-        if let Some(c) = bad_camera {
-            let reply = Reply {
+        let capture = matches!(req, Request::Capture { .. });
+        if let Some(c) = wanted.iter().find(|c| **c >= cams.len()) {
+            let r = Reply {
                 error: Some(format!("camera {c}: the cell has {}", cams.len())),
                 ..Default::default()
             };
-            send_line(&mut out, &reply)?;
-            out.flush().map_err(|e| net("send", e))?;
+            reply(&mut out, &r)?;
             continue;
         }
         let (tx, rx) = mpsc::channel();
-        if jobs.send((job, tx)).is_err() {
+        if jobs.send((req, tx)).is_err() {
             return Ok(()); // the plant's loop ended
         }
         let done = loop {
@@ -357,8 +324,7 @@ fn session(
                 Err(_) => return Ok(()),
             }
         };
-        send_line(&mut out, &done.reply)?;
-        out.flush().map_err(|e| net("send", e))?;
+        reply(&mut out, &done.reply)?;
         if !capture || done.reply.error.is_some() {
             continue;
         }

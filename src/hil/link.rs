@@ -32,6 +32,14 @@ fn wait_readable(sock: &UdpSocket, timeout: Duration) -> bool {
     unsafe { libc::ppoll(&mut fds, 1, &ts, std::ptr::null()) > 0 }
 }
 
+/// Whether a read failed only because nothing arrived within its timeout.
+pub(crate) fn nothing_yet(e: &std::io::Error) -> bool {
+    matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    )
+}
+
 fn net(what: &str, e: std::io::Error) -> Error {
     Error::invalid(format!("link: {what}"), e.to_string())
 }
@@ -146,14 +154,7 @@ pub fn serve_lockstep_with<R: Robot>(
         }
         let (n, from) = match sock.recv_from(&mut inbuf) {
             Ok(x) => x,
-            Err(e)
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) =>
-            {
-                continue;
-            }
+            Err(e) if nothing_yet(&e) => continue,
             Err(e) => return Err(net("receive", e)),
         };
         let m = match CommandMsg::decode(&inbuf[..n]).and_then(|m| filter.accept(m.seq).map(|_| m))
