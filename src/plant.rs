@@ -35,6 +35,12 @@ pub struct SimPlant {
     kd: f64,
     finger_kp: f64,
     finger_kd: f64,
+    /// A finger's top speed, m/s (half the gripper's top gap speed).
+    finger_speed: f64,
+    /// Per finger: driven at top speed (it passed it), not toward its target.
+    finger_governed: Vec<bool>,
+    /// Tick, s.
+    dt: f64,
     bin: ([f64; 2], [f64; 2]),
     /// Bodies removed over the bin, by name.
     pub binned: Vec<String>,
@@ -97,6 +103,7 @@ impl SimPlant {
             .map(|&j| map[j].expect("finger joints are physical"))
             .collect();
         let n = body.links.len();
+        let n_fingers = fingers.len();
         let mut q0 = vec![0.0; n];
         for (k, &l) in arm.iter().enumerate() {
             q0[l] = q_arm[k];
@@ -133,6 +140,9 @@ impl SimPlant {
             kd: cfg.robot.kd,
             finger_kp: cfg.robot.finger_kp,
             finger_kd: cfg.robot.finger_kd,
+            finger_speed: cfg.gripper.max_speed / 2.0,
+            finger_governed: vec![false; n_fingers],
+            dt: cfg.sim.dt_s,
             bin,
             binned: Vec::new(),
             record_every: None,
@@ -210,11 +220,30 @@ impl Robot for SimPlant {
             self.motors.kp[l] = self.kp;
             self.motors.kd[l] = self.kd;
         }
-        for &l in &self.fingers {
-            self.motors.position[l] = c.finger_target;
-            self.motors.velocity[l] = 0.0;
-            self.motors.kp[l] = self.finger_kp;
-            self.motors.kd[l] = self.finger_kd;
+        for (k, &l) in self.fingers.iter().enumerate() {
+            // A finger that passed its drive's top speed (the object it squeezed slipped) is
+            // driven at that speed until it stalls again or arrives; otherwise it follows the
+            // commanded target, and a stalled one presses with the full force limit.
+            let (q, qd) = (self.q[l], self.qd[l]);
+            let to_go = c.finger_target - q;
+            let v = self.finger_speed;
+            let g = &mut self.finger_governed[k];
+            *g = if *g {
+                qd.abs() > v / 2.0 && to_go.abs() > v * self.dt
+            } else {
+                qd.abs() > v && qd * to_go > 0.0
+            };
+            if *g {
+                self.motors.position[l] = q;
+                self.motors.velocity[l] = v.copysign(to_go);
+                self.motors.kp[l] = 0.0;
+                self.motors.kd[l] = 1.0;
+            } else {
+                self.motors.position[l] = c.finger_target;
+                self.motors.velocity[l] = 0.0;
+                self.motors.kp[l] = self.finger_kp;
+                self.motors.kd[l] = self.finger_kd;
+            }
             self.motors.max_force[l] = c.finger_force;
         }
         self.world.set_robot_motors(&self.motors)

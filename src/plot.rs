@@ -138,11 +138,45 @@ pub fn lines(
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font((FAMILY, 14))
-            .position(SeriesLabelPosition::UpperLeft)
+            .position(legend_corner(series, (x0, x1), (y0, y1), size))
             .draw()
             .map_err(|e| err(path, e))?;
     }
     root.present().map_err(|e| err(path, e))
+}
+
+/// The corner of the plot whose legend box would cover the fewest data points (upper left on
+/// a tie), so the legend never hides the curves it names when a corner is free.
+fn legend_corner(
+    series: &[Series],
+    (x0, x1): (f64, f64),
+    (y0, y1): (f64, f64),
+    size: (u32, u32),
+) -> SeriesLabelPosition {
+    // The legend's box as fractions of the plot: its widest name at ≈ 7 px a character, one
+    // 20 px row per series.
+    let widest = series.iter().map(|s| s.name.len()).max().unwrap_or(0) as f64;
+    let fx = ((widest * 7.0 + 40.0) / size.0 as f64).min(1.0);
+    let fy = ((series.len() as f64 * 20.0 + 10.0) / size.1 as f64).min(1.0);
+    let (w, h) = ((x1 - x0) * fx, (y1 - y0) * fy);
+    let corners = [
+        (SeriesLabelPosition::UpperLeft, x0, y1 - h),
+        (SeriesLabelPosition::UpperRight, x1 - w, y1 - h),
+        (SeriesLabelPosition::LowerLeft, x0, y0),
+        (SeriesLabelPosition::LowerRight, x1 - w, y0),
+    ];
+    let covered = |bx: f64, by: f64| {
+        series
+            .iter()
+            .flat_map(|s| &s.points)
+            .filter(|p| p.0 >= bx && p.0 <= bx + w && p.1 >= by && p.1 <= by + h)
+            .count()
+    };
+    corners
+        .into_iter()
+        .min_by_key(|&(_, bx, by)| covered(bx, by))
+        .map(|(c, _, _)| c)
+        .unwrap_or(SeriesLabelPosition::UpperLeft)
 }
 
 /// One group of a bar chart: its label on the x axis and one value per bar name.

@@ -105,6 +105,85 @@ fn an_off_centre_grasp_releases_its_object_into_the_bin() {
         .all(|r| r.reason == pushgrasp::sim::RemovalReason::ReleasedOverTheBin));
 }
 
+/// The cube squeezed between the fingers, then taken out from between them (the sharpest slip
+/// there is); returns the gap it was squeezed at.
+fn squeezed_then_taken_out() -> (Controller<SimPlant>, Config, f64) {
+    let (mut ctl, pose, cfg) = off_centre_cube(0.0);
+    let c = &cfg.control;
+    let pre = nalgebra::Translation3::new(0.0, 0.0, c.pregrasp_m) * pose;
+    let program = Program {
+        kind: PrimitiveKind::Grasp,
+        steps: vec![
+            Step::Gripper(GripperCommand::OPEN, 300),
+            Step::JointToPose(pre),
+            Step::LineTo(pose),
+            // Long enough for the ramp to reach fully closed.
+            Step::Gripper(GripperCommand::CLOSE, 1000),
+        ],
+        on_failure: vec![],
+    };
+    ctl.run(&program).unwrap();
+    let squeezed = ctl.state().gripper_gap;
+    assert!(squeezed > 0.035, "the cube is squeezed: gap {squeezed}");
+    let (id, _) = ctl.robot.world.objects().next().expect("the cube");
+    ctl.robot
+        .world
+        .remove(id, pushgrasp::sim::RemovalReason::TakenOut)
+        .unwrap();
+    (ctl, cfg, squeezed)
+}
+
+#[test]
+fn fingers_that_lose_their_object_close_at_the_gripper_speed_not_in_a_snap() {
+    // A set-point left inside the object used to snap the fingers shut at metres per second,
+    // flinging neighbours; they go on at the speed register.
+    let (mut ctl, cfg, squeezed) = squeezed_then_taken_out();
+    let dt = cfg.sim.dt_s;
+    let mut gaps = vec![squeezed];
+    for _ in 0..100 {
+        ctl.hold(1).unwrap();
+        gaps.push(ctl.state().gripper_gap);
+    }
+    let register = cfg.gripper.max_speed;
+    // The force limit accelerates them within the first tick (the state is read one tick
+    // later); from the next on they are held to the drive's top speed.
+    let fastest = gaps[2..]
+        .windows(2)
+        .map(|w| (w[0] - w[1]) / dt)
+        .fold(0.0, f64::max);
+    assert!(
+        fastest < 1.3 * register,
+        "the gap closed at {fastest:.3} m/s, the speed register allows {register} m/s"
+    );
+    assert!(
+        squeezed - gaps[10] < 0.005,
+        "10 ms after the slip the gap closed {:.1} mm",
+        (squeezed - gaps[10]) * 1e3
+    );
+    assert!(
+        squeezed - gaps[100] > 0.8 * register * 0.1,
+        "the fingers went on closing at the register speed: {squeezed} → {} in 0.1 s",
+        gaps[100]
+    );
+}
+
+#[test]
+fn fingers_still_closing_on_nothing_do_not_read_as_a_held_grasp() {
+    let (mut ctl, _, squeezed) = squeezed_then_taken_out();
+    let check = Program {
+        kind: PrimitiveKind::Grasp,
+        steps: vec![Step::CheckGrasp],
+        on_failure: vec![],
+    };
+    let out = ctl.run(&check).unwrap();
+    assert_eq!(
+        out.grasped,
+        Some(false),
+        "squeezed at {squeezed} m, checked at {:?} m",
+        out.gap_m
+    );
+}
+
 #[test]
 fn lines_the_joints_cannot_follow_at_full_speed_are_slowed_down() {
     let cfg = Config::default();

@@ -19,6 +19,13 @@ use crate::robot::Kinematics;
 
 pub use crate::outcome::OutcomeKind;
 
+/// The finger-stop wait before a grasp check: windows of this many ticks …
+const FINGERS_STOP_WINDOW: u64 = 10;
+/// … in which the gap changed by less than this, m (free fingers move ≈ 2 mm in a window) …
+const FINGERS_STOPPED_M: f64 = 0.0005;
+/// … for at most this many ticks.
+const FINGERS_STOP_MAX_TICKS: u64 = 300;
+
 /// What a primitive did.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Outcome {
@@ -253,6 +260,25 @@ impl<R: Robot> Controller<R> {
         result
     }
 
+    /// Holds until the fingers have stopped moving (at most [`FINGERS_STOP_MAX_TICKS`]), as the
+    /// gripper's own object-detection status does: it reports an object only once the fingers
+    /// stalled on it. Fingers whose object slipped during the lift are still closing (at the
+    /// speed register, a few millimetres in 10 ms) and must not read as holding it.
+    fn until_fingers_stop(&mut self) -> Result<Option<GuardFault>> {
+        let mut gap = self.state.gripper_gap;
+        for _ in 0..FINGERS_STOP_MAX_TICKS / FINGERS_STOP_WINDOW {
+            if let Some(f) = self.hold(FINGERS_STOP_WINDOW)? {
+                return Ok(Some(f));
+            }
+            let now = self.state.gripper_gap;
+            if (gap - now).abs() < FINGERS_STOPPED_M {
+                break;
+            }
+            gap = now;
+        }
+        Ok(None)
+    }
+
     /// Whether the tick budget is spent.
     pub fn out_of_ticks(&self) -> bool {
         self.stop_at.is_some_and(|s| self.tick >= s)
@@ -352,6 +378,11 @@ impl<R: Robot> Controller<R> {
                     }
                 }
                 Step::CheckGrasp => {
+                    if let Some(f) = self.until_fingers_stop()? {
+                        out.kind = OutcomeKind::GuardStop;
+                        out.fault = Some(f);
+                        break;
+                    }
                     let gap = self.state.gripper_gap;
                     let held = gap > self.cfg.control.grasp_gap_threshold_m;
                     out.grasped = Some(held);

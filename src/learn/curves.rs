@@ -55,8 +55,8 @@ pub fn draw(log: &[LogLine], path: &Path, name: &str) -> Result<()> {
     overlay(&[(name.to_string(), log.to_vec())], path)
 }
 
-/// Draws several runs' curves into `path` (grasp success and push-then-grasp success on a
-/// 0–100 % chart; actions per cleared scene in `<stem>-scenes.png`).
+/// Draws several runs' curves into `path` (grasp success, and for a single run push-then-grasp
+/// success, on a 0–100 % chart; actions per cleared scene in `<stem>-scenes.png`).
 pub fn overlay(runs: &[(String, Vec<LogLine>)], path: &Path) -> Result<()> {
     let mut rates = Vec::new();
     for (name, log) in runs {
@@ -64,10 +64,14 @@ pub fn overlay(runs: &[(String, Vec<LogLine>)], path: &Path) -> Result<()> {
             name: format!("{name}: grasp success ({WINDOW}-action window)"),
             points: rolling(log, WINDOW, |_| true),
         });
-        rates.push(Series {
-            name: format!("{name}: grasps right after a push"),
-            points: rolling(log, WINDOW, |l| l.after_push),
-        });
+        // One run: also the grasps right after a push (the push policy's effect); several:
+        // grasp success alone, one line per run, so the runs stay apart.
+        if runs.len() == 1 {
+            rates.push(Series {
+                name: format!("{name}: grasps right after a push"),
+                points: rolling(log, WINDOW, |l| l.after_push),
+            });
+        }
     }
     lines(
         path,
