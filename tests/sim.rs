@@ -294,3 +294,34 @@ fn concave_vessels_hold_a_small_sphere_dropped_into_them() {
         );
     }
 }
+
+#[test]
+fn bench_sim_exports_every_drop_it_timed_for_another_simulator() {
+    let cfg = Config::default();
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("work.json");
+    let r = pushgrasp::bench::sim::steps_per_second(&cfg, 4, 0.5, 1, Some(&path)).unwrap();
+    let d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(d["format"], "pushgrasp-bench-sim");
+    assert_eq!(d["steps"].as_u64(), Some(r.steps));
+    let drops = d["drops"].as_array().unwrap();
+    let interval = scene::drop_interval_ticks(&cfg, cfg.sim.dt_s);
+    assert_eq!(drops.len() as u64, 4.min(r.steps.div_ceil(interval)));
+    for (k, o) in drops.iter().enumerate() {
+        assert_eq!(o["tick"].as_u64(), Some(k as u64 * interval), "{o}");
+        assert!(o["mass_kg"].as_f64().unwrap() > 0.0);
+        let c = o["collision"].as_object().unwrap();
+        assert!(
+            ["box", "cylinder", "sphere", "convex"]
+                .iter()
+                .any(|k| c.contains_key(*k)),
+            "{c:?}"
+        );
+        let q: Vec<f64> = serde_json::from_value(o["orientation"].clone()).unwrap();
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-9);
+    }
+    let urdf = d["robot"]["urdf"].as_str().unwrap();
+    assert!(std::path::Path::new(urdf).exists(), "{urdf}");
+}

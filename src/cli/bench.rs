@@ -247,6 +247,11 @@ pub struct BenchSimArgs {
     /// Repetitions; the median is reported.
     #[arg(long, default_value_t = 3)]
     repeat: usize,
+    /// Also write the work of the first repetition (world parameters, robot, every drop with
+    /// its shape, pose and tick) as JSON, for replaying it in another simulator
+    /// (`scripts/pybullet-bench-sim FILE` times the same drops in pybullet).
+    #[arg(long, value_name = "FILE.json")]
+    export: Option<std::path::PathBuf>,
     /// Print one JSON object as the last line of stdout.
     #[arg(long)]
     json: bool,
@@ -356,8 +361,14 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
             }
             cfg.sim.dt_s = 1.0 / a.hz;
             cfg.validate()?;
-            pushgrasp::bench::sim::steps_per_second(&cfg, a.objects, a.seconds, a.repeat)?
-                .emit(a.json)
+            pushgrasp::bench::sim::steps_per_second(
+                &cfg,
+                a.objects,
+                a.seconds,
+                a.repeat,
+                a.export.as_deref(),
+            )?
+            .emit(a.json)
         }
         BenchCommand::Perception(a) => {
             apply_seed(&mut cfg, a.seed);
