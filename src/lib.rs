@@ -30,28 +30,10 @@ pub mod viewer;
 pub use config::Config;
 pub use error::{Error, Result};
 
-/// The source commit of this checkout (`git rev-parse`, "+dirty" with uncommitted changes),
-/// recorded with trained models; "unknown" outside a git checkout. Read at run time, so
-/// that a commit does not rebuild the native shims.
+/// The commit this binary was built from (`git rev-parse`, "+dirty" when the checkout had
+/// uncommitted changes), recorded with trained models, run records and the report; "unknown"
+/// when built outside a git checkout. Fixed at build time (crates/build-info), so a binary
+/// kept for a long run names its own source, not the checkout's later state.
 pub fn commit() -> String {
-    let dir = env!("CARGO_MANIFEST_DIR");
-    let git = |args: &[&str]| {
-        std::process::Command::new("git")
-            .arg("-C")
-            .arg(dir)
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-    };
-    match git(&["rev-parse", "--short=12", "HEAD"]) {
-        Some(o) => {
-            let mut c = String::from_utf8_lossy(&o.stdout).trim().to_string();
-            if git(&["diff", "--quiet", "HEAD"]).is_none() {
-                c.push_str("+dirty");
-            }
-            c
-        }
-        None => "unknown".into(),
-    }
+    pushgrasp_build_info::COMMIT.to_string()
 }
