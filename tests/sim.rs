@@ -325,3 +325,25 @@ fn bench_sim_exports_every_drop_it_timed_for_another_simulator() {
     let urdf = d["robot"]["urdf"].as_str().unwrap();
     assert!(std::path::Path::new(urdf).exists(), "{urdf}");
 }
+
+#[test]
+fn objects_that_roll_out_while_a_scene_is_built_are_dropped_again() {
+    // YCB seed 1 (the `scene --set ycb --objects 10 --seed 1` scene): 4 of the 10 roll or
+    // bounce out of the workspace without the re-drops.
+    let build = |rounds: usize| {
+        let mut cfg = Config {
+            seed: 1,
+            ..Config::default()
+        };
+        cfg.scene.redrop_rounds = rounds;
+        let mut world = World::new(&cfg.sim).unwrap();
+        scene::random_clutter(&mut world, ShapeSet::Ycb, 10, &Seeds::new(cfg.seed), &cfg).unwrap()
+    };
+    let without = build(0);
+    let with = build(3);
+    assert_eq!(without.redropped, 0);
+    assert!(without.objects_in_workspace < 10, "{without:?}");
+    assert!(with.redropped > 0, "{with:?}");
+    assert_eq!(with.objects_in_workspace, 10, "{with:?}");
+    assert!(with.settled);
+}

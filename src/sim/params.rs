@@ -133,6 +133,10 @@ pub struct SceneConfig {
     /// Most objects a random scene may hold. Default 120: 5 cm blocks cover the 0.45 × 0.45 m
     /// workspace about once at 80, and drops pile beyond.
     pub max_objects: usize,
+    /// Random clutter: rounds of dropping again, at a new random pose, every object that
+    /// rolled or bounced out of the workspace (or off the table) while the scene was built
+    /// (VPG restarts a scene whose objects left the workspace). Default 3; 0 = never.
+    pub redrop_rounds: usize,
 }
 
 impl Default for SceneConfig {
@@ -144,6 +148,7 @@ impl Default for SceneConfig {
             strict: false,
             strict_overlap_m: 0.002,
             max_objects: 120,
+            redrop_rounds: 3,
         }
     }
 }

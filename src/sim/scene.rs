@@ -134,6 +134,9 @@ pub struct SceneReport {
     pub max_rotation_deg: f64,
     /// Arrangements: objects moved out of an overlap before the dynamics started.
     pub corrections: Vec<Correction>,
+    /// Random clutter: drops made again because the object left the workspace or the table
+    /// while the scene was built (`scene.redrop_rounds`).
+    pub redropped: usize,
 }
 
 fn pose_of(position: [f64; 3], q: [f64; 4]) -> Isometry3<f64> {
@@ -285,13 +288,67 @@ pub fn random_clutter_with(
 ) -> Result<SceneReport> {
     let start_tick = world.tick();
     let interval = drop_interval_ticks(cfg, world.config().dt_s);
+    let mut placed = Vec::with_capacity(n);
     for (k, drop) in plan_drops(set, n, seeds, cfg)?.into_iter().enumerate() {
-        add_drop(world, &drop, cfg)?;
+        placed.push((add_drop(world, &drop, cfg)?, drop));
         world.step(interval)?;
         progress(k + 1, n);
     }
-    let settle = world.settle()?;
-    report(world, cfg, n, 0, settle, start_tick)
+    let mut settle = world.settle()?;
+    // Objects that rolled or bounced out (or off the table) are dropped again, at new poses
+    // from a stream of their own (the first drops do not depend on how many are redone).
+    let mut rng = seeds.stream("scene-redrop");
+    let mut redropped = 0;
+    for _ in 0..cfg.scene.redrop_rounds {
+        let mut again = Vec::new();
+        for (id, drop) in &mut placed {
+            let present = world.objects().any(|(o, _)| o == *id);
+            if present {
+                let c = world.centre_of_mass(*id)?;
+                if cfg.workspace.contains_xy([c.x, c.y, c.z]) {
+                    continue;
+                }
+                world.remove(*id, super::world::RemovalReason::Redropped)?;
+            }
+            again.push((id, drop));
+        }
+        if again.is_empty() {
+            break;
+        }
+        for (id, drop) in again {
+            let fresh = redraw(drop, &mut rng, cfg);
+            *id = add_drop(world, &fresh, cfg)?;
+            *drop = fresh;
+            redropped += 1;
+            world.step(interval)?;
+        }
+        settle = world.settle()?;
+    }
+    let mut r = report(world, cfg, n, 0, settle, start_tick)?;
+    r.redropped = redropped;
+    Ok(r)
+}
+
+/// The same object and colour at a new random position and orientation (as [`plan_drops`]
+/// draws them).
+fn redraw(drop: &Drop, rng: &mut impl Rng, cfg: &Config) -> Drop {
+    let (ws, inset) = (cfg.workspace, cfg.scene.drop_inset_m);
+    let x = rng.gen_range(ws.x[0] + inset..ws.x[1] - inset);
+    let y = rng.gen_range(ws.y[0] + inset..ws.y[1] - inset);
+    let rotation = if drop.model.name == "003_cracker_box" {
+        UnitQuaternion::from_axis_angle(
+            &Vector3::z_axis(),
+            rng.gen_range(0.0..std::f64::consts::TAU),
+        )
+    } else {
+        random_rotation(rng)
+    };
+    Drop {
+        model: drop.model.clone(),
+        xy: [x, y],
+        rotation,
+        color: drop.color,
+    }
 }
 
 /// Overlaps shallower than this are contact, not an error in the file, m.
@@ -467,6 +524,7 @@ fn report(
         max_displacement_mm: 0.0,
         max_rotation_deg: 0.0,
         corrections: Vec::new(),
+        redropped: 0,
     })
 }
 

@@ -45,6 +45,8 @@ pub enum RemovalReason {
     LeftTheWorkspace,
     /// It came to rest outside the workspace while the scene was built.
     OutsideTheWorkspaceAtReset,
+    /// It left the workspace while the scene was built and was dropped again.
+    Redropped,
     /// The scene was cleared to start another.
     SceneReset,
     /// A caller took it out (tests, tools).
@@ -58,6 +60,7 @@ impl std::fmt::Display for RemovalReason {
             Self::ReleasedOverTheBin => "released over the bin",
             Self::LeftTheWorkspace => "left the workspace",
             Self::OutsideTheWorkspaceAtReset => "outside the workspace at reset",
+            Self::Redropped => "dropped again",
             Self::SceneReset => "scene reset",
             Self::TakenOut => "taken out",
         })
