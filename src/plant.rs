@@ -39,8 +39,6 @@ pub struct SimPlant {
     finger_speed: f64,
     /// Per finger: driven at top speed (it passed it), not toward its target.
     finger_governed: Vec<bool>,
-    /// Tick, s.
-    dt: f64,
     bin: ([f64; 2], [f64; 2]),
     /// Bodies removed over the bin, by name.
     pub binned: Vec<String>,
@@ -142,7 +140,6 @@ impl SimPlant {
             finger_kd: cfg.robot.finger_kd,
             finger_speed: cfg.gripper.max_speed / 2.0,
             finger_governed: vec![false; n_fingers],
-            dt: cfg.sim.dt_s,
             bin,
             binned: Vec::new(),
             record_every: None,
@@ -227,9 +224,10 @@ impl Robot for SimPlant {
             let (q, qd) = (self.q[l], self.qd[l]);
             let to_go = c.finger_target - q;
             let v = self.finger_speed;
+            let dt = self.world.config().dt_s;
             let g = &mut self.finger_governed[k];
             *g = if *g {
-                qd.abs() > v / 2.0 && to_go.abs() > v * self.dt
+                qd.abs() > v / 2.0 && to_go.abs() > v * dt
             } else {
                 qd.abs() > v && qd * to_go > 0.0
             };

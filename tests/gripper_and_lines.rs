@@ -41,22 +41,30 @@ fn off_centre_cube(offset: f64) -> (Controller<SimPlant>, Isometry3<f64>, Config
     (ctl, pose, cfg)
 }
 
+/// Open, to the pre-grasp above `pose`, down onto it, close for `close_ticks`.
+fn approach_and_close(pose: &Isometry3<f64>, cfg: &Config, close_ticks: u64) -> Vec<Step> {
+    let pre = nalgebra::Translation3::new(0.0, 0.0, cfg.control.pregrasp_m) * pose;
+    vec![
+        Step::Gripper(GripperCommand::OPEN, 300),
+        Step::JointToPose(pre),
+        Step::LineTo(*pose),
+        Step::Gripper(GripperCommand::CLOSE, close_ticks),
+    ]
+}
+
 #[test]
 fn coupled_fingers_centre_an_off_centre_object_and_hold_it() {
     let (mut ctl, pose, cfg) = off_centre_cube(0.012);
     let c = &cfg.control;
-    let pre = nalgebra::Translation3::new(0.0, 0.0, c.pregrasp_m) * pose;
     let lift = nalgebra::Translation3::new(0.0, 0.0, c.lift_m) * pose;
+    let mut steps = approach_and_close(&pose, &cfg, c.close_ticks);
+    steps.extend([
+        Step::LineTo(lift),
+        Step::Gripper(GripperCommand::CLOSE, 200),
+    ]);
     let program = Program {
         kind: PrimitiveKind::Grasp,
-        steps: vec![
-            Step::Gripper(GripperCommand::OPEN, 300),
-            Step::JointToPose(pre),
-            Step::LineTo(pose),
-            Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
-            Step::LineTo(lift),
-            Step::Gripper(GripperCommand::CLOSE, 200),
-        ],
+        steps,
         on_failure: vec![],
     };
     ctl.run(&program).unwrap();
@@ -109,17 +117,10 @@ fn an_off_centre_grasp_releases_its_object_into_the_bin() {
 /// there is); returns the gap it was squeezed at.
 fn squeezed_then_taken_out() -> (Controller<SimPlant>, Config, f64) {
     let (mut ctl, pose, cfg) = off_centre_cube(0.0);
-    let c = &cfg.control;
-    let pre = nalgebra::Translation3::new(0.0, 0.0, c.pregrasp_m) * pose;
     let program = Program {
         kind: PrimitiveKind::Grasp,
-        steps: vec![
-            Step::Gripper(GripperCommand::OPEN, 300),
-            Step::JointToPose(pre),
-            Step::LineTo(pose),
-            // Long enough for the ramp to reach fully closed.
-            Step::Gripper(GripperCommand::CLOSE, 1000),
-        ],
+        // Closing long enough for the ramp to reach fully closed.
+        steps: approach_and_close(&pose, &cfg, 1000),
         on_failure: vec![],
     };
     ctl.run(&program).unwrap();

@@ -219,24 +219,13 @@ pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Resul
             .map(|_| *names.choose(&mut rng).expect("non-empty set"))
             .collect(),
     };
-    let ws = cfg.workspace;
-    let inset = cfg.scene.drop_inset_m;
     let mut drops = Vec::with_capacity(n);
     for name in chosen {
-        let x = rng.gen_range(ws.x[0] + inset..ws.x[1] - inset);
-        let y = rng.gen_range(ws.y[0] + inset..ws.y[1] - inset);
-        let rotation = if name == "003_cracker_box" {
-            UnitQuaternion::from_axis_angle(
-                &Vector3::z_axis(),
-                rng.gen_range(0.0..std::f64::consts::TAU),
-            )
-        } else {
-            random_rotation(&mut rng)
-        };
+        let (xy, rotation) = drop_pose(name, &mut rng, cfg);
         let color = PALETTE[rng.gen_range(0..PALETTE.len())];
         drops.push(Drop {
             model: model(name, cfg)?,
-            xy: [x, y],
+            xy,
             rotation,
             color,
         });
@@ -329,13 +318,13 @@ pub fn random_clutter_with(
     Ok(r)
 }
 
-/// The same object and colour at a new random position and orientation (as [`plan_drops`]
-/// draws them).
-fn redraw(drop: &Drop, rng: &mut impl Rng, cfg: &Config) -> Drop {
+/// A random drop position (inside the workspace by `scene.drop_inset_m`) and orientation for
+/// object `name` (the cracker box only stands, turned about z).
+fn drop_pose(name: &str, rng: &mut impl Rng, cfg: &Config) -> ([f64; 2], UnitQuaternion<f64>) {
     let (ws, inset) = (cfg.workspace, cfg.scene.drop_inset_m);
     let x = rng.gen_range(ws.x[0] + inset..ws.x[1] - inset);
     let y = rng.gen_range(ws.y[0] + inset..ws.y[1] - inset);
-    let rotation = if drop.model.name == "003_cracker_box" {
+    let rotation = if name == "003_cracker_box" {
         UnitQuaternion::from_axis_angle(
             &Vector3::z_axis(),
             rng.gen_range(0.0..std::f64::consts::TAU),
@@ -343,9 +332,15 @@ fn redraw(drop: &Drop, rng: &mut impl Rng, cfg: &Config) -> Drop {
     } else {
         random_rotation(rng)
     };
+    ([x, y], rotation)
+}
+
+/// The same object and colour at a new random pose.
+fn redraw(drop: &Drop, rng: &mut impl Rng, cfg: &Config) -> Drop {
+    let (xy, rotation) = drop_pose(&drop.model.name, rng, cfg);
     Drop {
         model: drop.model.clone(),
-        xy: [x, y],
+        xy,
         rotation,
         color: drop.color,
     }
