@@ -111,7 +111,7 @@ impl Perceive<'_> {
             &self.seeds.child("observation", index),
         )?;
         let t1 = std::time::Instant::now();
-        let o = policy_observation(
+        let (o, _) = policy_observation(
             obs,
             self.cfg,
             self.search,
@@ -125,25 +125,29 @@ impl Perceive<'_> {
 
 /// The policy's observation of a perception: the heightmaps and every grasp candidate of the
 /// fused cloud that passes the workspace and approach filters (`sampling` seeds the search;
-/// reachability is checked when one is chosen, by [`executable_choice`]).
+/// reachability is checked when one is chosen, by [`executable_choice`]); with the search's
+/// report.
 pub fn policy_observation(
     obs: perception::Observation,
     cfg: &Config,
     search: &GraspSearch,
     sampling: &Seeds,
-) -> Result<Observation> {
-    let candidates = grasp::observation_candidates(
+) -> Result<(Observation, grasp::SearchReport)> {
+    let (candidates, report) = grasp::observation_candidates(
         &obs,
         &cfg.workspace,
         cfg.perception.table_clearance_m as f32,
         search,
         sampling,
     )?;
-    Ok(Observation {
-        heightmap: obs.heightmap,
-        candidates,
-        rotations: cfg.policy.rotations as usize,
-    })
+    Ok((
+        Observation {
+            heightmap: obs.heightmap,
+            candidates,
+            rotations: cfg.policy.rotations as usize,
+        },
+        report,
+    ))
 }
 
 /// The environment's decision on camera frames from anywhere (files of a real cell, or a
@@ -159,7 +163,7 @@ pub fn decide_on_frames(
     let (_, kin) = robot_setup(cfg)?;
     let search = cfg.grasp_search();
     let perceived = perception::observe_images(cameras, images, cfg)?;
-    let mut obs = policy_observation(perceived, cfg, &search, sampling)?;
+    let (mut obs, _) = policy_observation(perceived, cfg, &search, sampling)?;
     let ranked = policy.ranked(&obs);
     let d = executable_choice(&mut obs, ranked, &kin, &search);
     Ok((obs, d))

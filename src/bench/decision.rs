@@ -81,34 +81,15 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let items = raster::world_items(&world)?;
         let seeds = Seeds::new(cfg.seed).child("observation", r as u64);
         let seen = perception::observe_items(&items, &cams, cfg, &seeds)?;
+        let timings = seen.timings.clone();
         let t1 = Instant::now();
-        let views = crate::grasp::observation_views(
-            &seen,
-            &cfg.workspace,
-            cfg.perception.table_clearance_m as f32,
-        );
-        let vs: Vec<crate::grasp::View> = views
-            .iter()
-            .map(|(c, vp)| crate::grasp::View {
-                cloud: c,
-                normals: None,
-                curvature: None,
-                viewpoint: *vp,
-            })
-            .collect();
-        let (candidates, _, rep) = crate::grasp::generate_views(
-            &vs,
-            &cfg.workspace,
-            None,
+        let (mut obs, rep) = crate::env::policy_observation(
+            seen,
+            cfg,
             &search,
             &seeds.child("grasp_sampling", 0),
         )?;
         let candidates_ms = ms(t1);
-        let mut obs = crate::policy::Observation {
-            candidates,
-            heightmap: seen.heightmap,
-            rotations: cfg.policy.rotations as usize,
-        };
         let t2 = Instant::now();
         let ranked = ranker.ranked(&obs);
         let rank_ms = ms(t2);
@@ -117,7 +98,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         offered = obs.candidates.len();
         crate::env::executable_choice(&mut obs, ranked, &kin, &search);
         let executable_ms = ms(t3);
-        let tm = &seen.timings;
+        let tm = &timings;
         for (k, v) in [
             tm.render_ms,
             tm.cloud_ms,

@@ -57,14 +57,15 @@ pub fn observation_cloud(
 }
 
 /// Every candidate an observation offers: each camera's cloud (cropped, table removed) searched
-/// with `search`, without the reachability filter (checked when a candidate is chosen).
+/// with `search`, without the reachability filter (checked when a candidate is chosen); with
+/// the search's report (its stage times).
 pub fn observation_candidates(
     obs: &crate::perception::Observation,
     ws: &crate::config::Workspace,
     table_clearance: f32,
     search: &GraspSearch,
     seeds: &crate::rng::Seeds,
-) -> crate::error::Result<Vec<GraspCandidate>> {
+) -> crate::error::Result<(Vec<GraspCandidate>, SearchReport)> {
     let views = observation_views(obs, ws, table_clearance);
     let vs: Vec<View> = views
         .iter()
@@ -75,7 +76,8 @@ pub fn observation_candidates(
             viewpoint: *vp,
         })
         .collect();
-    Ok(generate_views(&vs, ws, None, search, seeds)?.1)
+    let (_, kept, report) = generate_views(&vs, ws, None, search, seeds)?;
+    Ok((kept, report))
 }
 
 /// Length of a candidate's feature vector (DESIGN.md "Conventions"); the grasp net's input.
