@@ -260,6 +260,88 @@ fn same_seed_same_candidates_with_one_and_two_threads() {
     assert_ne!(bits(&h1), bits(&h3), "another seed samples other points");
 }
 
+/// Cloud points inside a hand's fingers or its base (the search's own geometry, its hand frame:
+/// fingers x ∈ [tip − depth, tip], the base 1 cm behind them across the whole aperture), with
+/// a hair of tolerance at the faces.
+fn points_in_hand(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) -> usize {
+    let h = &s.hand;
+    let inv = g.pose.inverse();
+    let (x1, x0) = (h.centre_from_tip, h.centre_from_tip - h.depth);
+    let xb = x0 - 0.01;
+    let o = g.hand_offset;
+    let (l0, r1) = (o - h.outer_diameter / 2.0, o + h.outer_diameter / 2.0);
+    let (l1, r0) = (l0 + h.finger_width, r1 - h.finger_width);
+    let e = 1e-6;
+    cloud
+        .iter()
+        .filter(|p| {
+            let q = inv * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            if q.z.abs() > h.height / 2.0 - e {
+                return false;
+            }
+            let finger = q.x >= x0 + e
+                && q.x <= x1 - e
+                && ((q.y >= l0 + e && q.y <= l1 - e) || (q.y >= r0 + e && q.y <= r1 - e));
+            let base = q.x >= xb + e && q.x < x0 - e && q.y >= l0 + e && q.y <= r1 - e;
+            finger || base
+        })
+        .count()
+}
+
+#[test]
+fn every_hand_in_dense_clutter_is_free_of_every_point() {
+    // 30 objects: neighbours up to a whole aperture beyond the sample on either side (a hand
+    // placed off-centre), the case a search that looks only half an aperture around its sample
+    // gets wrong.
+    let cfg = Config::default();
+    let mut world = World::new(&cfg.sim).unwrap();
+    pushgrasp::sim::scene::random_clutter(
+        &mut world,
+        pushgrasp::sim::ShapeSet::Test,
+        30,
+        &Seeds::new(2),
+        &cfg,
+    )
+    .unwrap();
+    let cams = perception::cameras(&cfg.perception).unwrap();
+    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
+    let s = GraspSearch {
+        samples: 300,
+        ..GraspSearch::default()
+    };
+    // The fused cloud with its normals: the search then reads exactly these points.
+    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
+        &obs,
+        &cfg.workspace,
+        cfg.perception.table_clearance_m as f32,
+        &s,
+    )
+    .unwrap();
+    let (hands, _, rep) = generate(
+        &cloud,
+        Some(&normals.normals),
+        [0.0, 0.0, 1.0],
+        &cfg.workspace,
+        None,
+        &s,
+        &Seeds::new(3),
+    )
+    .unwrap();
+    assert!(hands.len() > 500, "{rep:?}");
+    let colliding: Vec<usize> = hands
+        .iter()
+        .map(|g| points_in_hand(g, &cloud.points, &s))
+        .filter(|&n| n > 0)
+        .collect();
+    assert!(
+        colliding.is_empty(),
+        "{} of {} hands hold cloud points in a finger or the base (the most: {:?})",
+        colliding.len(),
+        hands.len(),
+        colliding.iter().max()
+    );
+}
+
 #[test]
 fn empty_nan_and_normal_less_clouds_are_handled() {
     let cfg = Config::default();

@@ -83,12 +83,8 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let seen = perception::observe_items(&items, &cams, cfg, &seeds)?;
         let timings = seen.timings.clone();
         let t1 = Instant::now();
-        let (mut obs, rep) = crate::env::policy_observation(
-            seen,
-            cfg,
-            &search,
-            &seeds.child("grasp_sampling", 0),
-        )?;
+        let (mut obs, rep) =
+            crate::env::policy_observation(seen, cfg, &search, &seeds.child("grasp_sampling", 0))?;
         let candidates_ms = ms(t1);
         let t2 = Instant::now();
         let ranked = ranker.ranked(&obs);

@@ -204,20 +204,49 @@ fn to_tree(p: &[f32; 3]) -> [f32; 3] {
     [v.x, v.y, v.z]
 }
 
+/// A neighbour of a sample: offset from the sample and normal (world frame), and whether it is
+/// flat enough to be a contact.
+#[derive(Clone, Copy)]
+struct Near {
+    d: [f64; 3],
+    n: [f64; 3],
+    flat: bool,
+}
+
+/// The thickness of the hand's base behind the fingers, m (a base point is a collision).
+const BASE_THICKNESS: f64 = 0.01;
+/// The hand-frame slabs along the approach that a finger test reads, m.
+const SLAB: f64 = 0.005;
+
 /// Per-thread scratch reused across samples (no allocation per candidate).
 #[derive(Default)]
 struct Scratch {
-    local: Vec<[f64; 3]>,
-    normals: Vec<[f64; 3]>,
-    /// Whether each local point may be a contact (flat enough).
-    flat: Vec<bool>,
-    /// The local points' indices grouped into 5 mm slabs along x (the approach; a counting
-    /// sort), and where each slab starts: a finger test reads only the slabs of its x-window.
-    by_x: Vec<u32>,
-    slab_start: Vec<u32>,
-    slab_fill: Vec<u32>,
-    /// The sample's neighbours: offset from the sample, normal (world frame), flat enough.
-    near: Vec<([f64; 3], [f64; 3], bool)>,
+    /// The sample's neighbours within the hand's reach.
+    near: Vec<Near>,
+    /// Of those, the ones within the hand's height (and a hair) of the plane the base
+    /// orientations turn in: they all share the sample's curvature axis as the hand axis.
+    slab: Vec<Near>,
+    /// Those within [`WIDE_SLAB`] more: a superset of what a hand turned a little out of that
+    /// plane keeps.
+    wide: Vec<Near>,
+    hand: HandFrame,
+}
+
+/// The extra half-thickness of [`Scratch::wide`], m.
+const WIDE_SLAB: f64 = 0.02;
+
+/// One hand's points in its frame, those within its height: x (along the approach) and y
+/// (along the closing axis), grouped into [`SLAB`]-thick slabs along x (a counting sort), each
+/// with its index in the neighbour list; `starts[k]` is where slab k begins.
+#[derive(Default)]
+struct HandFrame {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    src: Vec<u32>,
+    /// (x, y, neighbour, slab) before the sort.
+    unsorted: Vec<(f64, f64, u32, u32)>,
+    starts: Vec<u32>,
+    fill: Vec<u32>,
 }
 
 struct Searcher<'a> {
@@ -285,7 +314,10 @@ impl Searcher<'_> {
         let Some(frame) = self.frame(i) else { return };
         let h = &self.s.hand;
         let sample = v3(&self.points[i]);
-        let reach = ((h.outer_diameter / 2.0).powi(2)
+        // Every point a hand at this sample can touch: its fingers at the outermost placement
+        // reach `span` beyond the half aperture across, its base `depth` + 2 cm back.
+        let span = h.outer_diameter / 2.0 - h.finger_width;
+        let reach = ((span + h.outer_diameter / 2.0).powi(2)
             + (h.depth + 0.02).powi(2)
             + (h.height / 2.0).powi(2))
         .sqrt();
@@ -293,13 +325,36 @@ impl Searcher<'_> {
             .tree
             .within_unsorted::<SquaredEuclidean>(&self.tree_point(i), (reach * reach) as f32);
         // Offsets and normals once per sample (each hand below only turns them).
-        scratch.near.clear();
+        let Scratch {
+            near,
+            slab,
+            wide,
+            hand,
+        } = scratch;
+        near.clear();
+        slab.clear();
+        wide.clear();
+        let curvature_axis: Vector3<f64> = frame.column(2).into();
         for nb in &neighbours {
             let k = nb.item as usize;
             let d = v3(&self.points[k]) - sample;
             let n = v3(&self.normals[k]);
             let flat = (self.curvature[k] as f64) <= self.s.max_contact_curvature;
-            scratch.near.push(([d.x, d.y, d.z], [n.x, n.y, n.z], flat));
+            let p = Near {
+                d: d.into(),
+                n: n.into(),
+                flat,
+            };
+            near.push(p);
+            // Supersets of what each base orientation keeps (its own test is exact), and of
+            // what a hand turned by less than WIDE_SLAB / reach keeps.
+            let z = curvature_axis.dot(&d).abs();
+            if z <= h.height / 2.0 + WIDE_SLAB {
+                wide.push(p);
+                if z <= h.height / 2.0 + 1e-9 {
+                    slab.push(p);
+                }
+            }
         }
         for o in 0..self.s.orientations {
             let theta = -std::f64::consts::FRAC_PI_2
@@ -310,7 +365,7 @@ impl Searcher<'_> {
             let b = frame.column(1) * ct - frame.column(0) * st;
             let approach: Vector3<f64> = -n;
             let closing: Vector3<f64> = b;
-            let Some(mut best) = self.evaluate(approach, closing, sample, scratch) else {
+            let Some(mut best) = self.evaluate(approach, closing, sample, slab, hand) else {
                 continue;
             };
             // An antipodal hand is turned so that it closes exactly along its contacts' mean
@@ -333,9 +388,18 @@ impl Searcher<'_> {
                     if ta.norm() < 1e-3 || tc.norm() < 1e-3 {
                         continue;
                     }
-                    if let Some(refined) =
-                        self.evaluate(ta.normalize(), tc.normalize(), sample, scratch)
-                    {
+                    let (ta, tc) = (ta.normalize(), tc.normalize());
+                    // |axis·d| ≤ h/2 implies |axis₀·d| ≤ h/2 + |axis ∓ axis₀|·|d|.
+                    let turned_axis = ta.cross(&tc);
+                    let off = (turned_axis - curvature_axis)
+                        .norm()
+                        .min((turned_axis + curvature_axis).norm());
+                    let pts = if off * reach + 1e-9 <= WIDE_SLAB {
+                        &wide[..]
+                    } else {
+                        &near[..]
+                    };
+                    if let Some(refined) = self.evaluate(ta, tc, sample, pts, hand) {
                         if refined.antipodal(min) {
                             best = refined;
                             break;
@@ -352,62 +416,66 @@ impl Searcher<'_> {
         }
     }
 
-    /// One hand at `sample` with the given approach and closing axes: finger placement,
-    /// deepening, closing region and contacts; `None` when no placement is free.
+    /// One hand at `sample` with the given approach and closing axes over the neighbours
+    /// `pts`: finger placement, deepening, closing region and contacts; `None` when no
+    /// placement is free.
     fn evaluate(
         &self,
         approach: Vector3<f64>,
         closing: Vector3<f64>,
         sample: Vector3<f64>,
-        scratch: &mut Scratch,
+        pts: &[Near],
+        w: &mut HandFrame,
     ) -> Option<Hand> {
         let h = &self.s.hand;
         let cos_cone = self.s.friction_cone.cos();
-        let base_thickness = 0.01;
         let axis = approach.cross(&closing);
         let rot = Matrix3::from_columns(&[approach, closing, axis]);
-        // Into the hand frame (rows of rot⁻¹ = its axes), keeping the points within the hand's
-        // height: the axis component first, the other two only for those kept.
         let dot = |a: &Vector3<f64>, v: &[f64; 3]| a.x * v[0] + a.y * v[1] + a.z * v[2];
-        scratch.local.clear();
-        scratch.normals.clear();
-        scratch.flat.clear();
-        for (d, n, flat) in &scratch.near {
-            let z = dot(&axis, d);
-            if z.abs() <= h.height / 2.0 {
-                scratch.local.push([dot(&approach, d), dot(&closing, d), z]);
-                scratch
-                    .normals
-                    .push([dot(&approach, n), dot(&closing, n), dot(&axis, n)]);
-                scratch.flat.push(*flat);
+        // Into the hand frame, keeping the points within the hand's height and within the
+        // x-range that any finger test below reads: from the first test's base (later tests
+        // only go deeper) to the deepest tip.
+        let tip0 = h.init_bite;
+        let x_lo = tip0 - h.depth - BASE_THICKNESS;
+        let x_hi = tip0.max(h.depth);
+        // Monotone in x, so a window's slabs hold every point of the window.
+        let slab = |x: f64| ((x - x_lo) * (1.0 / SLAB)) as usize;
+        w.unsorted.clear();
+        for (k, p) in pts.iter().enumerate() {
+            if dot(&axis, &p.d).abs() <= h.height / 2.0 {
+                let x = dot(&approach, &p.d);
+                if x >= x_lo && x <= x_hi {
+                    w.unsorted
+                        .push((x, dot(&closing, &p.d), k as u32, slab(x) as u32));
+                }
             }
         }
-        let pts = &scratch.local;
-        let (x_min, slab) = (-(h.depth + 0.02 + h.outer_diameter + h.height), 0.005);
-        // x − x_min ≥ 0: truncation is the floor.
-        let slab_of = |x: f64| ((x - x_min) / slab) as usize;
-        let slabs = slab_of(-x_min) + 2;
-        scratch.slab_start.clear();
-        scratch.slab_start.resize(slabs + 1, 0);
-        for p in pts {
-            scratch.slab_start[slab_of(p[0]).min(slabs - 1) + 1] += 1;
+        let slabs = slab(x_hi) + 1;
+        w.starts.clear();
+        w.starts.resize(slabs + 1, 0);
+        for p in &w.unsorted {
+            w.starts[p.3 as usize + 1] += 1;
         }
         for k in 1..=slabs {
-            scratch.slab_start[k] += scratch.slab_start[k - 1];
+            w.starts[k] += w.starts[k - 1];
         }
-        scratch.by_x.clear();
-        scratch.by_x.resize(pts.len(), 0);
-        scratch.slab_fill.clone_from(&scratch.slab_start);
-        for (i, p) in pts.iter().enumerate() {
-            let b = slab_of(p[0]).min(slabs - 1);
-            scratch.by_x[scratch.slab_fill[b] as usize] = i as u32;
-            scratch.slab_fill[b] += 1;
+        let n = w.unsorted.len();
+        w.xs.resize(n, 0.0);
+        w.ys.resize(n, 0.0);
+        w.src.resize(n, 0);
+        w.fill.clone_from(&w.starts);
+        for &(x, y, k, b) in &w.unsorted {
+            let at = w.fill[b as usize] as usize;
+            w.fill[b as usize] += 1;
+            (w.xs[at], w.ys[at], w.src[at]) = (x, y, k);
         }
-        let (by_x, starts) = (&scratch.by_x, &scratch.slab_start);
+        let (xs, ys, starts) = (&w.xs, &w.ys, &w.starts);
         // Fingers occupy x ∈ [tip − depth, tip]; the base sits just behind them. Only points
-        // with x in [tip − depth − base, tip] can touch either (the same answer as testing all).
+        // with x in [tip − depth − base, tip] can touch either (the same answer as testing
+        // all). Counted without branches in blocks, the blocks stopping at a collision.
         let finger_free = |tip: f64, c: f64| {
             let (x0, x1) = (tip - h.depth, tip);
+            let xb = x0 - BASE_THICKNESS;
             let (l0, l1) = (
                 c - h.outer_diameter / 2.0,
                 c - h.outer_diameter / 2.0 + h.finger_width,
@@ -416,26 +484,24 @@ impl Searcher<'_> {
                 c + h.outer_diameter / 2.0 - h.finger_width,
                 c + h.outer_diameter / 2.0,
             );
-            let mut closing = 0usize;
-            let lo = starts[slab_of(x0 - base_thickness).min(slabs - 1)] as usize;
-            let hi = starts[slab_of(x1).min(slabs - 1) + 1] as usize;
-            for &i in &by_x[lo..hi] {
-                let p = &pts[i as usize];
-                if p[0] >= x0 - base_thickness && p[0] < x0 && p[1] >= l0 && p[1] <= r1 {
-                    return None; // the hand base
+            let lo = starts[slab(xb)] as usize;
+            let hi = starts[slab(x1) + 1] as usize;
+            let mut closing = 0u32;
+            for (bx, by) in xs[lo..hi].chunks(32).zip(ys[lo..hi].chunks(32)) {
+                let mut blocked = 0u32;
+                for (&x, &y) in bx.iter().zip(by) {
+                    let base = (x >= xb) & (x < x0) & (y >= l0) & (y <= r1);
+                    let along = (x >= x0) & (x <= x1);
+                    let finger = along & (((y >= l0) & (y <= l1)) | ((y >= r0) & (y <= r1)));
+                    blocked += (base | finger) as u32;
+                    closing += (along & (y > l1) & (y < r0)) as u32;
                 }
-                if p[0] >= x0 && p[0] <= x1 {
-                    if (p[1] >= l0 && p[1] <= l1) || (p[1] >= r0 && p[1] <= r1) {
-                        return None; // a finger
-                    }
-                    if p[1] > l1 && p[1] < r0 {
-                        closing += 1;
-                    }
+                if blocked > 0 {
+                    return None;
                 }
             }
-            (closing > 0).then_some(closing)
+            (closing > 0).then_some(closing as usize)
         };
-        let tip0 = h.init_bite;
         let span = h.outer_diameter / 2.0 - h.finger_width;
         let np = self.s.placements.max(1);
         let place = |k: usize| {
@@ -474,24 +540,28 @@ impl Searcher<'_> {
         let cos_wide = std::f64::consts::FRAC_1_SQRT_2;
         let (mut wl, mut wr, mut nwl, mut nwr) =
             (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
-        for ((p, nn), flat) in pts.iter().zip(&scratch.normals).zip(&scratch.flat) {
-            if p[0] >= x0 && p[0] <= x1 && p[1] > inner_l && p[1] < inner_r {
+        let (lo, hi) = (starts[slab(x0)] as usize, starts[slab(x1) + 1] as usize);
+        for j in lo..hi {
+            let (x, y) = (xs[j], ys[j]);
+            if x >= x0 && x <= x1 && y > inner_l && y < inner_r {
+                let p = &pts[w.src[j] as usize];
+                let nn = Vector3::new(dot(&approach, &p.n), dot(&closing, &p.n), dot(&axis, &p.n));
                 count += 1;
-                ymin = ymin.min(p[1]);
-                ymax = ymax.max(p[1]);
-                if *flat && nn[1] <= -cos_cone {
+                ymin = ymin.min(y);
+                ymax = ymax.max(y);
+                if p.flat && nn.y <= -cos_cone {
                     left += 1;
-                    nl += Vector3::from(*nn);
-                } else if *flat && nn[1] >= cos_cone {
+                    nl += nn;
+                } else if p.flat && nn.y >= cos_cone {
                     right += 1;
-                    nr += Vector3::from(*nn);
+                    nr += nn;
                 }
-                if nn[1] <= -cos_wide {
+                if nn.y <= -cos_wide {
                     wl += 1;
-                    nwl += Vector3::from(*nn);
-                } else if nn[1] >= cos_wide {
+                    nwl += nn;
+                } else if nn.y >= cos_wide {
                     wr += 1;
-                    nwr += Vector3::from(*nn);
+                    nwr += nn;
                 }
             }
         }
