@@ -81,7 +81,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let items = raster::world_items(&world)?;
         let seeds = Seeds::new(cfg.seed).child("observation", r as u64);
         let seen = perception::observe_items(&items, &cams, cfg, &seeds)?;
-        let timings = seen.timings.clone();
+        let timings = seen.timings;
         let t1 = Instant::now();
         let (mut obs, rep) =
             crate::env::policy_observation(seen, cfg, &search, &seeds.child("grasp_sampling", 0))?;
