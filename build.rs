@@ -10,8 +10,13 @@ fn env_var(name: &str) -> Option<String> {
 }
 
 fn probe(name: &str) -> pkg_config::Library {
+    probe_linking(name, true)
+}
+
+/// `link`: whether the library is linked (else its compile flags alone are read).
+fn probe_linking(name: &str, link: bool) -> pkg_config::Library {
     pkg_config::Config::new()
-        .cargo_metadata(true)
+        .cargo_metadata(link)
         .probe(name)
         .unwrap_or_else(|e| {
             panic!("pkg-config could not find {name} ({e}); run scripts/setup-deps")
@@ -69,16 +74,18 @@ fn main() {
     // Extras have no .pc file: link by name.
     println!("cargo:rustc-link-lib=HACD-float64");
 
-    // PCL 1.13 (pkg-config names carry no version suffix).
+    // PCL 1.13 (pkg-config names carry no version suffix). The shim compiles the few
+    // templates it uses itself (PCL_NO_PRECOMPILE) instead of linking pcl_features and
+    // pcl_filters, whose hundred thousand relocations cost every process start 40 ms.
     let mut pcl_includes = Vec::new();
-    for name in [
-        "pcl_features",
-        "pcl_filters",
-        "pcl_search",
-        "pcl_kdtree",
-        "pcl_common",
+    for (name, link) in [
+        ("pcl_features", false),
+        ("pcl_filters", false),
+        ("pcl_search", true),
+        ("pcl_kdtree", true),
+        ("pcl_common", true),
     ] {
-        let lib = probe(name);
+        let lib = probe_linking(name, link);
         pcl_includes.extend(lib.include_paths);
     }
     pcl_includes.sort();
@@ -88,7 +95,7 @@ fn main() {
         "cpp/pcl_shim.cc",
         "pushgrasp_pcl",
         &pcl_includes,
-        &[],
+        &[("PCL_NO_PRECOMPILE".into(), None)],
     );
     println!("cargo:rustc-link-lib=gomp");
 
