@@ -335,21 +335,24 @@ impl Searcher<'_> {
         slab.clear();
         wide.clear();
         let curvature_axis: Vector3<f64> = frame.column(2).into();
-        for nb in &neighbours {
-            let k = nb.item as usize;
+        let offset = |k: usize| {
             let d = v3(&self.points[k]) - sample;
             let n = v3(&self.normals[k]);
             let flat = (self.curvature[k] as f64) <= self.s.max_contact_curvature;
-            let p = Near {
+            Near {
                 d: d.into(),
                 n: n.into(),
                 flat,
-            };
-            near.push(p);
+            }
+        };
+        for nb in &neighbours {
+            let k = nb.item as usize;
+            let d = v3(&self.points[k]) - sample;
             // Supersets of what each base orientation keeps (its own test is exact), and of
             // what a hand turned by less than WIDE_SLAB / reach keeps.
             let z = curvature_axis.dot(&d).abs();
             if z <= h.height / 2.0 + WIDE_SLAB {
+                let p = offset(k);
                 wide.push(p);
                 if z <= h.height / 2.0 + 1e-9 {
                     slab.push(p);
@@ -397,6 +400,10 @@ impl Searcher<'_> {
                     let pts = if off * reach + 1e-9 <= WIDE_SLAB {
                         &wide[..]
                     } else {
+                        // Every neighbour, listed once per sample when first needed.
+                        if near.is_empty() {
+                            near.extend(neighbours.iter().map(|nb| offset(nb.item as usize)));
+                        }
                         &near[..]
                     };
                     if let Some(refined) = self.evaluate(ta, tc, sample, pts, hand) {
