@@ -397,7 +397,8 @@ impl Searcher<'_> {
                     let off = (turned_axis - curvature_axis)
                         .norm()
                         .min((turned_axis + curvature_axis).norm());
-                    let pts = if off * reach + 1e-9 <= WIDE_SLAB {
+                    // (1 µm for the float radius of the tree query.)
+                    let pts = if off * (reach + 1e-6) <= WIDE_SLAB {
                         &wide[..]
                     } else {
                         // Every neighbour, listed once per sample when first needed.
