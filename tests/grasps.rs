@@ -45,6 +45,21 @@ fn lone(model: ObjectModel, pose: Isometry3<f64>) -> World {
     world
 }
 
+/// `n` test-set objects dropped and settled with master seed `seed`.
+fn clutter(n: usize, seed: u64) -> World {
+    let cfg = Config::default();
+    let mut world = World::new(&cfg.sim).unwrap();
+    pushgrasp::sim::scene::random_clutter(
+        &mut world,
+        pushgrasp::sim::ShapeSet::Test,
+        n,
+        &Seeds::new(seed),
+        &cfg,
+    )
+    .unwrap();
+    world
+}
+
 /// Re-checks a candidate against the (voxelised) cloud: no point inside a finger or the base,
 /// and points between the fingers on both sides of the grasp centre.
 fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
@@ -209,15 +224,7 @@ fn a_plate_on_top_of_another_object_gets_side_candidates() {
 #[test]
 fn same_seed_same_candidates_with_one_and_two_threads() {
     let cfg = Config::default();
-    let mut world = World::new(&cfg.sim).unwrap();
-    pushgrasp::sim::scene::random_clutter(
-        &mut world,
-        pushgrasp::sim::ShapeSet::Test,
-        10,
-        &Seeds::new(4),
-        &cfg,
-    )
-    .unwrap();
+    let world = clutter(10, 4);
     let (vs, _) = observe(&world, &cfg);
     let run = |threads| {
         generate_views(
@@ -294,15 +301,7 @@ fn every_hand_in_dense_clutter_is_free_of_every_point() {
     // placed off-centre), the case a search that looks only half an aperture around its sample
     // gets wrong.
     let cfg = Config::default();
-    let mut world = World::new(&cfg.sim).unwrap();
-    pushgrasp::sim::scene::random_clutter(
-        &mut world,
-        pushgrasp::sim::ShapeSet::Test,
-        30,
-        &Seeds::new(2),
-        &cfg,
-    )
-    .unwrap();
+    let world = clutter(30, 2);
     let cams = perception::cameras(&cfg.perception).unwrap();
     let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
     let s = GraspSearch {

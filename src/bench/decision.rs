@@ -81,7 +81,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let items = raster::world_items(&world)?;
         let seeds = Seeds::new(cfg.seed).child("observation", r as u64);
         let seen = perception::observe_items(&items, &cams, cfg, &seeds)?;
-        let timings = seen.timings;
+        let tm = seen.timings;
         let t1 = Instant::now();
         let (mut obs, rep) =
             crate::env::policy_observation(seen, cfg, &search, &seeds.child("grasp_sampling", 0))?;
@@ -94,7 +94,6 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         offered = obs.candidates.len();
         crate::env::executable_choice(&mut obs, ranked, &kin, &search);
         let executable_ms = ms(t3);
-        let tm = &timings;
         for (k, v) in [
             tm.render_ms,
             tm.cloud_ms,

@@ -217,11 +217,14 @@ struct Near {
 const BASE_THICKNESS: f64 = 0.01;
 /// The hand-frame slabs along the approach that a finger test reads, m.
 const SLAB: f64 = 0.005;
+/// The extra half-thickness of [`Scratch::wide`], m.
+const WIDE_SLAB: f64 = 0.02;
 
 /// Per-thread scratch reused across samples (no allocation per candidate).
 #[derive(Default)]
 struct Scratch {
-    /// The sample's neighbours within the hand's reach.
+    /// The sample's neighbours within the hand's reach: listed only when a refined hand turns
+    /// too far out of [`Scratch::wide`] (empty until then).
     near: Vec<Near>,
     /// Of those, the ones within the hand's height (and a hair) of the plane the base
     /// orientations turn in: they all share the sample's curvature axis as the hand axis.
@@ -231,9 +234,6 @@ struct Scratch {
     wide: Vec<Near>,
     hand: HandFrame,
 }
-
-/// The extra half-thickness of [`Scratch::wide`], m.
-const WIDE_SLAB: f64 = 0.02;
 
 /// One hand's points in its frame, those within its height: x (along the approach) and y
 /// (along the closing axis), grouped into [`SLAB`]-thick slabs along x (a counting sort), each
@@ -335,24 +335,20 @@ impl Searcher<'_> {
         slab.clear();
         wide.clear();
         let curvature_axis: Vector3<f64> = frame.column(2).into();
-        let offset = |k: usize| {
-            let d = v3(&self.points[k]) - sample;
-            let n = v3(&self.normals[k]);
-            let flat = (self.curvature[k] as f64) <= self.s.max_contact_curvature;
-            Near {
-                d: d.into(),
-                n: n.into(),
-                flat,
-            }
+        let near_at = |k: usize, d: Vector3<f64>| Near {
+            d: d.into(),
+            n: v3(&self.normals[k]).into(),
+            flat: (self.curvature[k] as f64) <= self.s.max_contact_curvature,
         };
+        let offset = |k: usize| v3(&self.points[k]) - sample;
         for nb in &neighbours {
             let k = nb.item as usize;
-            let d = v3(&self.points[k]) - sample;
+            let d = offset(k);
             // Supersets of what each base orientation keeps (its own test is exact), and of
             // what a hand turned by less than WIDE_SLAB / reach keeps.
             let z = curvature_axis.dot(&d).abs();
             if z <= h.height / 2.0 + WIDE_SLAB {
-                let p = offset(k);
+                let p = near_at(k, d);
                 wide.push(p);
                 if z <= h.height / 2.0 + 1e-9 {
                     slab.push(p);
@@ -403,7 +399,10 @@ impl Searcher<'_> {
                     } else {
                         // Every neighbour, listed once per sample when first needed.
                         if near.is_empty() {
-                            near.extend(neighbours.iter().map(|nb| offset(nb.item as usize)));
+                            near.extend(neighbours.iter().map(|nb| {
+                                let k = nb.item as usize;
+                                near_at(k, offset(k))
+                            }));
                         }
                         &near[..]
                     };
