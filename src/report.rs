@@ -14,7 +14,7 @@ use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::eval::{self, metrics, EvalOptions, Metrics, Suite, TrialResult};
 use crate::plot::{self, Labels, Series};
-use crate::policy::Nets;
+use crate::policy::spec::read_meta;
 use crate::sim::ShapeSet;
 
 /// The studies a report can run.
@@ -68,7 +68,7 @@ pub fn find_models(dir: &Path) -> Result<Vec<Entry>> {
     files.sort();
     let mut found = Vec::new();
     for f in files {
-        let method = Nets::read_meta(&f)?.training.map(|t| t.method);
+        let method = read_meta(&f)?.training.map(|t| t.method);
         found.push((f, method));
     }
     let stem = |f: &Path| {
@@ -463,7 +463,7 @@ pub fn write(
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
                 .and_then(|v| v["method"].as_str().map(String::from))
                 .unwrap_or_else(|| r.display().to_string());
-            logs.push((name, crate::learn::trainer::read_log(r)?));
+            logs.push((name, crate::learn::read_log(r)?));
         }
         let png = out.join("curves.png");
         crate::learn::curves::overlay(&logs, &png)?;

@@ -17,7 +17,7 @@ use crate::error::Result;
 use crate::outcome::StepOutcome;
 use crate::perception::{self, camera::Camera};
 use crate::plant::BodyFrame;
-use crate::policy::learned::QValues;
+use crate::policy::QValues;
 use crate::policy::{Decision, Observation};
 use crate::sim::World;
 

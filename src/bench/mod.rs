@@ -2,11 +2,8 @@
 //! function builds its seeded input, times the stage it names and returns a report (wall-clock
 //! figures for reports only; nothing else in the system reads them).
 
-pub mod decision;
 pub mod hil;
-pub mod nets;
 pub mod perception;
-pub mod rotate;
 pub mod sim;
 
 use std::time::Instant;

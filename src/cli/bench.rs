@@ -4,9 +4,13 @@ use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 
 use super::{apply_seed, Report};
-use pushgrasp::bench::{nets::NetsReport, perception::PerceptionReport, sim::SimReport};
+use pushgrasp::bench::{perception::PerceptionReport, sim::SimReport};
 use pushgrasp::config::Config;
-use pushgrasp::policy::{push_net::RotateMode, trunk::TrunkKind, Architecture, NetSpec};
+use pushgrasp::policy::spec::{RotateMode, TrunkKind};
+#[cfg(nets)]
+use pushgrasp::policy::{Architecture, NetSpec};
+#[cfg(nets)]
+use pushgrasp_nets::bench::nets::NetsReport;
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
@@ -30,6 +34,7 @@ pub enum BenchCommand {
 }
 
 #[derive(Args)]
+#[cfg_attr(not(nets), allow(dead_code))]
 pub struct BenchRotateArgs {
     /// The trained model (default: the shipped assets/models/ours.ot).
     #[arg(long, value_name = "FILE.ot")]
@@ -51,7 +56,8 @@ pub struct BenchRotateArgs {
     json: bool,
 }
 
-impl Report for pushgrasp::bench::rotate::RotateReport {
+#[cfg(nets)]
+impl Report for pushgrasp_nets::bench::rotate::RotateReport {
     fn print(&self) {
         println!(
             "bench rotate: {} on {} scenes of {} objects, {} threads",
@@ -186,6 +192,7 @@ impl Report for pushgrasp::bench::hil::HilReport {
 }
 
 #[derive(Args)]
+#[cfg_attr(not(nets), allow(dead_code))]
 pub struct BenchDecisionArgs {
     /// Objects in the scene (test set).
     #[arg(long, default_value_t = 10)]
@@ -205,7 +212,8 @@ pub struct BenchDecisionArgs {
     json: bool,
 }
 
-impl Report for pushgrasp::bench::decision::DecisionReport {
+#[cfg(nets)]
+impl Report for pushgrasp_nets::bench::decision::DecisionReport {
     fn print(&self) {
         println!(
             "bench decision: {} objects, {} candidates, {} ranking, trunk {}, {} threads, median of {}",
@@ -277,6 +285,7 @@ pub struct BenchPerceptionArgs {
 }
 
 #[derive(Args)]
+#[cfg_attr(not(nets), allow(dead_code))]
 pub struct BenchNetsArgs {
     /// Trunk to measure.
     #[arg(long, value_enum, default_value = "light")]
@@ -327,6 +336,7 @@ impl Report for PerceptionReport {
     }
 }
 
+#[cfg(nets)]
 impl Report for NetsReport {
     fn print(&self) {
         println!(
@@ -397,6 +407,7 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
             }
             r.emit(a.json)
         }
+        #[cfg(nets)]
         BenchCommand::Rotate(a) => {
             apply_seed(&mut cfg, a.seed);
             if let Some(t) = a.threads {
@@ -406,12 +417,15 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                 Some(m) => m,
                 None => pushgrasp::assets::path("models/ours.ot")?,
             };
-            pushgrasp::bench::rotate::compare(&cfg, &model, a.scenes, a.objects)?.emit(a.json)
+            pushgrasp_nets::bench::rotate::compare(&cfg, &model, a.scenes, a.objects)?.emit(a.json)
         }
+        #[cfg(nets)]
         BenchCommand::Decision(a) => {
             apply_seed(&mut cfg, a.seed);
-            pushgrasp::bench::decision::chain(&cfg, a.objects, a.repeat, &a.policy)?.emit(a.json)
+            pushgrasp_nets::bench::decision::chain(&cfg, a.objects, a.repeat, &a.policy)?
+                .emit(a.json)
         }
+        #[cfg(nets)]
         BenchCommand::Nets(a) => {
             let spec = NetSpec {
                 architecture: Architecture::Paper,
@@ -421,8 +435,12 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                 rotate: a.rotate.unwrap_or(cfg.policy.rotate),
             };
             let threads = a.threads.unwrap_or(cfg.threads);
-            pushgrasp::bench::nets::latency(&cfg, spec, threads, a.candidates, a.repeat)?
+            pushgrasp_nets::bench::nets::latency(&cfg, spec, threads, a.candidates, a.repeat)?
                 .emit(a.json)
+        }
+        #[cfg(not(nets))]
+        BenchCommand::Rotate(_) | BenchCommand::Decision(_) | BenchCommand::Nets(_) => {
+            Err(super::handoff::exec())
         }
     }
 }

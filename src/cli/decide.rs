@@ -15,7 +15,7 @@ use pushgrasp::rng::Seeds;
 pub struct DecideArgs {
     /// The policy: a trained model (FILE.ot, with its .meta.json), or geometric.
     #[arg(long, value_name = "FILE.ot")]
-    model: String,
+    pub(super) model: String,
     /// The cameras' calibration (the cameras.json that `render` writes).
     #[arg(long, value_name = "FILE")]
     cameras: PathBuf,

@@ -16,7 +16,7 @@ pub struct EvalArgs {
     /// Policy: geometric (best antipodal candidate, else a push), random (seeded floor), or
     /// model:FILE.ot (a model saved by `train`, greedy).
     #[arg(long, default_value = "geometric")]
-    policy: String,
+    pub(super) policy: String,
     /// Suite: random, fewer, adversarial, ycb, or cases:DIR.
     #[arg(long, default_value = "random")]
     suite: String,
@@ -85,7 +85,7 @@ pub struct DemoArgs {
     /// The policy: geometric, random or model:FILE.ot (default: the shipped trained model,
     /// assets/models/ours.ot).
     #[arg(long)]
-    policy: Option<String>,
+    pub(super) policy: Option<String>,
     /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
     /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
     /// needs a build with `--features rerun`.

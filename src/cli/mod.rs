@@ -1,11 +1,15 @@
 //! One file per command: its arguments, its output and how it prints. Everything else lives
-//! in the library.
+//! in the library. Compiled into two binaries: `pushgrasp` (no libtorch; it hands the
+//! commands that run the Q-networks to the other, `handoff`) and `pushgrasp-nets`
+//! (`crates/nets`, built with `cfg(nets)`: it runs them).
 
 mod bench;
 mod control;
 mod decide;
 mod eval;
 mod grasps;
+#[cfg(not(nets))]
+mod handoff;
 mod plant;
 mod report;
 mod robot;
@@ -92,6 +96,10 @@ pub fn init_logging(verbose: u8) {
 
 /// Loads the configuration and runs the command.
 pub fn run(cli: Cli) -> Result<()> {
+    #[cfg(not(nets))]
+    if cli.command.needs_nets() {
+        return Err(handoff::exec());
+    }
     let cfg = match &cli.config {
         Some(path) => Config::load(path)?,
         None => Config::default(),
@@ -105,7 +113,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Merge(a) => eval::merge(a),
         Command::Demo(a) => eval::demo(cfg, a),
         Command::Control(a) => control::control(cfg, a),
+        #[cfg(nets)]
         Command::Train(a) => train::train(cli.config.is_some().then_some(cfg), a),
+        #[cfg(not(nets))]
+        Command::Train(_) => Err(handoff::exec()),
         Command::Plot(a) => train::plot(a),
         Command::Plant(a) => plant::plant(cfg, a),
         Command::Decide(a) => decide::decide(cfg, a),

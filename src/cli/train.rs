@@ -3,17 +3,24 @@
 
 use anyhow::Result;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
 
-use super::{apply_seed, rows, Report};
-use pushgrasp::config::Config;
-use pushgrasp::learn::trainer::{read_log, LogLine, INTERRUPTED};
-use pushgrasp::learn::{Method, TrainOptions, TrainSummary, Trainer};
+use super::Report;
+use pushgrasp::learn::{read_log, Method};
+#[cfg(nets)]
+use {
+    super::{apply_seed, rows},
+    indicatif::{ProgressBar, ProgressStyle},
+    pushgrasp::config::Config,
+    pushgrasp::learn::LogLine,
+    pushgrasp_nets::learn::trainer::INTERRUPTED,
+    pushgrasp_nets::learn::{TrainOptions, TrainSummary, Trainer},
+    std::io::IsTerminal,
+    std::sync::atomic::Ordering,
+};
 
 #[derive(Args)]
+#[cfg_attr(not(nets), allow(dead_code))]
 pub struct TrainArgs {
     /// Learning rule: ours (no push reward), ours-push-reward (VPG's 0.5 for a push that changed
     /// the scene), vpg (VPG: dense push and top-down grasp maps, reward 1 / 0.5, no target copy).
@@ -60,6 +67,7 @@ pub struct PlotArgs {
     json: bool,
 }
 
+#[cfg(nets)]
 impl Report for TrainSummary {
     fn print(&self) {
         let pct = |v: Option<f64>| v.map_or("–".into(), |x| format!("{:.1} %", 100.0 * x));
@@ -96,11 +104,12 @@ impl Report for TrainSummary {
     }
 }
 
+#[cfg(nets)]
 pub fn train(cfg: Option<Config>, a: TrainArgs) -> Result<()> {
     // A resumed run uses its own configuration unless one is given (then it must match).
     let mut cfg = match cfg {
         Some(c) => c,
-        None if a.resume => pushgrasp::learn::trainer::run_config(&a.out)?,
+        None if a.resume => pushgrasp_nets::learn::trainer::run_config(&a.out)?,
         None => Config::default(),
     };
     apply_seed(&mut cfg, a.seed);

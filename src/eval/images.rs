@@ -8,7 +8,7 @@ use std::path::Path;
 use crate::error::{Error, Result};
 use crate::grasp::overlay::{draw, viridis, Overlay};
 use crate::perception::images::write_heightmap_color;
-use crate::policy::learned::QValues;
+use crate::policy::QValues;
 use crate::policy::{Action, Decision, Observation};
 
 /// Writes step `k`'s pictures under `dir` (created); returns their paths.

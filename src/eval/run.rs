@@ -101,18 +101,7 @@ pub fn action_cap(n: usize) -> usize {
 /// The policy a name gives: `geometric`, `random`, or `model:PATH` (a saved model, greedy).
 pub fn make_policy(name: &str, seeds: &Seeds, cfg: &Config) -> Result<Box<dyn Policy>> {
     if let Some(path) = name.strip_prefix("model:") {
-        let (nets, _meta) = crate::policy::Nets::load_model(Path::new(path), cfg)?;
-        let mut p = crate::policy::learned::QPolicy::new(
-            nets,
-            cfg.workspace.centre(),
-            0.0,
-            seeds.stream("model_policy"),
-            name,
-        );
-        // A frozen greedy policy would repeat an action that failed on an unchanged scene
-        // until the trial's cap (docs/decisions.md "Learning").
-        p.avoid_repeats = true;
-        return Ok(Box::new(p));
+        return crate::policy::load_model(Path::new(path), seeds, cfg, name);
     }
     match name {
         "geometric" => Ok(Box::new(Geometric::default())),
@@ -190,7 +179,6 @@ pub fn run_trial_timed(
     logs: &TrialLogs<'_>,
 ) -> Result<(TrialResult, Vec<StepWall>)> {
     let seeds = Seeds::new(cfg.seed).child("trial", spec.index as u64);
-    crate::policy::torch::init(cfg.threads, seeds.u64_for("torch"))?;
     let mut policy = make_policy(policy, &seeds, cfg)?;
     let mut env = Env::new(cfg, seeds)?;
     let scope = format!("trial_{:05}", spec.index);

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use super::trainer::{LogLine, WINDOW};
+use super::log::{LogLine, WINDOW};
 use crate::error::Result;
 use crate::outcome::PrimitiveKind;
 use crate::plot::{lines, Labels, Series};

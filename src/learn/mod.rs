@@ -1,11 +1,11 @@
-//! Learning: online Q-learning of the paper's push and grasp nets in the simulated
-//! environment (`train`), its replay memory, checkpoints and curves.
+//! Learning, the parts without libtorch: the training configuration, the replay memory, a
+//! run's log and its curves. The trainer (online Q-learning of the paper's nets, checkpoints)
+//! lives in the `pushgrasp-nets` crate.
 
 pub mod curves;
+pub mod log;
 pub mod params;
 pub mod replay;
-pub mod sgd;
-pub mod trainer;
 
+pub use log::{read_log, rolling_grasp_success, LogLine, Method, WINDOW};
 pub use params::TrainConfig;
-pub use trainer::{Method, TrainOptions, TrainSummary, Trainer};

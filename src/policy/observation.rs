@@ -55,7 +55,7 @@ pub trait Policy: Send {
         vec![self.decide(obs)]
     }
     /// The Q values behind the last decision, for a policy that has them (pictures, traces).
-    fn q_values(&self) -> Option<&crate::policy::learned::QValues> {
+    fn q_values(&self) -> Option<&crate::policy::QValues> {
         None
     }
     /// Learns what the action chosen on `obs` did (learning policies train on it; the

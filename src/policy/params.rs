@@ -10,14 +10,14 @@ use crate::error::Result;
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyConfig {
     /// Trunk: "light" (default, sized for 2 CPU cores) or "densenet121" (the paper's).
-    pub trunk: crate::policy::trunk::TrunkKind,
+    pub trunk: crate::policy::spec::TrunkKind,
     /// Base width of the light trunk (its output has 2× this many channels). Default 32.
     pub light_width: i64,
     /// Push rotations. Default 16 (22.5° steps).
     pub rotations: i64,
     /// Rotate the trunk "features" (default: one trunk pass, 3–5× faster, trained as such at
     /// least as well; docs/decisions.md) or the "inputs" (the paper's, exact equivariance).
-    pub rotate: crate::policy::push_net::RotateMode,
+    pub rotate: crate::policy::spec::RotateMode,
     /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
     pub imagenet_weights: Option<std::path::PathBuf>,
     /// SGD learning rate. Default 1e-4 (VPG's).
@@ -31,10 +31,10 @@ pub struct PolicyConfig {
 impl Default for PolicyConfig {
     fn default() -> Self {
         Self {
-            trunk: crate::policy::trunk::TrunkKind::Light,
+            trunk: crate::policy::spec::TrunkKind::Light,
             light_width: 32,
             rotations: 16,
-            rotate: crate::policy::push_net::RotateMode::Features,
+            rotate: crate::policy::spec::RotateMode::Features,
             imagenet_weights: None,
             learning_rate: 1e-4,
             momentum: 0.9,

@@ -9,14 +9,14 @@
 use serde::Serialize;
 use std::time::Instant;
 
-use super::percentile;
-use crate::config::Config;
-use crate::error::Result;
-use crate::perception::{self, raster};
-use crate::plant::{robot_setup, SimPlant};
 use crate::policy::learned::QPolicy;
 use crate::policy::{self, Nets, Policy};
-use crate::rng::Seeds;
+use pushgrasp::bench::percentile;
+use pushgrasp::config::Config;
+use pushgrasp::error::Result;
+use pushgrasp::perception::{self, raster};
+use pushgrasp::plant::{robot_setup, SimPlant};
+use pushgrasp::rng::Seeds;
 
 /// What `bench decision` measured (wall clock, ms; medians unless named p99).
 #[derive(Clone, Debug, Serialize)]
@@ -55,7 +55,7 @@ pub struct DecisionReport {
 /// Times `repeat` decisions on an `objects`-object test-set scene, ranked by `policy`:
 /// "learned" (the default config's untrained nets), "model:PATH" or "geometric".
 pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Result<DecisionReport> {
-    let world = super::settled_scene(cfg, objects)?;
+    let world = pushgrasp::bench::settled_scene(cfg, objects)?;
     let (model, kin) = robot_setup(cfg)?;
     let world = SimPlant::new(world, &model, cfg, &cfg.robot.home)?.world;
     let cams = perception::cameras(&cfg.perception)?;
@@ -69,7 +69,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
             seeds0.stream("bench"),
             "learned (untrained)",
         )),
-        other => crate::eval::run::make_policy(other, &seeds0, cfg)?,
+        other => pushgrasp::eval::run::make_policy(other, &seeds0, cfg)?,
     };
     let search = cfg.grasp_search();
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
@@ -83,8 +83,12 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let seen = perception::observe_items(&items, &cams, cfg, &seeds)?;
         let tm = seen.timings;
         let t1 = Instant::now();
-        let (mut obs, rep) =
-            crate::env::policy_observation(seen, cfg, &search, &seeds.child("grasp_sampling", 0))?;
+        let (mut obs, rep) = pushgrasp::env::policy_observation(
+            seen,
+            cfg,
+            &search,
+            &seeds.child("grasp_sampling", 0),
+        )?;
         let candidates_ms = ms(t1);
         let t2 = Instant::now();
         let ranked = ranker.ranked(&obs);
@@ -92,7 +96,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let nets_ms = ranker.q_values().map_or(0.0, |q| q.nets_ms);
         let t3 = Instant::now();
         offered = obs.candidates.len();
-        crate::env::executable_choice(&mut obs, ranked, &kin, &search);
+        pushgrasp::env::executable_choice(&mut obs, ranked, &kin, &search);
         let executable_ms = ms(t3);
         for (k, v) in [
             tm.render_ms,

@@ -8,16 +8,16 @@ use std::process::Command;
 
 use pushgrasp::config::Config;
 use pushgrasp::env::Env;
-use pushgrasp::learn::sgd::Sgd;
-use pushgrasp::learn::trainer::{
-    future_value, grasp_step, read_log, spec_of, target_push_q, LogLine,
-};
-use pushgrasp::policy::learned::{candidate_tensors, evaluate};
-use pushgrasp::policy::{Nets, TargetNet};
 use pushgrasp::rng::Seeds;
 use pushgrasp::sim::ShapeSet;
+use pushgrasp_nets::learn::sgd::Sgd;
+use pushgrasp_nets::learn::trainer::{
+    future_value, grasp_step, read_log, spec_of, target_push_q, LogLine,
+};
+use pushgrasp_nets::policy::learned::{candidate_tensors, evaluate};
+use pushgrasp_nets::policy::{Nets, TargetNet};
 
-const BIN: &str = env!("CARGO_BIN_EXE_pushgrasp");
+const BIN: &str = env!("CARGO_BIN_EXE_pushgrasp-nets");
 
 /// One thread, exploration high enough that pushes are tried too.
 fn config_file(dir: &Path) -> PathBuf {
@@ -79,7 +79,7 @@ fn timeless(log: &[LogLine]) -> Vec<serde_json::Value> {
 }
 
 fn assert_same_weights(a: &Path, b: &Path) {
-    let spec = Nets::read_meta(a).unwrap().spec;
+    let spec = pushgrasp::policy::spec::read_meta(a).unwrap().spec;
     let (na, nb) = (Nets::load(a, spec).unwrap(), Nets::load(b, spec).unwrap());
     let (va, vb) = (na.vs.variables(), nb.vs.variables());
     assert_eq!(va.len(), vb.len());
@@ -400,9 +400,9 @@ fn the_push_target_follows_the_target_copy_not_the_online_net() {
 
 #[test]
 fn each_methods_reward_and_target_rule_on_hand_built_transitions() {
-    use pushgrasp::learn::trainer::label_for;
     use pushgrasp::learn::Method::{Ours, OursPushReward, Vpg};
     use pushgrasp::outcome::PrimitiveKind::{Grasp, Push};
+    use pushgrasp_nets::learn::trainer::label_for;
     let g = 0.5;
     // (method, primitive, held, changed, V(s′)) → (label, reward, success)
     let cases = [
@@ -462,7 +462,7 @@ fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
     assert!(log
         .iter()
         .any(|l| matches!(l.act, pushgrasp::policy::Action::GraspTopDown { .. })));
-    let meta = Nets::read_meta(&a.join("final.ot")).unwrap();
+    let meta = pushgrasp::policy::spec::read_meta(&a.join("final.ot")).unwrap();
     assert_eq!(meta.spec.architecture, pushgrasp::policy::Architecture::Vpg);
     train_method("vpg", &cfg, &b, 3, false);
     train_method("vpg", &cfg, &b, 6, true);
@@ -473,8 +473,8 @@ fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
 #[test]
 fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() {
     use pushgrasp::outcome::{OutcomeKind, PrimitiveKind, StepOutcome};
-    use pushgrasp::policy::learned::QPolicy;
     use pushgrasp::policy::{Action, Policy};
+    use pushgrasp_nets::policy::learned::QPolicy;
     let cfg = Config {
         threads: 1,
         ..Default::default()

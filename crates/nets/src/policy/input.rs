@@ -4,7 +4,7 @@
 
 use tch::Tensor;
 
-use crate::perception::heightmap::Heightmap;
+use pushgrasp::perception::heightmap::Heightmap;
 
 /// ImageNet channel means.
 pub const MEAN: [f32; 3] = [0.485, 0.456, 0.406];

@@ -1,6 +1,6 @@
 //! libtorch set-up: thread count and seeded initialisation, from config.
 
-use crate::error::{Error, Result};
+use pushgrasp::error::{Error, Result};
 
 /// Sets libtorch's intra-op thread count (it starts with 1 here) and seeds its generator.
 pub fn init(threads: usize, seed: u64) -> Result<()> {

@@ -6,12 +6,12 @@ use tch::nn::{self, Module, ModuleT};
 use tch::{Kind, Tensor};
 
 use super::trunk::{Trunk, TrunkKind};
-use crate::error::{Error, Result};
+use pushgrasp::error::{Error, Result};
 
 /// Length of a candidate's feature vector (DESIGN.md "Conventions": centre relative to the
 /// workspace centre (3), approach (3), closing axis (3), width, antipodal quality, closing-region
 /// points / 100, centre height). The grasp module owns the layout; this is its length.
-pub const GRASP_FEATURES: i64 = crate::grasp::FEATURE_LEN as i64;
+pub const GRASP_FEATURES: i64 = pushgrasp::grasp::FEATURE_LEN as i64;
 
 /// Channels of the per-pixel colour feature map.
 pub const PIXEL_FEATURES: i64 = 32;

@@ -1,11 +1,11 @@
 //! The Q-networks: shapes, rotation equivariance, loss masking, a real learning check,
 //! persistence, target copies and ImageNet weight loading.
 
-use pushgrasp::policy::grasp_net::{grasp_loss, GRASP_FEATURES, PIXEL_FEATURES};
-use pushgrasp::policy::push_net::{push_loss, RotateMode};
-use pushgrasp::policy::store::NetsKind;
-use pushgrasp::policy::trunk::{Trunk, TrunkKind};
-use pushgrasp::policy::{Architecture, NetSpec, Nets, TargetNet};
+use pushgrasp_nets::policy::grasp_net::{grasp_loss, GRASP_FEATURES, PIXEL_FEATURES};
+use pushgrasp_nets::policy::push_net::{push_loss, RotateMode};
+use pushgrasp_nets::policy::store::NetsKind;
+use pushgrasp_nets::policy::trunk::{Trunk, TrunkKind};
+use pushgrasp_nets::policy::{Architecture, NetSpec, Nets, TargetNet};
 use tch::nn::{self, OptimizerConfig};
 use tch::{Device, Kind, Tensor};
 
@@ -42,8 +42,8 @@ fn inputs(side: i64, seed: i64) -> (Tensor, Tensor) {
 fn paper(
     nets: &Nets,
 ) -> (
-    &pushgrasp::policy::push_net::RotatedFcn,
-    &pushgrasp::policy::grasp_net::GraspNet,
+    &pushgrasp_nets::policy::push_net::RotatedFcn,
+    &pushgrasp_nets::policy::grasp_net::GraspNet,
 ) {
     match &nets.nets {
         NetsKind::Paper { push, grasp } => (push, grasp),
@@ -60,7 +60,7 @@ fn candidates(n: i64, side: i64) -> (Tensor, Tensor) {
 #[test]
 fn every_net_and_trunk_has_the_documented_shapes() {
     let _serial = serial();
-    pushgrasp::policy::torch::init(2, 0).unwrap();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
     let vs = nn::VarStore::new(Device::Cpu);
     let light = Trunk::new(&(vs.root() / "l"), TrunkKind::Light, 32);
     let dense = Trunk::new(&(vs.root() / "d"), TrunkKind::Densenet121, 32);
@@ -177,7 +177,7 @@ fn a_fresh_push_net_values_every_push_at_zero() {
 #[test]
 fn a_90_degree_input_rotation_permutes_the_rotation_channels() {
     let _serial = serial();
-    pushgrasp::policy::torch::init(2, 0).unwrap();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
     let nets = Nets::new(
         spec(
             Architecture::Paper,
@@ -246,7 +246,7 @@ fn the_push_loss_reaches_only_the_executed_pixel_and_rotation() {
 #[test]
 fn the_grasp_net_overfits_a_tiny_labelled_set() {
     let _serial = serial();
-    pushgrasp::policy::torch::init(2, 0).unwrap();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
     let nets = Nets::new(
         spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs),
         11,
@@ -284,7 +284,7 @@ fn the_grasp_net_overfits_a_tiny_labelled_set() {
 #[test]
 fn save_load_is_bitwise_and_bad_files_are_errors() {
     let _serial = serial();
-    pushgrasp::policy::torch::init(2, 0).unwrap();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
     let s = spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs);
     let a = Nets::new(s, 7).unwrap();
     let b = Nets::new(s, 7).unwrap();
@@ -304,7 +304,12 @@ fn save_load_is_bitwise_and_bad_files_are_errors() {
     let qa = paper(&a).0.forward_t(&c_in, &d_in, false).unwrap();
     let ql = paper(&loaded).0.forward_t(&c_in, &d_in, false).unwrap();
     assert!(qa.equal(&ql), "outputs after load differ");
-    assert_eq!(Nets::read_meta(&path).unwrap().parameters, a.parameters());
+    assert_eq!(
+        pushgrasp::policy::spec::read_meta(&path)
+            .unwrap()
+            .parameters,
+        a.parameters()
+    );
     // Another architecture or shape.
     let other = NetSpec {
         light_width: 32,
@@ -322,7 +327,11 @@ fn save_load_is_bitwise_and_bad_files_are_errors() {
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.path().join("cut.ot");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
-    std::fs::copy(Nets::meta_path(&path), Nets::meta_path(&cut)).unwrap();
+    std::fs::copy(
+        pushgrasp::policy::spec::meta_path(&path),
+        pushgrasp::policy::spec::meta_path(&cut),
+    )
+    .unwrap();
     let e = Nets::load(&cut, s)
         .err()
         .expect("truncated must fail")

@@ -1,29 +1,10 @@
 //! Feature trunks: the paper's DenseNet-121 (`features` part, with torchvision's variable
 //! paths so converted ImageNet weights load) and a light trunk sized for 2 CPU cores.
 
-use serde::{Deserialize, Serialize};
 use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
-/// Which trunk a net uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum TrunkKind {
-    /// Four stride-2 3×3 conv + BN + ReLU stages and one stride-1 stage (stride 16); the CPU default.
-    Light,
-    /// DenseNet-121 `features` (1024 channels, stride 32), as the paper.
-    Densenet121,
-}
-
-impl TrunkKind {
-    /// Name used in metadata files.
-    pub fn name(&self) -> &'static str {
-        match self {
-            TrunkKind::Light => "light",
-            TrunkKind::Densenet121 => "densenet121",
-        }
-    }
-}
+pub use crate::policy::spec::TrunkKind;
 
 /// A trunk: image [N, 3, H, W] → features [N, channels, H/stride, W/stride].
 pub struct Trunk {

@@ -5,11 +5,11 @@ use serde::Serialize;
 use tch::nn::OptimizerConfig;
 use tch::{Device, Kind, Tensor};
 
-use super::median_ms;
-use crate::config::Config;
-use crate::error::{Error, Result};
 use crate::policy::{self, grasp_net, push_net, store::NetsKind, Architecture, NetSpec, Nets};
-use crate::rng::Seeds;
+use pushgrasp::bench::median_ms;
+use pushgrasp::config::Config;
+use pushgrasp::error::{Error, Result};
+use pushgrasp::rng::Seeds;
 
 /// What `bench nets` measured (medians, ms).
 #[derive(Clone, Debug, Serialize)]
@@ -80,7 +80,8 @@ pub fn latency(
         wd: p.weight_decay,
         ..Default::default()
     }
-    .build(&nets.vs, p.learning_rate)?;
+    .build(&nets.vs, p.learning_rate)
+    .map_err(crate::torch_error)?;
     tracing::info!("timing train step");
     let train_step_ms = timed(&mut || {
         let q = push.forward_t(&color, &depth, true)?;

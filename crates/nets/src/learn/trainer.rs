@@ -10,6 +10,7 @@
 //! scene is rebuilt by re-executing those actions in the deterministic simulator, so a resumed
 //! run continues exactly where the checkpoint was taken.
 
+pub use crate::learn::log::{read_log, rolling_grasp_success, LogLine, Method, WINDOW};
 use serde::{Deserialize, Serialize};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -17,51 +18,21 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 use tch::Tensor;
 
-use super::params::TrainConfig;
-use super::replay::{cut_file, Entry, Executed, Replay};
 use super::sgd::Sgd;
-use crate::config::Config;
-use crate::env::{Env, SceneSpec};
-use crate::error::{Error, Result};
-use crate::outcome::PrimitiveKind;
-use crate::perception::heightmap::Heightmap;
+use crate::learn::params::TrainConfig;
+use crate::learn::replay::{cut_file, Entry, Executed, Replay};
 use crate::policy::grasp_net::{grasp_loss, GRASP_FEATURES};
 use crate::policy::learned::{clamp_pixel, QPolicy, QValues};
 use crate::policy::push_net::push_loss;
 use crate::policy::store::{NetsKind, TrainingMeta};
 use crate::policy::{input, Action, Decision, NetSpec, Nets, Observation, Policy, TargetNet};
-use crate::rng::{Seeds, Stream};
-use crate::sim::ShapeSet;
-
-/// Which learning rule.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "kebab-case")]
-pub enum Method {
-    /// Tang et al.: no reward for a push; its value is what later grasps gain.
-    Ours,
-    /// The ablation: VPG's push reward (0.5 for a push that changed the scene).
-    OursPushReward,
-    /// VPG (Zeng et al. 2018): dense top-down grasps (not trained by this build yet).
-    Vpg,
-}
-
-impl Method {
-    /// Its name in records.
-    pub fn name(self) -> &'static str {
-        match self {
-            Method::Ours => "ours",
-            Method::OursPushReward => "ours-push-reward",
-            Method::Vpg => "vpg",
-        }
-    }
-    /// The reward of a push that changed the scene.
-    pub fn push_reward(self) -> f32 {
-        match self {
-            Method::Ours => 0.0,
-            Method::OursPushReward | Method::Vpg => 0.5,
-        }
-    }
-}
+use pushgrasp::config::Config;
+use pushgrasp::env::{Env, SceneSpec};
+use pushgrasp::error::{Error, Result};
+use pushgrasp::outcome::PrimitiveKind;
+use pushgrasp::perception::heightmap::Heightmap;
+use pushgrasp::rng::{Seeds, Stream};
+use pushgrasp::sim::ShapeSet;
 
 /// How to run.
 #[derive(Clone, Debug)]
@@ -86,37 +57,6 @@ struct RunInfo {
     /// The source commit of the build that started the run (recorded, not compared).
     #[serde(default)]
     commit: String,
-}
-
-/// One action's line in `log.jsonl`.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct LogLine {
-    pub action: u64,
-    pub scene: u64,
-    pub primitive: PrimitiveKind,
-    pub act: Action,
-    pub explored: bool,
-    /// Q of the chosen action when it was chosen.
-    pub q: f32,
-    pub label: f32,
-    pub reward: f32,
-    pub loss: f32,
-    /// The replay sample re-trained after this update (its action number) and its loss.
-    pub replay_of: Option<u64>,
-    pub replay_loss: Option<f32>,
-    pub epsilon: f64,
-    pub grasped: Option<bool>,
-    pub changed: bool,
-    /// The previous action was a push (for the push-then-grasp rate).
-    pub after_push: bool,
-    pub objects_left: usize,
-    /// The scene ended after this action ("cleared", "stalled", "cap"), if it did.
-    pub scene_end: Option<String>,
-    pub ticks: u64,
-    pub observe_ms: f64,
-    pub nets_ms: f64,
-    pub execute_ms: f64,
-    pub train_ms: f64,
 }
 
 /// The transition waiting for the next observation's Q values.
@@ -177,9 +117,6 @@ pub struct TrainSummary {
 /// The bound of the future value V(s′) in a push's TD target (a grasp's Q is a success
 /// probability; a push's is γ times a later value).
 pub const VALUE_BOUND: f32 = 1.0;
-
-/// The window of the rolling grasp success, actions.
-pub const WINDOW: usize = 200;
 
 /// Re-executes recorded actions (a resumed scene).
 struct Fixed(Action);
@@ -267,7 +204,7 @@ pub struct Trainer {
     started: Instant,
     wall_before: f64,
     /// The viewer log each scene writes to (under `scene_NNNNN/`).
-    viewer: Option<crate::viewer::Viewer>,
+    viewer: Option<pushgrasp::viewer::Viewer>,
 }
 
 /// Set by Ctrl-C: the run checkpoints and stops at the next iteration.
@@ -290,7 +227,7 @@ impl Trainer {
             seed: cfg.seed,
             config_hash: cfg.hash(),
             spec: spec_for(cfg, opts.method),
-            commit: crate::commit(),
+            commit: pushgrasp::commit(),
         };
         let run_json = opts.out.join("run.json");
         let latest = checkpoints(&opts.out).join("latest");
@@ -488,7 +425,7 @@ impl Trainer {
     }
 
     /// Logs every scene from the next one on to `viewer` (what the run records is unchanged).
-    pub fn set_viewer(&mut self, viewer: Option<crate::viewer::Viewer>) {
+    pub fn set_viewer(&mut self, viewer: Option<pushgrasp::viewer::Viewer>) {
         self.viewer = viewer;
     }
 
@@ -849,7 +786,7 @@ impl Trainer {
                 .ok()
                 .map(|r| r.commit)
                 .filter(|c| !c.is_empty())
-                .unwrap_or_else(crate::commit),
+                .unwrap_or_else(pushgrasp::commit),
         }
     }
 
@@ -912,14 +849,14 @@ impl Trainer {
             for (from, to) in [
                 (dir.join("nets.ot"), snaps.join(&name)),
                 (
-                    Nets::meta_path(&dir.join("nets.ot")),
-                    Nets::meta_path(&snaps.join(&name)),
+                    crate::policy::spec::meta_path(&dir.join("nets.ot")),
+                    crate::policy::spec::meta_path(&snaps.join(&name)),
                 ),
             ] {
                 std::fs::copy(&from, &to).map_err(|e| Error::io(&to, e))?;
             }
         }
-        super::curves::draw(
+        crate::learn::curves::draw(
             &self.log,
             &self.opts.out.join("curves.png"),
             self.opts.method.name(),
@@ -1087,33 +1024,4 @@ pub fn target_push_q(
             .forward_rotations(&c, &d, &[rotation as i64], false)?;
         Ok(q.double_value(&[0, pixel.0 as i64, pixel.1 as i64]) as f32)
     })
-}
-
-/// Grasp success over the grasps among the last `window` actions.
-pub fn rolling_grasp_success(log: &[LogLine], window: usize) -> Option<f64> {
-    let tail = &log[log.len().saturating_sub(window)..];
-    let grasps: Vec<bool> = tail
-        .iter()
-        .filter(|l| l.primitive == PrimitiveKind::Grasp)
-        .map(|l| l.grasped == Some(true))
-        .collect();
-    (!grasps.is_empty()).then(|| grasps.iter().filter(|g| **g).count() as f64 / grasps.len() as f64)
-}
-
-/// Reads a run's `log.jsonl` (complete lines only).
-pub fn read_log(run: &Path) -> Result<Vec<LogLine>> {
-    let path = run.join("log.jsonl");
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let mut out = Vec::new();
-    for (k, line) in text.split_inclusive('\n').enumerate() {
-        if !line.ends_with('\n') {
-            break;
-        }
-        out.push(serde_json::from_str(line).map_err(|e| Error::SceneFile {
-            path: path.clone(),
-            line: k + 1,
-            reason: e.to_string(),
-        })?);
-    }
-    Ok(out)
 }

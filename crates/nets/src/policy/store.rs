@@ -1,135 +1,18 @@
 //! The nets of a policy in one VarStore, seeded initialisation, save/load with a metadata
 //! file, ImageNet weights for DenseNet trunks, and the push net's target copy.
 
-use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use tch::nn;
 use tch::{Device, Tensor};
 
 use super::grasp_net::GraspNet;
-use super::push_net::{RotateMode, RotatedFcn};
+use super::push_net::RotatedFcn;
 use super::trunk::TrunkKind;
 use super::vpg::VpgNets;
-use crate::error::{Error, Result};
-
-/// Which method's nets.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Architecture {
-    /// Tang et al.: a push FCN and a 6-DoF grasp scorer.
-    Paper,
-    /// VPG: push and grasp FCNs.
-    Vpg,
-}
-
-/// What to build: everything that fixes the variables' names and shapes.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NetSpec {
-    pub architecture: Architecture,
-    pub trunk: TrunkKind,
-    /// Base width of the light trunk (ignored by DenseNet).
-    pub light_width: i64,
-    /// Push (and VPG grasp) rotations.
-    pub rotations: i64,
-    pub rotate: RotateMode,
-}
-
-/// The metadata written next to a weights file (`<file>.meta.json`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct NetsMeta {
-    /// Always "pushgrasp-nets".
-    pub format: String,
-    pub version: u32,
-    pub spec: NetSpec,
-    /// Hash of the configuration the nets were trained under.
-    pub config_hash: String,
-    pub pushgrasp_version: String,
-    pub tch_version: String,
-    pub parameters: i64,
-    /// Every variable's shape, by name.
-    pub variables: BTreeMap<String, Vec<i64>>,
-    /// What the nets expect of the observation (compared on load, with `spec`).
-    #[serde(default)]
-    pub observation: Option<ObservationSpec>,
-    /// How the nets were trained (recorded, never compared).
-    #[serde(default)]
-    pub training: Option<TrainingMeta>,
-}
-
-/// The observation a saved model was trained on: a model loads only where these agree.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ObservationSpec {
-    pub heightmap_rows: usize,
-    pub heightmap_cols: usize,
-    /// m per pixel.
-    pub heightmap_resolution: f64,
-    /// The grasp candidates' feature vector, in order.
-    pub grasp_features: Vec<String>,
-}
-
-impl ObservationSpec {
-    /// The observation of a configuration.
-    pub fn of(cfg: &crate::config::Config) -> Result<Self> {
-        let res = cfg.perception.heightmap_resolution_m;
-        let (rows, cols) = crate::perception::heightmap::Heightmap::shape(&cfg.workspace, res)?;
-        Ok(Self {
-            heightmap_rows: rows,
-            heightmap_cols: cols,
-            heightmap_resolution: res,
-            grasp_features: crate::grasp::FEATURE_NAMES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
-        })
-    }
-
-    /// The first field that differs from `other` (named), if any.
-    pub fn mismatch(&self, other: &Self) -> Option<String> {
-        if self.heightmap_rows != other.heightmap_rows
-            || self.heightmap_cols != other.heightmap_cols
-        {
-            return Some(format!(
-                "observation.heightmap size: {} × {} here, {} × {} in the model",
-                other.heightmap_rows,
-                other.heightmap_cols,
-                self.heightmap_rows,
-                self.heightmap_cols
-            ));
-        }
-        if (self.heightmap_resolution - other.heightmap_resolution).abs() > 1e-9 {
-            return Some(format!(
-                "observation.heightmap_resolution: {} here, {} in the model",
-                other.heightmap_resolution, self.heightmap_resolution
-            ));
-        }
-        if self.grasp_features != other.grasp_features {
-            return Some(format!(
-                "observation.grasp_features: {:?} here, {:?} in the model",
-                other.grasp_features, self.grasp_features
-            ));
-        }
-        None
-    }
-}
-
-/// How a model was trained.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TrainingMeta {
-    /// "ours", "ours-push-reward" or "vpg".
-    pub method: String,
-    /// Reward of a push that changed the scene.
-    pub push_reward: f64,
-    pub gamma: f64,
-    /// Actions trained on.
-    pub actions: u64,
-    pub seed: u64,
-    /// Source commit of the build that trained it.
-    pub commit: String,
-}
+use crate::policy::spec;
+pub use crate::policy::spec::{Architecture, NetSpec, NetsMeta, ObservationSpec, TrainingMeta};
+use pushgrasp::error::{Error, Result};
 
 /// The nets themselves.
 #[derive(Debug)]
@@ -143,25 +26,6 @@ pub struct Nets {
     pub vs: nn::VarStore,
     pub spec: NetSpec,
     pub nets: NetsKind,
-}
-
-impl NetSpec {
-    /// Checks the numbers.
-    pub fn validate(&self) -> Result<()> {
-        if !(1..=64).contains(&self.rotations) {
-            return Err(Error::invalid(
-                "rotations",
-                format!("must be in 1..=64, got {}", self.rotations),
-            ));
-        }
-        if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
-            return Err(Error::invalid(
-                "light_width",
-                format!("must be even and in 4..=512, got {}", self.light_width),
-            ));
-        }
-        Ok(())
-    }
 }
 
 impl Nets {
@@ -244,13 +108,6 @@ impl Nets {
         }
     }
 
-    /// The metadata file that goes with a weights file.
-    pub fn meta_path(path: &Path) -> PathBuf {
-        let mut s = path.as_os_str().to_owned();
-        s.push(".meta.json");
-        PathBuf::from(s)
-    }
-
     /// Writes the weights (libtorch's format) and `<path>.meta.json`.
     pub fn save(&self, path: &Path, config_hash: &str) -> Result<()> {
         self.vs.save(path).map_err(|e| Error::Native {
@@ -259,7 +116,7 @@ impl Nets {
         })?;
         let meta = serde_json::to_string_pretty(&self.meta(config_hash))
             .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
-        let mp = Self::meta_path(path);
+        let mp = spec::meta_path(path);
         std::fs::write(&mp, meta + "\n").map_err(|e| Error::io(mp, e))
     }
 
@@ -268,7 +125,7 @@ impl Nets {
         &self,
         path: &Path,
         config_hash: &str,
-        cfg: &crate::config::Config,
+        cfg: &pushgrasp::config::Config,
         training: Option<&TrainingMeta>,
     ) -> Result<()> {
         let tmp = path.with_extension("ot.tmp");
@@ -283,7 +140,7 @@ impl Nets {
         );
         let text = serde_json::to_string_pretty(&meta)
             .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
-        let mp = Self::meta_path(path);
+        let mp = spec::meta_path(path);
         let mtmp = mp.with_extension("json.tmp");
         std::fs::write(&mtmp, text + "\n").map_err(|e| Error::io(&mtmp, e))?;
         std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
@@ -293,8 +150,8 @@ impl Nets {
     /// Loads a saved model for a configuration: the architecture from its metadata, checked
     /// against the configuration's observation (a model of another heightmap or feature
     /// layout is an error naming the field; other settings may differ).
-    pub fn load_model(path: &Path, cfg: &crate::config::Config) -> Result<(Self, NetsMeta)> {
-        let meta = Self::read_meta(path)?;
+    pub fn load_model(path: &Path, cfg: &pushgrasp::config::Config) -> Result<(Self, NetsMeta)> {
+        let meta = spec::read_meta(path)?;
         if let Some(o) = &meta.observation {
             if let Some(m) = o.mismatch(&ObservationSpec::of(cfg)?) {
                 return Err(Error::invalid(format!("model {}", path.display()), m));
@@ -304,21 +161,10 @@ impl Nets {
         Ok((nets, meta))
     }
 
-    /// Reads the metadata of a weights file.
-    pub fn read_meta(path: &Path) -> Result<NetsMeta> {
-        let mp = Self::meta_path(path);
-        let text = std::fs::read_to_string(&mp).map_err(|e| Error::io(&mp, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::SceneFile {
-            path: mp,
-            line: e.line(),
-            reason: e.to_string(),
-        })
-    }
-
     /// Loads nets saved by [`Nets::save`]. A file made for another architecture, trunk or
     /// shape — or a truncated file — is an error naming the difference.
     pub fn load(path: &Path, spec: NetSpec) -> Result<Self> {
-        let meta = Self::read_meta(path)?;
+        let meta = spec::read_meta(path)?;
         if meta.format != "pushgrasp-nets" || meta.version != 1 {
             return Err(Error::invalid(
                 format!("nets file {}", path.display()),
@@ -428,7 +274,7 @@ impl TargetNet {
             s.rotations,
             s.rotate,
         );
-        vs.copy(&nets.vs)?;
+        vs.copy(&nets.vs).map_err(crate::torch_error)?;
         vs.freeze();
         Ok(Self { vs, push })
     }
@@ -451,7 +297,7 @@ impl TargetNet {
 
     /// Hard update: θ⁻ ← θ.
     pub fn hard_update(&mut self, nets: &Nets) -> Result<()> {
-        self.vs.copy(&nets.vs)?;
+        self.vs.copy(&nets.vs).map_err(crate::torch_error)?;
         Ok(())
     }
 

@@ -3,22 +3,12 @@
 //! rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
 //! counter-clockwise about +z from +x (DESIGN.md "Conventions").
 
-use serde::{Deserialize, Serialize};
 use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
 use super::trunk::{Trunk, TrunkKind};
-use crate::error::{Error, Result};
-
-/// Where the rotation is applied.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum RotateMode {
-    /// Rotate the input heightmaps and run the trunks R times (the paper's; exact equivariance).
-    Inputs,
-    /// Run the trunks once and rotate their feature maps (a speed variant).
-    Features,
-}
+pub use crate::policy::spec::RotateMode;
+use pushgrasp::error::{Error, Result};
 
 /// A fully convolutional net over R rotations of colour + depth heightmaps.
 #[derive(Debug)]

@@ -9,13 +9,13 @@ use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
 
-use crate::config::Config;
-use crate::error::{Error, Result};
-use crate::perception;
 use crate::policy::learned::push_mask;
 use crate::policy::push_net::RotateMode;
 use crate::policy::store::NetsKind;
 use crate::policy::{input, Nets};
+use pushgrasp::config::Config;
+use pushgrasp::error::{Error, Result};
+use pushgrasp::perception;
 
 /// One scene's comparison.
 #[derive(Clone, Debug, Serialize)]
@@ -68,8 +68,8 @@ pub fn compare(cfg: &Config, path: &Path, scenes: usize, objects: usize) -> Resu
     for k in 0..scenes.max(1) {
         let mut c = cfg.clone();
         c.seed = cfg.seed + k as u64;
-        let world = super::settled_scene(&c, objects)?;
-        let obs = perception::observe(&world, &cams, &c, &crate::rng::Seeds::new(c.seed))?;
+        let world = pushgrasp::bench::settled_scene(&c, objects)?;
+        let obs = perception::observe(&world, &cams, &c, &pushgrasp::rng::Seeds::new(c.seed))?;
         let h = &obs.heightmap;
         let (color, depth) = (input::color_tensor(h), input::depth_tensor(h));
         let mut run = |mode: RotateMode| -> Result<(Vec<f32>, f64)> {
@@ -125,8 +125,9 @@ pub fn compare(cfg: &Config, path: &Path, scenes: usize, objects: usize) -> Resu
             features_ms,
         });
     }
-    let col =
-        |f: &dyn Fn(&SceneCompare) -> f64| super::median(&out.iter().map(f).collect::<Vec<_>>());
+    let col = |f: &dyn Fn(&SceneCompare) -> f64| {
+        pushgrasp::bench::median(&out.iter().map(f).collect::<Vec<_>>())
+    };
     Ok(RotateReport {
         model: path.display().to_string(),
         objects,

@@ -8,7 +8,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use tch::Tensor;
 
-use crate::error::{Error, Result};
+use pushgrasp::error::{Error, Result};
 
 /// One optimiser over the trainable variables whose names start with `prefix`.
 pub struct Sgd {

@@ -47,8 +47,9 @@ fn frames_from_render_give_the_environments_decision() {
     for policy in ["geometric", "model:assets/models/ours.ot"] {
         let model = policy.replace(
             "assets/",
-            &format!("{}/assets/", env!("CARGO_MANIFEST_DIR")),
+            &format!("{}/../../assets/", env!("CARGO_MANIFEST_DIR")),
         );
+        pushgrasp_nets::register();
         let mut p = pushgrasp::eval::run::make_policy(&model, &seeds, &cfg).unwrap();
         let mut own = own.clone();
         let ranked = p.ranked(&own);
