@@ -242,7 +242,7 @@ fn lines_the_joints_cannot_follow_at_full_speed_are_slowed_down() {
 }
 
 #[test]
-fn every_profile_keeps_each_joint_within_its_limits_and_the_trapezoid_is_shorter() {
+fn every_profile_keeps_each_joint_within_its_limits_and_the_faster_ones_are_shorter() {
     use pushgrasp::control::trajectory::Profile;
     let dt = 0.001;
     let from = [0.0, 0.3, -0.2, -1.2, 0.0, 0.8, 0.1];
@@ -250,7 +250,7 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_trapezoid_is_shorter
     let speed = [1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36];
     let accel = [10.0; 7];
     let mut ticks = vec![];
-    for profile in [Profile::Quintic, Profile::Trapezoid] {
+    for profile in [Profile::Quintic, Profile::Trapezoid, Profile::Smooth] {
         for scale in [0.2, 0.6, 1.0] {
             let t = Trajectory::joint_move(&from, &to, (&speed, &accel), scale, profile, dt);
             let n = t.len();
@@ -260,6 +260,15 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_trapezoid_is_shorter
                 "{profile:?} ends at the goal"
             );
             let q = |i: usize, j: usize| if i == 0 { from[j] } else { t.sample(i - 1)[j] };
+            // The acceleration's onset: the trapezoid's jumps to its full value at the first
+            // tick, the smooth profile's and the quintic's rise from zero.
+            let acc = |i: usize, j: usize| (q(i, j) - 2.0 * q(i - 1, j) + q(i - 2, j)) / (dt * dt);
+            let peak = (2..=n).map(|i| acc(i, 0).abs()).fold(0.0, f64::max);
+            let onset = acc(2, 0).abs() / peak;
+            match profile {
+                Profile::Trapezoid => assert!(onset > 0.9, "{profile:?} onset {onset}"),
+                _ => assert!(onset < 0.05, "{profile:?} onset {onset}"),
+            }
             for j in 0..7 {
                 for i in 1..=n {
                     let v = (q(i, j) - q(i - 1, j)) / dt;
@@ -279,9 +288,12 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_trapezoid_is_shorter
             ticks.push(n);
         }
     }
-    // Speed-limited at every scale here: the trapezoid takes 1.25 / 1.875 of the quintic's time.
+    // Speed-limited at every scale here: the trapezoid takes 1.25 / 1.875 of the quintic's time,
+    // the smooth profile 1.5 / 1.875.
     for k in 0..3 {
         let r = ticks[3 + k] as f64 / ticks[k] as f64;
         assert!((r - 1.25 / 1.875).abs() < 0.01, "trapezoid / quintic = {r}");
+        let r = ticks[6 + k] as f64 / ticks[k] as f64;
+        assert!((r - 1.5 / 1.875).abs() < 0.01, "smooth / quintic = {r}");
     }
 }

@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use super::gripper::{GripperModel, GripperServo};
 use super::guard::{Guard, GuardFault, JointLimits};
 use super::primitives::{PrimitiveKind, Program, Step};
-use super::trajectory::Trajectory;
+use super::trajectory::{Profile, Trajectory};
 use super::{Command, Robot, RobotState};
 use crate::config::Config;
 use crate::error::Result;
@@ -343,6 +343,11 @@ impl<R: Robot> Controller<R> {
                 })
             }),
             Step::LineTo(p) => Some(self.line_to(p, self.cfg.control.line_speed_m_s)?),
+            Step::Stroke(p) => Some(self.line_timed(
+                p,
+                self.cfg.control.line_speed_m_s,
+                self.cfg.control.push_profile,
+            )?),
             Step::LineAbove(p) => Some(self.line_to(p, self.cfg.control.free_line_speed_m_s)?),
             _ => None,
         })
@@ -460,6 +465,11 @@ impl<R: Robot> Controller<R> {
     }
 
     fn line_to(&self, p: &Isometry3<f64>, speed: f64) -> Result<Trajectory> {
+        self.line_timed(p, speed, self.cfg.control.line_profile)
+    }
+
+    /// [`Self::line_to`] timed by `profile`.
+    fn line_timed(&self, p: &Isometry3<f64>, speed: f64, profile: Profile) -> Result<Trajectory> {
         let c = &self.cfg.control;
         let speeds: Vec<f64> = self
             .speed
@@ -473,7 +483,7 @@ impl<R: Robot> Controller<R> {
             speed,
             c.line_accel_m_s2,
             &speeds,
-            c.profile,
+            profile,
             self.dt,
         )
     }

@@ -34,16 +34,26 @@ pub struct ControlConfig {
     /// Fraction of the planned joint speed used while carrying an object. Default 1.0 (a held
     /// object slips with time more than with speed: docs/decisions.md "Primitive timing").
     pub carry_speed_scale: f64,
-    /// How joint moves and lines are timed: "quintic" (default; zero acceleration at both
-    /// ends) or "trapezoid" (constant acceleration for a fifth of the move at each end: a
-    /// speed-limited move takes two thirds of the time; a lone chips can or cone is thrown out
-    /// of the grasp).
+    /// How joint moves are timed: "smooth" (default: half-cosine speed ramps over a third of
+    /// the move at each end, the acceleration continuous), "quintic" (zero acceleration at both
+    /// ends: a speed-limited move takes 1.25 × the smooth one's time) or "trapezoid" (constant
+    /// acceleration for a fifth at each end: 0.83 × the smooth one's time; a lone chips can or
+    /// cone is thrown out of the grasp).
     pub profile: super::trajectory::Profile,
+    /// How the tool's straight lines are timed (the descent and approach of a grasp, its lift,
+    /// a push's approach and retreat). Default "smooth".
+    pub line_profile: super::trajectory::Profile,
+    /// How a push's stroke is timed. Default "quintic": a pushed cube slides on past the end of
+    /// a smooth stroke's quicker stop (`tests/push_moves_cube.rs`).
+    pub push_profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
     /// cameras' view of the workspace, and the next primitive starts from there). Default true.
     pub home_after_grasp: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
+    /// Ticks the arm stays over the bin with the fingers opening, so the released object falls
+    /// clear before the arm moves on. Default 300.
+    pub release_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
     /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).
     pub grasp_gap_threshold_m: f64,
@@ -76,9 +86,12 @@ impl Default for ControlConfig {
             lift_m: 0.15,
             transfer_height_m: 0.30,
             carry_speed_scale: 1.0,
-            profile: Default::default(),
+            profile: super::trajectory::Profile::Smooth,
+            line_profile: super::trajectory::Profile::Smooth,
+            push_profile: super::trajectory::Profile::Quintic,
             home_after_grasp: true,
             close_ticks: 500,
+            release_ticks: 300,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.14, 0.14],
@@ -110,11 +123,11 @@ impl ControlConfig {
         if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
             return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
         }
-        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
+        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 || c.release_ticks == 0 {
             return Err(bad(
                 o,
                 "control.close_ticks",
-                "close_ticks must be > 0 and push_clearance_m >= 0",
+                "close_ticks and release_ticks must be > 0 and push_clearance_m >= 0",
             ));
         }
         if c.latency_ticks > 1_000_000 {

@@ -17,6 +17,9 @@ pub enum Step {
     JointTo(Vec<f64>),
     /// Straight line of the tool.
     LineTo(Isometry3<f64>),
+    /// A push's stroke: a straight line in contact with what it pushes, timed by
+    /// `control.push_profile`.
+    Stroke(Isometry3<f64>),
     /// A straight line in free space above the clutter (the descent onto a pre-grasp), at
     /// `control.free_line_speed_m_s`.
     LineAbove(Isometry3<f64>),
@@ -119,7 +122,7 @@ pub fn push(
             Step::Gripper(GripperCommand::CLOSE, 200),
             Step::JointToFirst(above),
             Step::LineTo(push_pose(x, y, z, theta, natural)),
-            Step::LineTo(push_pose(x + dx, y + dy, z, theta, natural)),
+            Step::Stroke(push_pose(x + dx, y + dy, z, theta, natural)),
             Step::LineToFirst(
                 std::iter::once(z + c.push_approach_m)
                     .chain(push_approach_low(z, c))
@@ -234,7 +237,7 @@ pub fn grasp(
             Step::CheckGrasp,
             rise,
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
-            Step::Gripper(GripperCommand::OPEN, 300),
+            Step::Gripper(GripperCommand::OPEN, c.release_ticks),
         ]
         .into_iter()
         .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))

@@ -1,5 +1,5 @@
-//! Joint trajectories sampled once per tick: synchronised joint moves (quintic or trapezoid
-//! timing, `control.profile`) and straight
+//! Joint trajectories sampled once per tick: synchronised joint moves (quintic, trapezoid or
+//! smooth timing, `control.profile`; lines by `control.line_profile`) and straight
 //! Cartesian lines of the tool (IK every 10 ticks, joints interpolated between).
 
 use nalgebra::Isometry3;
@@ -19,7 +19,7 @@ pub struct Trajectory {
 #[serde(rename_all = "snake_case")]
 pub enum Profile {
     /// s(τ) = 10τ³ − 15τ⁴ + 6τ⁵: zero speed and acceleration at both ends; peak speed
-    /// 1.875/T, peak acceleration 5.774/T² per unit distance. The default.
+    /// 1.875/T, peak acceleration 5.774/T² per unit distance. The lines' default.
     #[default]
     Quintic,
     /// Constant acceleration over the first and last [`BLEND`] of the move, constant speed
@@ -27,10 +27,18 @@ pub enum Profile {
     /// takes two thirds of the quintic's time, but its sudden accelerations throw tall objects
     /// out of the grasp (docs/decisions.md "Primitive timing").
     Trapezoid,
+    /// Constant speed between two ramps of [`SMOOTH_BLEND`] each whose speed follows a half
+    /// cosine (acceleration rising from zero, continuous throughout): peak speed 1.5/T,
+    /// acceleration 7.07/T² per unit distance — a speed-limited move takes four fifths of the
+    /// quintic's time without the trapezoid's sudden onset of acceleration. The joint moves'
+    /// default (docs/decisions.md "Primitive timing").
+    Smooth,
 }
 
 /// The trapezoid's acceleration (and deceleration) fraction of the move.
 pub const BLEND: f64 = 0.2;
+/// The smooth profile's ramp fraction at each end of the move.
+pub const SMOOTH_BLEND: f64 = 1.0 / 3.0;
 
 impl Profile {
     /// Progress s ∈ [0, 1] at normalised time τ ∈ [0, 1].
@@ -48,6 +56,21 @@ impl Profile {
                     1.0 - (1.0 - t) * (1.0 - t) / k
                 }
             }
+            Profile::Smooth => {
+                let (b, v) = (SMOOTH_BLEND, 1.0 / (1.0 - SMOOTH_BLEND));
+                // Distance covered by a ramp after time u ≤ b.
+                let ramp = |u: f64| {
+                    v * (u / 2.0
+                        - b / (2.0 * std::f64::consts::PI) * (std::f64::consts::PI * u / b).sin())
+                };
+                if t < b {
+                    ramp(t)
+                } else if t <= 1.0 - b {
+                    v * (t - b / 2.0)
+                } else {
+                    1.0 - ramp(1.0 - t)
+                }
+            }
         }
     }
 
@@ -57,6 +80,10 @@ impl Profile {
         let (v, a) = match self {
             Profile::Quintic => (1.875, 5.774),
             Profile::Trapezoid => (1.0 / (1.0 - BLEND), 1.0 / (BLEND * (1.0 - BLEND))),
+            Profile::Smooth => (
+                1.0 / (1.0 - SMOOTH_BLEND),
+                std::f64::consts::PI / (2.0 * SMOOTH_BLEND * (1.0 - SMOOTH_BLEND)),
+            ),
         };
         (v * d / speed).max((a * d / accel).sqrt())
     }
