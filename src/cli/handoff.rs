@@ -10,9 +10,6 @@ use std::path::Path;
 use super::bench::BenchCommand;
 use super::Command;
 
-/// The variable carrying this binary's source hash to `pushgrasp-nets`.
-pub const SOURCES_VAR: &str = "PUSHGRASP_SOURCES";
-
 impl Command {
     /// Whether the command runs the Q-networks (a learned policy, training, their benches).
     pub fn needs_nets(&self) -> bool {
@@ -46,7 +43,10 @@ pub fn exec() -> anyhow::Error {
     }
     let e = std::process::Command::new(&nets)
         .args(std::env::args_os().skip(1))
-        .env(SOURCES_VAR, pushgrasp_build_info::SOURCES)
+        .env(
+            pushgrasp_build_info::SOURCES_VAR,
+            pushgrasp_build_info::SOURCES,
+        )
         .exec();
     anyhow::anyhow!("running {}: {e}", nets.display())
 }

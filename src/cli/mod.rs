@@ -94,6 +94,16 @@ pub fn init_logging(verbose: u8) {
         .init();
 }
 
+/// A binary's whole life: parse the arguments, log to stderr, run, and exit 1 with the error.
+pub fn main() {
+    let args = Cli::parse();
+    init_logging(args.verbose);
+    if let Err(e) = run(args) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
 /// Loads the configuration and runs the command.
 pub fn run(cli: Cli) -> Result<()> {
     #[cfg(not(nets))]

@@ -123,12 +123,15 @@ impl ControlConfig {
         if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
             return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
         }
-        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 || c.release_ticks == 0 {
+        if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
             return Err(bad(
                 o,
                 "control.close_ticks",
-                "close_ticks and release_ticks must be > 0 and push_clearance_m >= 0",
+                "close_ticks must be > 0 and push_clearance_m >= 0",
             ));
+        }
+        if c.release_ticks == 0 {
+            return Err(bad(o, "control.release_ticks", "must be > 0"));
         }
         if c.latency_ticks > 1_000_000 {
             return Err(bad(o, "control.latency_ticks", "must be <= 1000000"));

@@ -5,12 +5,10 @@
 #[path = "../../../src/cli/mod.rs"]
 mod cli;
 
-use clap::Parser;
-
 fn main() {
     // Handed over by a `pushgrasp` binary built from other sources (`cargo run` rebuilds only
     // that one): this binary's code would not be what the user just built.
-    if let Some(theirs) = std::env::var_os("PUSHGRASP_SOURCES") {
+    if let Some(theirs) = std::env::var_os(pushgrasp_build_info::SOURCES_VAR) {
         if theirs != pushgrasp_build_info::SOURCES {
             eprintln!(
                 "error: pushgrasp-nets was built from other sources than the pushgrasp binary \
@@ -20,10 +18,5 @@ fn main() {
         }
     }
     pushgrasp_nets::register();
-    let args = cli::Cli::parse();
-    cli::init_logging(args.verbose);
-    if let Err(e) = cli::run(args) {
-        eprintln!("error: {e:#}");
-        std::process::exit(1);
-    }
+    cli::main();
 }

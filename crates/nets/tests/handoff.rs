@@ -44,7 +44,7 @@ fn pushgrasp_hands_a_nets_command_over_with_its_arguments() {
 fn a_handover_from_other_sources_is_refused() {
     let o = Command::new(NETS)
         .args(["bench", "nets", "--repeat", "1"])
-        .env("PUSHGRASP_SOURCES", "0000000000000000")
+        .env(pushgrasp_build_info::SOURCES_VAR, "0000000000000000")
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
