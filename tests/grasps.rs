@@ -458,3 +458,85 @@ fn a_rendered_cloud_round_trips_into_grasps_with_its_viewpoint() {
         );
     }
 }
+
+/// Cloud points a hand's body meets, counted over every point: the palm (depth × width ×
+/// height behind the fingers) at the grasp and swept back along the approach to the pre-grasp,
+/// and the fingers, opened 1 cm beyond the grasp's width on each side, on the way in.
+fn points_on_the_way_in(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) -> usize {
+    let h = &s.hand;
+    let inv = g.pose.inverse();
+    let base = h.centre_from_tip - h.depth;
+    let [pd, pw, ph] = h.palm;
+    let (f_in, f_out) = (g.width / 2.0 + 0.01, g.width / 2.0 + 0.01 + h.finger_width);
+    cloud
+        .iter()
+        .filter(|p| {
+            let l = inv * Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+            let (x, y, z) = (l.x, l.y.abs(), l.z.abs());
+            let palm = x >= base - pd - s.pregrasp && x < base && y <= pw / 2.0 && z <= ph / 2.0;
+            let finger = x >= base - s.pregrasp
+                && x < base
+                && y >= f_in
+                && y <= f_out
+                && z <= h.height / 2.0;
+            palm || finger
+        })
+        .count()
+}
+
+#[test]
+fn kept_hands_reach_their_grasp_without_meeting_the_cloud() {
+    // Touching blocks: hands whose fingers are free at the grasp but whose palm (60 × 120 ×
+    // 70 mm on the Robotiq) or fingers on the way in from the pre-grasp meet a neighbour.
+    let cfg = Config::default();
+    let world = clutter(30, 2);
+    let cams = perception::cameras(&cfg.perception).unwrap();
+    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
+    let with_body = GraspSearch {
+        samples: 300,
+        body_check: true,
+        ..GraspSearch::default()
+    };
+    let without = GraspSearch {
+        hand: pushgrasp::grasp::HandGeometry {
+            palm: [0.0; 3],
+            ..with_body.hand
+        },
+        ..with_body.clone()
+    };
+    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
+        &obs,
+        &cfg.workspace,
+        cfg.perception.table_clearance_m as f32,
+        &with_body,
+    )
+    .unwrap();
+    let kept = |s: &GraspSearch| {
+        let (_, kept, rep) = generate(
+            &cloud,
+            Some(&normals.normals),
+            [0.0, 0.0, 1.0],
+            &cfg.workspace,
+            None,
+            s,
+            &Seeds::new(3),
+        )
+        .unwrap();
+        (kept, rep)
+    };
+    let (all, rep_all) = kept(&without);
+    let (free, rep) = kept(&with_body);
+    let meeting = |k: &[GraspCandidate]| {
+        k.iter()
+            .filter(|g| points_on_the_way_in(g, &cloud.points, &with_body) > 0)
+            .count()
+    };
+    // Without the check some kept hands plough into a neighbour: the check has work to do.
+    assert!(meeting(&all) > 10, "{rep_all:?}");
+    assert_eq!(rep_all.removed_body, 0);
+    // With it none does, exactly those are removed, and the rest are kept unchanged.
+    assert_eq!(meeting(&free), 0, "{rep:?}");
+    assert_eq!(rep.removed_body, meeting(&all));
+    assert_eq!(free.len() + rep.removed_body, all.len());
+    assert!(free.iter().all(|g| all.contains(g)));
+}

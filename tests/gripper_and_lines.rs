@@ -297,3 +297,71 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_faster_ones_are_shor
         assert!((r - 1.5 / 1.875).abs() < 0.01, "smooth / quintic = {r}");
     }
 }
+
+#[test]
+fn a_tilted_grasp_comes_down_from_above_the_clutter_turned_toward_vertical() {
+    // A hand tilted 57° from vertical, approaching away from the base, as the search offers
+    // them: with its own orientation the arm reaches neither the transfer height nor half-way
+    // over its pre-grasp, so the joint move used to go straight to the pre-grasp 10 cm above
+    // the table and sweep the arm through whatever stood on the way. Turned toward pointing
+    // down it is reachable higher, and the line down turns it back.
+    let cfg = Config::default();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant =
+        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
+    let ctl = Controller::new(plant, kin.clone(), &cfg, &cfg.robot.home);
+    let approach = Vector3::new(0.0, 0.84, -0.54).normalize();
+    let closing = approach.cross(&Vector3::z()).normalize();
+    let pose = primitives::prefer_closing(
+        &pushgrasp::robot::reach::grasp_frame([-0.65, 0.0, 0.046], approach, closing),
+        &ctl.natural_closing(),
+    );
+    let program = primitives::grasp(
+        &pose,
+        0.05,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    let Some(Step::Descend { above, to }) = program
+        .steps
+        .iter()
+        .find(|s| matches!(s, Step::Descend { .. }))
+    else {
+        panic!("no descent in {program:?}");
+    };
+    let z = |p: &Isometry3<f64>| p.translation.vector.z;
+    let a = |p: &Isometry3<f64>| p.rotation * Vector3::x();
+    // Highest first, down to the pre-grasp itself; every waypoint straight above it.
+    assert!((z(&above[0]) - cfg.control.transfer_height_m).abs() < 1e-9);
+    assert!(above.windows(2).all(|w| z(&w[0]) >= z(&w[1]) - 1e-9));
+    assert_eq!(above.last(), Some(to));
+    for p in above {
+        let d = p.translation.vector - to.translation.vector;
+        assert!(d.x.abs() < 1e-9 && d.y.abs() < 1e-9, "{d}");
+    }
+    let reachable = |p: &Isometry3<f64>| {
+        kin.ik(p, &kin.ik)
+            .ok()
+            .and_then(|q| kin.line_reachable(&q, to))
+            .is_some()
+    };
+    // The premise: the old waypoints (the transfer height and half-way, as the grasp is
+    // turned) are out of reach.
+    let raise = |h: f64| {
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, h - z(to)),
+            Default::default(),
+        ) * to
+    };
+    let half_way = (cfg.control.transfer_height_m + z(to)) / 2.0;
+    assert!(!reachable(&raise(cfg.control.transfer_height_m)) && !reachable(&raise(half_way)));
+    let first = above.iter().find(|p| reachable(p)).expect("a way down");
+    assert!(
+        z(first) >= half_way - 0.01,
+        "comes down from {:.3} m",
+        z(first)
+    );
+    assert!(a(first).z < a(to).z, "turned toward vertical: {}", a(first));
+}

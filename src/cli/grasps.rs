@@ -74,6 +74,7 @@ struct GraspsOutput {
     removed_workspace: usize,
     removed_approach: usize,
     removed_table: usize,
+    removed_body: usize,
     removed_reach: usize,
     normals_ms: f64,
     search_ms: f64,
@@ -91,13 +92,14 @@ impl Report for GraspsOutput {
         );
         println!("  points {} → voxel {}", self.points, self.points_voxel);
         println!(
-            "  hands {} (antipodal {}) → after filters {} (workspace −{}, approach −{}, table −{}, reach −{})",
+            "  hands {} (antipodal {}) → after filters {} (workspace −{}, approach −{}, table −{}, hand body −{}, reach −{})",
             self.candidates,
             self.antipodal,
             self.after_filters,
             self.removed_workspace,
             self.removed_approach,
             self.removed_table,
+            self.removed_body,
             self.removed_reach
         );
         println!(
@@ -242,6 +244,7 @@ pub fn grasps(mut cfg: Config, a: GraspsArgs) -> Result<()> {
         removed_workspace: rep.removed_workspace,
         removed_approach: rep.removed_approach,
         removed_table: rep.removed_table,
+        removed_body: rep.removed_body,
         removed_reach: rep.removed_reach,
         normals_ms,
         search_ms,

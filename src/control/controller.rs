@@ -334,6 +334,30 @@ impl<R: Robot> Controller<R> {
                     last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
                 );
             }
+            Step::Descend { above, to } => {
+                let mut last = None;
+                for (k, p) in above.iter().enumerate() {
+                    let line = self.kin.ik(p, &opts).and_then(|q| {
+                        let line = self.line_from(&q, to, self.cfg.control.free_line_speed_m_s)?;
+                        Ok((q, line))
+                    });
+                    match line {
+                        Ok((q, line)) => {
+                            tracing::trace!(waypoint = k, "descent");
+                            let mut traj = self.joint_move(&q, scale);
+                            traj.samples.extend_from_slice(&line.samples);
+                            return Ok(Some(traj));
+                        }
+                        Err(e) => {
+                            tracing::trace!(waypoint = k, error = %e, "descent waypoint skipped");
+                            last = Some(e)
+                        }
+                    }
+                }
+                return Err(
+                    last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
+                );
+            }
             Step::LineToFirst(poses) => self.first_line(poses),
             Step::RiseTo { lines, joints } => self.first_line(lines).or_else(|| {
                 joints.iter().find_map(|p| {
@@ -348,7 +372,6 @@ impl<R: Robot> Controller<R> {
                 self.cfg.control.line_speed_m_s,
                 self.cfg.control.push_profile,
             )?),
-            Step::LineAbove(p) => Some(self.line_to(p, self.cfg.control.free_line_speed_m_s)?),
             _ => None,
         })
     }
@@ -470,6 +493,21 @@ impl<R: Robot> Controller<R> {
 
     /// [`Self::line_to`] timed by `profile`.
     fn line_timed(&self, p: &Isometry3<f64>, speed: f64, profile: Profile) -> Result<Trajectory> {
+        self.line_timed_from(&self.q_target, p, speed, profile)
+    }
+
+    /// A line from the joints `from` (not the current target), timed as [`Self::line_to`].
+    fn line_from(&self, from: &[f64], p: &Isometry3<f64>, speed: f64) -> Result<Trajectory> {
+        self.line_timed_from(from, p, speed, self.cfg.control.line_profile)
+    }
+
+    fn line_timed_from(
+        &self,
+        from: &[f64],
+        p: &Isometry3<f64>,
+        speed: f64,
+        profile: Profile,
+    ) -> Result<Trajectory> {
         let c = &self.cfg.control;
         let speeds: Vec<f64> = self
             .speed
@@ -478,7 +516,7 @@ impl<R: Robot> Controller<R> {
             .collect();
         Trajectory::line(
             &self.kin,
-            &self.q_target,
+            from,
             p,
             speed,
             c.line_accel_m_s2,

@@ -20,11 +20,14 @@ pub enum Step {
     /// A push's stroke: a straight line in contact with what it pushes, timed by
     /// `control.push_profile`.
     Stroke(Isometry3<f64>),
-    /// A straight line in free space above the clutter (the descent onto a pre-grasp), at
-    /// `control.free_line_speed_m_s`.
-    LineAbove(Isometry3<f64>),
     /// Joint move to the first reachable of these poses (high waypoints first).
     JointToFirst(Vec<Isometry3<f64>>),
+    /// Onto a pre-grasp from above: a joint move to the first of `above` from which a free
+    /// line (at `control.free_line_speed_m_s`) reaches `to`, then that line; none = unreachable.
+    Descend {
+        above: Vec<Isometry3<f64>>,
+        to: Isometry3<f64>,
+    },
     /// Straight line to the first reachable of these poses; none reachable = stay.
     LineToFirst(Vec<Isometry3<f64>>),
     /// A line to the first reachable of `lines`; when none is, a joint move to the first of
@@ -56,6 +59,31 @@ fn heights(top: f64, low: f64) -> impl Iterator<Item = f64> {
     [top, (top + low) / 2.0, low]
         .into_iter()
         .filter(move |h| *h >= low)
+}
+
+/// Heights from `top` down to `low` every [`DESCENT_STEP_M`] (the last is `low` itself): the
+/// highest the arm reaches above a pre-grasp, which near its base is well below `top`.
+fn descent_heights(top: f64, low: f64) -> impl Iterator<Item = f64> {
+    let n = ((top - low) / DESCENT_STEP_M).ceil().max(0.0) as usize;
+    (0..n)
+        .map(move |k| top - k as f64 * DESCENT_STEP_M)
+        .chain(std::iter::once(low))
+}
+
+/// Spacing of the heights a grasp's descent tries, m.
+const DESCENT_STEP_M: f64 = 0.025;
+
+/// `pose` turned by `fraction` of the least rotation that points its approach (x) straight
+/// down, about its own position.
+fn turned_down(pose: &Isometry3<f64>, fraction: f64) -> Isometry3<f64> {
+    if fraction == 0.0 {
+        return *pose;
+    }
+    let approach = pose.rotation * Vector3::x();
+    let full = nalgebra::UnitQuaternion::rotation_between(&approach, &-Vector3::z())
+        .unwrap_or_else(nalgebra::UnitQuaternion::identity);
+    let turn = nalgebra::UnitQuaternion::identity().slerp(&full, fraction);
+    Isometry3::from_parts(pose.translation, turn * pose.rotation)
 }
 
 /// The tool pose for pushing: fingers down, closing axis across the push direction, with the
@@ -194,11 +222,17 @@ pub fn grasp(
 ) -> Program {
     let approach = pose.rotation * Vector3::x();
     let pre = Translation3::from(-approach * c.pregrasp_m) * pose;
-    // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter.
     let raise =
         |p: &Isometry3<f64>, h: f64| Translation3::new(0.0, 0.0, h - p.translation.vector.z) * p;
-    let above_pre: Vec<Isometry3<f64>> = heights(c.transfer_height_m, pre.translation.vector.z)
-        .map(|h| raise(&pre, h))
+    // Come down onto the pre-grasp from above, so the joint move never sweeps through clutter:
+    // at the transfer height with the grasp's orientation, else turned halfway or all the way
+    // to pointing down (a tilted hand often cannot be that high; the line down turns it back),
+    // and only then lower; the pre-grasp itself, as it is, is the last resort.
+    let (turns, low) = ([0.0, 0.5, 1.0], pre.translation.vector.z);
+    let above_pre: Vec<Isometry3<f64>> = descent_heights(c.transfer_height_m, low)
+        .flat_map(|h| turns.iter().map(move |f| (h, *f)))
+        .filter(|(h, f)| *h > low || *f == 0.0)
+        .map(|(h, f)| raise(&turned_down(&pre, f), h))
         .collect();
     let lifts: Vec<Isometry3<f64>> = lift_heights(c.lift_m)
         .iter()
@@ -222,15 +256,17 @@ pub fn grasp(
             .collect(),
     };
     let open = GripperCommand {
-        position: gripper.position_for(width + 0.02),
+        position: gripper.position_for(width + 2.0 * crate::grasp::sampler::OPEN_MARGIN),
         ..GripperCommand::OPEN
     };
     Program {
         kind: PrimitiveKind::Grasp,
         steps: vec![
             Step::Gripper(open, 150),
-            Step::JointToFirst(above_pre),
-            Step::LineAbove(pre),
+            Step::Descend {
+                above: above_pre,
+                to: pre,
+            },
             Step::LineTo(*pose),
             Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
             Step::LineToFirst(lifts),

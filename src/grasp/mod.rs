@@ -119,6 +119,11 @@ pub struct HandGeometry {
     pub init_bite: f64,
     /// Grasp centre = this far back from the fingertips along the approach.
     pub centre_from_tip: f64,
+    /// The palm behind the fingers: depth along the approach, width along the closing axis,
+    /// height along the hand axis, m, centred on the grasp. With `grasp.body_check` it must,
+    /// with the fingers, be free of the cloud at the grasp and along the approach from the
+    /// pre-grasp ([`sampler::body_free`]); a zero depth skips that check (GPG's hand has none).
+    pub palm: [f64; 3],
 }
 
 impl Default for HandGeometry {
@@ -129,8 +134,8 @@ impl Default for HandGeometry {
 
 impl HandGeometry {
     /// The project's Robotiq 3-finger in pinch mode: 12 mm pads, 60 mm long, 30 mm wide,
-    /// aperture 155 mm (outer span 179 mm); the grasp centre is the tool frame, 15 mm above
-    /// the fingertips.
+    /// aperture 155 mm (outer span 179 mm), the palm 60 × 120 × 70 mm (the URDF's `hand`
+    /// box); the grasp centre is the tool frame, 15 mm above the fingertips.
     pub fn robotiq_pinch() -> Self {
         Self {
             finger_width: 0.012,
@@ -139,6 +144,7 @@ impl HandGeometry {
             height: 0.03,
             init_bite: 0.01,
             centre_from_tip: 0.015,
+            palm: [0.06, 0.12, 0.07],
         }
     }
 
@@ -151,6 +157,7 @@ impl HandGeometry {
             height: 0.02,
             init_bite: 0.01,
             centre_from_tip: 0.03,
+            palm: [0.0; 3],
         }
     }
 }

@@ -55,6 +55,10 @@ pub struct GraspSearch {
     /// Offer only antipodal hands. Default false: the paper hands the grasp net every
     /// collision-free hand that passes the workspace and approach filters.
     pub antipodal_only: bool,
+    /// Remove hands whose palm, or a finger on the way in from the pre-grasp, meets the cloud
+    /// ([`body_free`], with `hand.palm`). Default false: measured, it lost more objects on
+    /// random-10 than it saved (docs/decisions.md "Grasp candidates").
+    pub body_check: bool,
     /// Pre-grasp offset along the approach, m (for the filters; set from `control.pregrasp_m`).
     #[serde(skip)]
     pub pregrasp: f64,
@@ -94,6 +98,9 @@ impl GraspSearch {
                 "voxel, hand.init_bite and hand.centre_from_tip must be >= 0",
             ));
         }
+        if h.palm.iter().any(|v| !nonneg(*v)) {
+            return Err(bad(o, "grasp.hand.palm", "must be three values >= 0, m"));
+        }
         if h.outer_diameter <= 2.0 * h.finger_width {
             return Err(bad(
                 o,
@@ -128,6 +135,7 @@ impl Default for GraspSearch {
             axis_tolerance: 10f64.to_radians(),
             deepen_step: 0.005,
             antipodal_only: false,
+            body_check: false,
             table_tolerance: 0.01,
             pregrasp: 0.10,
             lift: 0.15,
@@ -155,6 +163,9 @@ pub struct SearchReport {
     /// Hands whose fingers would reach into the table.
     pub removed_table: usize,
     pub removed_reach: usize,
+    /// Removed because the palm, or a finger on the way in from the pre-grasp, meets the cloud
+    /// (with `grasp.body_check`).
+    pub removed_body: usize,
     /// Kept after all filters.
     pub after_filters: usize,
     pub crop_ms: f64,
@@ -814,6 +825,12 @@ pub fn generate_views(
             kept.push(g);
         }
     }
+    if search.body_check && search.hand.palm[0] > 0.0 {
+        let before = kept.len();
+        let body = |g: &GraspCandidate| body_free(g, &points, &tree, &search.hand, search.pregrasp);
+        kept = pool.install(|| kept.into_par_iter().filter(body).collect());
+        rep.removed_body = before - kept.len();
+    }
     if let Some(kin) = kin {
         let natural = kin.fk(&kin.rest).rotation * Vector3::y();
         let before = kept.len();
@@ -830,6 +847,54 @@ pub fn generate_views(
     Ok((hands, kept, rep))
 }
 
+/// How far each finger opens beyond the grasp's width, m: the grasp primitive opens the hand
+/// to the width + 2 cm before the approach.
+pub const OPEN_MARGIN: f64 = 0.01;
+
+/// Whether the hand's body is free of the cloud: the palm behind the fingers at the grasp and
+/// at every point of the approach from the pre-grasp `pregrasp` back along it, and the fingers
+/// (opened as the primitive opens them) on the way in. The search tests the fingers at the
+/// grasp itself and a thin base behind them; this tests what the hand sweeps to get there.
+pub fn body_free(
+    g: &GraspCandidate,
+    points: &[[f32; 3]],
+    tree: &KdTree<f32, 3>,
+    hand: &HandGeometry,
+    pregrasp: f64,
+) -> bool {
+    let [palm_depth, palm_width, palm_height] = hand.palm;
+    let base = hand.centre_from_tip - hand.depth;
+    let (f_in, f_out) = (
+        g.width / 2.0 + OPEN_MARGIN,
+        g.width / 2.0 + OPEN_MARGIN + hand.finger_width,
+    );
+    let (ph, pw, fh) = (palm_height / 2.0, palm_width / 2.0, hand.height / 2.0);
+    let x_lo = base - palm_depth - pregrasp;
+    // One ball around the swept volume holds every point either test can meet.
+    let centre_x = (x_lo + base) / 2.0;
+    let half = Vector3::new((base - x_lo) / 2.0, pw.max(f_out), ph.max(fh));
+    let r = g.pose.rotation.to_rotation_matrix();
+    let (a, c, b) = (
+        r.matrix().column(0).into_owned(),
+        r.matrix().column(1).into_owned(),
+        r.matrix().column(2).into_owned(),
+    );
+    let o = g.pose.translation.vector;
+    let ball = o + a * centre_x;
+    let q = to_tree(&[ball.x as f32, ball.y as f32, ball.z as f32]);
+    let r2 = (half.norm_squared() + 1e-6) as f32;
+    !tree
+        .within_unsorted::<SquaredEuclidean>(&q, r2)
+        .iter()
+        .any(|nb| {
+            let d = v3(&points[nb.item as usize]) - o;
+            let (x, y, z) = (a.dot(&d), c.dot(&d).abs(), b.dot(&d).abs());
+            let palm = x >= x_lo && x < base && y <= pw && z <= ph;
+            let finger = x >= base - pregrasp && x < base && y >= f_in && y <= f_out && z <= fh;
+            palm || finger
+        })
+}
+
 /// The lowest point of the fingers (world z, m) when the hand closes on `g`, opened to the
 /// grasp's width + 2 cm as the grasp primitive opens it: the cloud has no table, so this is
 /// the hand's collision check against the table.
@@ -840,7 +905,7 @@ pub fn finger_bottom(g: &GraspCandidate, hand: &HandGeometry) -> f64 {
     let tip_z = g.pose.translation.z + a_z * hand.centre_from_tip;
     // Along the approach the fingers run back from the tip (up, for a downward approach).
     let back = (-a_z).min(0.0) * hand.depth;
-    let half_open = g.width / 2.0 + 0.01 + hand.finger_width;
+    let half_open = g.width / 2.0 + OPEN_MARGIN + hand.finger_width;
     tip_z + back - c_z.abs() * half_open - b_z.abs() * hand.height / 2.0
 }
 
