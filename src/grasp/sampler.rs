@@ -56,8 +56,9 @@ pub struct GraspSearch {
     /// collision-free hand that passes the workspace and approach filters.
     pub antipodal_only: bool,
     /// Remove hands whose palm, or a finger on the way in from the pre-grasp, meets the cloud
-    /// ([`body_free`], with `hand.palm`). Default false: measured, it lost more objects on
-    /// random-10 than it saved (docs/decisions.md "Grasp candidates").
+    /// ([`body_free`], with `hand.palm`). Default false: measured, it cut the losses on YCB
+    /// but not on random-10, and costs a tenth of a second (docs/decisions.md "Grasp
+    /// candidates").
     pub body_check: bool,
     /// Pre-grasp offset along the approach, m (for the filters; set from `control.pregrasp_m`).
     #[serde(skip)]
