@@ -23,6 +23,9 @@ pub struct BodyFrame {
     pub links: Vec<Isometry3<f64>>,
 }
 
+/// An object, its name and where it was, for the step log.
+type Placed = (ObjectId, String, nalgebra::Vector3<f64>);
+
 /// The simulated iiwa (or any URDF arm) in a world.
 pub struct SimPlant {
     pub world: World,
@@ -46,6 +49,8 @@ pub struct SimPlant {
     pub record_every: Option<u64>,
     /// The recorded frames, oldest first (taken by whoever shows them).
     pub frames: Vec<BodyFrame>,
+    /// With debug logging: the step running and where each object was when it began.
+    step_log: Option<(String, Vec<Placed>)>,
 }
 
 /// Loads the configured robot model, its mount and kinematics.
@@ -143,6 +148,7 @@ impl SimPlant {
             bin,
             binned: Vec::new(),
             record_every: None,
+            step_log: None,
             frames: Vec::new(),
         })
     }
@@ -190,6 +196,44 @@ impl SimPlant {
 }
 
 impl Robot for SimPlant {
+    fn step_started(&mut self, name: &str) {
+        if !tracing::enabled!(tracing::Level::DEBUG) {
+            return;
+        }
+        let now: Vec<Placed> = self
+            .world
+            .objects()
+            .filter_map(|(id, o)| {
+                let p = self.world.pose(id).ok()?.translation.vector;
+                Some((id, o.model.name.clone(), p))
+            })
+            .collect();
+        if let Some((during, before)) = &self.step_log {
+            let tick = self.world.tick();
+            for (id, object, was) in before {
+                match now.iter().find(|(i, ..)| i == id) {
+                    Some((.., p)) if (p.xy() - was.xy()).norm() > 0.01 => tracing::debug!(
+                        tick,
+                        during = during.as_str(),
+                        object = object.as_str(),
+                        moved_mm = (p.xy() - was.xy()).norm() * 1e3,
+                        x = p.x,
+                        y = p.y,
+                        "object moved"
+                    ),
+                    None => tracing::debug!(
+                        tick,
+                        during = during.as_str(),
+                        object = object.as_str(),
+                        "object removed"
+                    ),
+                    _ => {}
+                }
+            }
+        }
+        self.step_log = Some((name.to_string(), now));
+    }
+
     fn dof(&self) -> usize {
         self.arm.len()
     }

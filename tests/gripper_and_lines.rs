@@ -365,3 +365,60 @@ fn a_tilted_grasp_comes_down_from_above_the_clutter_turned_toward_vertical() {
     );
     assert!(a(first).z < a(to).z, "turned toward vertical: {}", a(first));
 }
+
+/// A `tracing` writer into a shared buffer.
+#[derive(Clone, Default)]
+struct Captured(Arc<std::sync::Mutex<Vec<u8>>>);
+
+impl std::io::Write for Captured {
+    fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+        self.0.lock().unwrap().extend_from_slice(b);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn the_plant_logs_which_step_moved_an_object_and_where_it_went() {
+    // With debug logging the simulated plant names, per step, each object that moved more than
+    // 1 cm and where it ended: the carry moves the held cube, the release removes it.
+    let (mut ctl, pose, cfg) = off_centre_cube(0.0);
+    let program = primitives::grasp(
+        &pose,
+        0.04,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    let log = Captured::default();
+    let sink = log.clone();
+    let subscriber = tracing_subscriber::fmt()
+        .with_max_level(tracing::Level::DEBUG)
+        .with_ansi(false)
+        .with_writer(move || sink.clone())
+        .finish();
+    let out = tracing::subscriber::with_default(subscriber, || ctl.run(&program).unwrap());
+    assert_eq!(out.grasped, Some(true), "{out:?}");
+    let text = String::from_utf8(log.0.lock().unwrap().clone()).unwrap();
+    let lines: Vec<&str> = text.lines().filter(|l| l.contains("object")).collect();
+    assert!(
+        lines.iter().any(|l| l.contains("object moved")
+            && l.contains("during=\"carry\"")
+            && l.contains("cube4")),
+        "{lines:#?}"
+    );
+    assert!(
+        lines
+            .iter()
+            .any(|l| l.contains("object removed") && l.contains("during=\"gripper\"")),
+        "{lines:#?}"
+    );
+    // Nothing moved before the fingers closed on it (the approach touches nothing).
+    assert!(
+        !lines.iter().any(|l| l.contains("during=\"descend\"")),
+        "{lines:#?}"
+    );
+}

@@ -396,6 +396,7 @@ impl<R: Robot> Controller<R> {
             let step = steps[i].clone();
             i += 1;
             tracing::trace!(tick = self.tick, step = ?step, "step");
+            self.robot.step_started(step.name());
             match &step {
                 Step::Gripper(cmd, ticks) => {
                     self.gripper.set(*cmd, self.state.gripper_gap);
@@ -440,6 +441,7 @@ impl<R: Robot> Controller<R> {
                 },
             }
         }
+        self.robot.step_started("end");
         out.ticks = self.tick - start;
         out.table_contact_ticks = self.table_ticks;
         if self.out_of_ticks() {

@@ -55,4 +55,8 @@ pub trait Robot {
     fn write(&mut self, command: &Command) -> Result<()>;
     /// Advances one period (the simulated plant steps its physics once).
     fn tick(&mut self) -> Result<()>;
+    /// A primitive's step `name` begins (`"end"` after its last). The simulated plant logs, at
+    /// debug level, each object that moved more than 1 cm during the step before
+    /// (`RUST_LOG=pushgrasp::plant=debug`): where the objects that are lost leave.
+    fn step_started(&mut self, _name: &str) {}
 }

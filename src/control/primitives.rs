@@ -43,6 +43,25 @@ pub enum Step {
     CheckGrasp,
 }
 
+impl Step {
+    /// The step's kind, for logs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Step::JointToPose(_) => "joint_to_pose",
+            Step::JointToPoseScaled(..) => "carry",
+            Step::JointTo(_) => "joint_to",
+            Step::LineTo(_) => "line_to",
+            Step::Stroke(_) => "stroke",
+            Step::JointToFirst(_) => "joint_to_first",
+            Step::Descend { .. } => "descend",
+            Step::LineToFirst(_) => "line_to_first",
+            Step::RiseTo { .. } => "rise",
+            Step::Gripper(..) => "gripper",
+            Step::CheckGrasp => "check_grasp",
+        }
+    }
+}
+
 /// A primitive: its steps, and what to do when a grasp check fails.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Program {
