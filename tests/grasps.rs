@@ -60,6 +60,46 @@ fn clutter(n: usize, seed: u64) -> World {
     world
 }
 
+/// 30 seeded test-set objects as the search reads them: the fused observation cloud and its
+/// normals (the search over them reads exactly these points).
+fn dense_clutter_cloud(s: &GraspSearch) -> (Config, Cloud, Vec<[f32; 3]>) {
+    let cfg = Config::default();
+    let world = clutter(30, 2);
+    let cams = perception::cameras(&cfg.perception).unwrap();
+    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
+    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
+        &obs,
+        &cfg.workspace,
+        cfg.perception.table_clearance_m as f32,
+        s,
+    )
+    .unwrap();
+    (cfg, cloud, normals.normals)
+}
+
+/// The search with `s` over a fused cloud and its normals: (hands, kept, report).
+fn search_fused(
+    cfg: &Config,
+    cloud: &Cloud,
+    normals: &[[f32; 3]],
+    s: &GraspSearch,
+) -> (
+    Vec<GraspCandidate>,
+    Vec<GraspCandidate>,
+    pushgrasp::grasp::SearchReport,
+) {
+    generate(
+        cloud,
+        Some(normals),
+        [0.0, 0.0, 1.0],
+        &cfg.workspace,
+        None,
+        s,
+        &Seeds::new(3),
+    )
+    .unwrap()
+}
+
 /// Re-checks a candidate against the (voxelised) cloud: no point inside a finger or the base,
 /// and points between the fingers on both sides of the grasp centre.
 fn check_candidate(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch) {
@@ -300,32 +340,12 @@ fn every_hand_in_dense_clutter_is_free_of_every_point() {
     // 30 objects: neighbours up to a whole aperture beyond the sample on either side (a hand
     // placed off-centre), the case a search that looks only half an aperture around its sample
     // gets wrong.
-    let cfg = Config::default();
-    let world = clutter(30, 2);
-    let cams = perception::cameras(&cfg.perception).unwrap();
-    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
     let s = GraspSearch {
         samples: 300,
         ..GraspSearch::default()
     };
-    // The fused cloud with its normals: the search then reads exactly these points.
-    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
-        &obs,
-        &cfg.workspace,
-        cfg.perception.table_clearance_m as f32,
-        &s,
-    )
-    .unwrap();
-    let (hands, _, rep) = generate(
-        &cloud,
-        Some(&normals.normals),
-        [0.0, 0.0, 1.0],
-        &cfg.workspace,
-        None,
-        &s,
-        &Seeds::new(3),
-    )
-    .unwrap();
+    let (cfg, cloud, normals) = dense_clutter_cloud(&s);
+    let (hands, _, rep) = search_fused(&cfg, &cloud, &normals, &s);
     assert!(hands.len() > 500, "{rep:?}");
     let colliding: Vec<usize> = hands
         .iter()
@@ -488,40 +508,18 @@ fn points_on_the_way_in(g: &GraspCandidate, cloud: &[[f32; 3]], s: &GraspSearch)
 fn kept_hands_reach_their_grasp_without_meeting_the_cloud() {
     // Touching blocks: hands whose fingers are free at the grasp but whose palm (60 × 120 ×
     // 70 mm on the Robotiq) or fingers on the way in from the pre-grasp meet a neighbour.
-    let cfg = Config::default();
-    let world = clutter(30, 2);
-    let cams = perception::cameras(&cfg.perception).unwrap();
-    let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
     let with_body = GraspSearch {
         samples: 300,
         body_check: true,
         ..GraspSearch::default()
     };
     let without = GraspSearch {
-        hand: pushgrasp::grasp::HandGeometry {
-            palm: [0.0; 3],
-            ..with_body.hand
-        },
+        body_check: false,
         ..with_body.clone()
     };
-    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
-        &obs,
-        &cfg.workspace,
-        cfg.perception.table_clearance_m as f32,
-        &with_body,
-    )
-    .unwrap();
+    let (cfg, cloud, normals) = dense_clutter_cloud(&with_body);
     let kept = |s: &GraspSearch| {
-        let (_, kept, rep) = generate(
-            &cloud,
-            Some(&normals.normals),
-            [0.0, 0.0, 1.0],
-            &cfg.workspace,
-            None,
-            s,
-            &Seeds::new(3),
-        )
-        .unwrap();
+        let (_, kept, rep) = search_fused(&cfg, &cloud, &normals, s);
         (kept, rep)
     };
     let (all, rep_all) = kept(&without);

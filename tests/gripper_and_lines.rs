@@ -41,6 +41,23 @@ fn off_centre_cube(offset: f64) -> (Controller<SimPlant>, Isometry3<f64>, Config
     (ctl, pose, cfg)
 }
 
+/// The grasp primitive at `pose` for `width` as the controller `ctl` would run it.
+fn grasp_program(
+    ctl: &Controller<SimPlant>,
+    pose: &Isometry3<f64>,
+    width: f64,
+    cfg: &Config,
+) -> Program {
+    primitives::grasp(
+        pose,
+        width,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    )
+}
+
 /// Open, to the pre-grasp above `pose`, down onto it, close for `close_ticks`.
 fn approach_and_close(pose: &Isometry3<f64>, cfg: &Config, close_ticks: u64) -> Vec<Step> {
     let pre = nalgebra::Translation3::new(0.0, 0.0, cfg.control.pregrasp_m) * pose;
@@ -94,14 +111,7 @@ fn coupled_fingers_centre_an_off_centre_object_and_hold_it() {
 #[test]
 fn an_off_centre_grasp_releases_its_object_into_the_bin() {
     let (mut ctl, pose, cfg) = off_centre_cube(0.012);
-    let program = primitives::grasp(
-        &pose,
-        0.04,
-        ctl.home(),
-        &ctl.bin_pose(),
-        &ctl.gripper_model(),
-        &cfg.control,
-    );
+    let program = grasp_program(&ctl, &pose, 0.04, &cfg);
     let out = ctl.run(&program).unwrap();
     assert_eq!(out.grasped, Some(true), "{out:?}");
     assert_eq!(ctl.robot.binned, vec!["cube4".to_string()], "{out:?}");
@@ -316,14 +326,7 @@ fn a_tilted_grasp_comes_down_from_above_the_clutter_turned_toward_vertical() {
         &pushgrasp::robot::reach::grasp_frame([-0.65, 0.0, 0.046], approach, closing),
         &ctl.natural_closing(),
     );
-    let program = primitives::grasp(
-        &pose,
-        0.05,
-        ctl.home(),
-        &ctl.bin_pose(),
-        &ctl.gripper_model(),
-        &cfg.control,
-    );
+    let program = grasp_program(&ctl, &pose, 0.05, &cfg);
     let Some(Step::Descend { above, to }) = program
         .steps
         .iter()
@@ -385,14 +388,7 @@ fn the_plant_logs_which_step_moved_an_object_and_where_it_went() {
     // With debug logging the simulated plant names, per step, each object that moved more than
     // 1 cm and where it ended: the carry moves the held cube, the release removes it.
     let (mut ctl, pose, cfg) = off_centre_cube(0.0);
-    let program = primitives::grasp(
-        &pose,
-        0.04,
-        ctl.home(),
-        &ctl.bin_pose(),
-        &ctl.gripper_model(),
-        &cfg.control,
-    );
+    let program = grasp_program(&ctl, &pose, 0.04, &cfg);
     let log = Captured::default();
     let sink = log.clone();
     let subscriber = tracing_subscriber::fmt()

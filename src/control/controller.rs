@@ -322,42 +322,22 @@ impl<R: Robot> Controller<R> {
                 Some(self.joint_move(&q, scale * f))
             }
             Step::JointTo(q) => Some(self.joint_move(q, scale)),
-            Step::JointToFirst(poses) => {
-                let mut last = None;
-                for p in poses {
-                    match self.kin.ik(p, &opts) {
-                        Ok(q) => return Ok(Some(self.joint_move(&q, scale))),
-                        Err(e) => last = Some(e),
-                    }
-                }
-                return Err(
-                    last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
-                );
-            }
-            Step::Descend { above, to } => {
-                let mut last = None;
-                for (k, p) in above.iter().enumerate() {
-                    let line = self.kin.ik(p, &opts).and_then(|q| {
-                        let line = self.line_from(&q, to, self.cfg.control.free_line_speed_m_s)?;
-                        Ok((q, line))
-                    });
-                    match line {
-                        Ok((q, line)) => {
-                            tracing::trace!(waypoint = k, "descent");
-                            let mut traj = self.joint_move(&q, scale);
-                            traj.samples.extend_from_slice(&line.samples);
-                            return Ok(Some(traj));
-                        }
-                        Err(e) => {
-                            tracing::trace!(waypoint = k, error = %e, "descent waypoint skipped");
-                            last = Some(e)
-                        }
-                    }
-                }
-                return Err(
-                    last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given"))
-                );
-            }
+            Step::JointToFirst(poses) => Some(first_of(poses, |p| {
+                let q = self.kin.ik(p, &opts)?;
+                Ok(self.joint_move(&q, scale))
+            })?),
+            Step::Descend { above, to } => Some(first_of(above, |p| {
+                let q = self.kin.ik(p, &opts)?;
+                let line = self.line_timed_from(
+                    &q,
+                    to,
+                    self.cfg.control.free_line_speed_m_s,
+                    self.cfg.control.line_profile,
+                )?;
+                let mut traj = self.joint_move(&q, scale);
+                traj.samples.extend_from_slice(&line.samples);
+                Ok(traj)
+            })?),
             Step::LineToFirst(poses) => self.first_line(poses),
             Step::RiseTo { lines, joints } => self.first_line(lines).or_else(|| {
                 joints.iter().find_map(|p| {
@@ -498,11 +478,7 @@ impl<R: Robot> Controller<R> {
         self.line_timed_from(&self.q_target, p, speed, profile)
     }
 
-    /// A line from the joints `from` (not the current target), timed as [`Self::line_to`].
-    fn line_from(&self, from: &[f64], p: &Isometry3<f64>, speed: f64) -> Result<Trajectory> {
-        self.line_timed_from(from, p, speed, self.cfg.control.line_profile)
-    }
-
+    /// [`Self::line_timed`] from the joints `from` instead of the current target.
     fn line_timed_from(
         &self,
         from: &[f64],
@@ -565,4 +541,22 @@ impl<R: Robot> Controller<R> {
     pub fn home(&self) -> &[f64] {
         &self.home
     }
+}
+
+/// The first of `poses` for which `plan` succeeds (its trajectory), else the last error.
+fn first_of(
+    poses: &[Isometry3<f64>],
+    plan: impl Fn(&Isometry3<f64>) -> Result<Trajectory>,
+) -> Result<Trajectory> {
+    let mut last = None;
+    for (k, p) in poses.iter().enumerate() {
+        match plan(p) {
+            Ok(t) => {
+                tracing::trace!(waypoint = k, "waypoint taken");
+                return Ok(t);
+            }
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| crate::error::Error::invalid("waypoints", "none given")))
 }

@@ -95,6 +95,7 @@ const DESCENT_STEP_M: f64 = 0.025;
 /// `pose` turned by `fraction` of the least rotation that points its approach (x) straight
 /// down, about its own position.
 fn turned_down(pose: &Isometry3<f64>, fraction: f64) -> Isometry3<f64> {
+    // Untouched, not turned by a rounding error's worth through the slerp.
     if fraction == 0.0 {
         return *pose;
     }

@@ -874,12 +874,8 @@ pub fn body_free(
     // One ball around the swept volume holds every point either test can meet.
     let centre_x = (x_lo + base) / 2.0;
     let half = Vector3::new((base - x_lo) / 2.0, pw.max(f_out), ph.max(fh));
-    let r = g.pose.rotation.to_rotation_matrix();
-    let (a, c, b) = (
-        r.matrix().column(0).into_owned(),
-        r.matrix().column(1).into_owned(),
-        r.matrix().column(2).into_owned(),
-    );
+    let (a, c) = (g.approach(), g.closing());
+    let b = a.cross(&c);
     let o = g.pose.translation.vector;
     let ball = o + a * centre_x;
     let q = to_tree(&[ball.x as f32, ball.y as f32, ball.z as f32]);
