@@ -538,3 +538,55 @@ fn kept_hands_reach_their_grasp_without_meeting_the_cloud() {
     assert_eq!(free.len() + rep.removed_body, all.len());
     assert!(free.iter().all(|g| all.contains(g)));
 }
+
+#[test]
+fn a_low_block_keeps_top_down_hands_that_stop_at_the_table() {
+    // A 3 cm tall block: a top-down hand deepened to its fingers' full 6 cm would reach 2–3 cm
+    // into the table, which is not in the cloud; the filters then remove it (its centre is
+    // below the table top, its fingers in it).
+    let cfg = Config::default();
+    let world = lone(
+        ObjectModel::cuboid("low", 0.05, 0.05, 0.03, 0.1),
+        Isometry3::translation(-0.5, 0.0, 0.015),
+    );
+    let (vs, fused) = observe(&world, &cfg);
+    let voxel = fused.voxel_filter(search().voxel as f32).unwrap();
+    let top_down = |s: &GraspSearch| {
+        let (_, kept, rep) =
+            generate_views(&views(&vs), &cfg.workspace, None, s, &Seeds::new(1)).unwrap();
+        let down: Vec<GraspCandidate> =
+            kept.into_iter().filter(|g| g.approach().z < -0.9).collect();
+        (down, rep)
+    };
+    let (before, rep_before) = top_down(&GraspSearch {
+        stop_at_table: false,
+        ..search()
+    });
+    let stopping = search();
+    assert!(stopping.stop_at_table, "the default");
+    let (after, rep_after) = top_down(&stopping);
+    eprintln!(
+        "top-down antipodal hands kept: {} deepened freely ({} kept in all), {} stopping at the table ({})",
+        before.len(),
+        rep_before.after_filters,
+        after.len(),
+        rep_after.after_filters
+    );
+    assert!(
+        after.len() > before.len() && rep_after.after_filters > rep_before.after_filters,
+        "{} top-down hands stopping at the table against {} without",
+        after.len(),
+        before.len()
+    );
+    for g in &after {
+        // Collision-free, antipodal, fingers above the table's tolerance, and closing on the
+        // block's sides below its top.
+        check_candidate(g, &voxel.points, &stopping);
+        let bottom = pushgrasp::grasp::sampler::finger_bottom(g, &stopping.hand);
+        assert!(
+            bottom >= -stopping.table_tolerance,
+            "fingers at {bottom:.4} m"
+        );
+        assert!(g.pose.translation.z < 0.03 + stopping.hand.centre_from_tip);
+    }
+}

@@ -52,6 +52,11 @@ pub struct GraspSearch {
     pub deepen_step: f64,
     /// Fingers may reach this far below the table top (pads press into it), m. Default 0.01.
     pub table_tolerance: f64,
+    /// A hand deepened so far that its fingers would reach into the table backs off along its
+    /// approach until they stay above it (else the filters remove it: the cloud has no
+    /// table, and a top-down hand on an object lower than its fingers was never offered).
+    /// Default true (docs/decisions.md "Grasp candidates").
+    pub stop_at_table: bool,
     /// Offer only antipodal hands. Default false: the paper hands the grasp net every
     /// collision-free hand that passes the workspace and approach filters.
     pub antipodal_only: bool,
@@ -138,6 +143,7 @@ impl Default for GraspSearch {
             antipodal_only: false,
             body_check: false,
             table_tolerance: 0.01,
+            stop_at_table: true,
             pregrasp: 0.10,
             lift: 0.15,
             threads: 2,
@@ -547,72 +553,102 @@ impl Searcher<'_> {
         {
             tip += self.s.deepen_step;
         }
-        let (x0, x1) = (tip - h.depth, tip);
-        let (inner_l, inner_r) = (
-            c - h.outer_diameter / 2.0 + h.finger_width,
-            c + h.outer_diameter / 2.0 - h.finger_width,
-        );
-        let (mut ymin, mut ymax, mut count, mut left, mut right) =
-            (f64::INFINITY, f64::NEG_INFINITY, 0usize, 0usize, 0usize);
-        let (mut nl, mut nr) = (Vector3::zeros(), Vector3::zeros());
-        // A wide (45°) cone finds the contact axis a hand could turn to.
-        let cos_wide = std::f64::consts::FRAC_1_SQRT_2;
-        let (mut wl, mut wr, mut nwl, mut nwr) =
-            (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
-        let (lo, hi) = (starts[slab(x0)] as usize, starts[slab(x1) + 1] as usize);
-        for j in lo..hi {
-            let (x, y) = (xs[j], ys[j]);
-            if x >= x0 && x <= x1 && y > inner_l && y < inner_r {
-                let p = &pts[w.src[j] as usize];
-                let nn = Vector3::new(dot(&approach, &p.n), dot(&closing, &p.n), dot(&axis, &p.n));
-                count += 1;
-                ymin = ymin.min(y);
-                ymax = ymax.max(y);
-                if p.flat && nn.y <= -cos_cone {
-                    left += 1;
-                    nl += nn;
-                } else if p.flat && nn.y >= cos_cone {
-                    right += 1;
-                    nr += nn;
+        // The hand's closing region, contacts and pose with its fingertips at `tip`.
+        let hand_at = |tip: f64| -> Option<Hand> {
+            let (x0, x1) = (tip - h.depth, tip);
+            let (inner_l, inner_r) = (
+                c - h.outer_diameter / 2.0 + h.finger_width,
+                c + h.outer_diameter / 2.0 - h.finger_width,
+            );
+            let (mut ymin, mut ymax, mut count, mut left, mut right) =
+                (f64::INFINITY, f64::NEG_INFINITY, 0usize, 0usize, 0usize);
+            let (mut nl, mut nr) = (Vector3::zeros(), Vector3::zeros());
+            // A wide (45°) cone finds the contact axis a hand could turn to.
+            let cos_wide = std::f64::consts::FRAC_1_SQRT_2;
+            let (mut wl, mut wr, mut nwl, mut nwr) =
+                (0usize, 0usize, Vector3::zeros(), Vector3::zeros());
+            let (lo, hi) = (starts[slab(x0)] as usize, starts[slab(x1) + 1] as usize);
+            for j in lo..hi {
+                let (x, y) = (xs[j], ys[j]);
+                if x >= x0 && x <= x1 && y > inner_l && y < inner_r {
+                    let p = &pts[w.src[j] as usize];
+                    let nn =
+                        Vector3::new(dot(&approach, &p.n), dot(&closing, &p.n), dot(&axis, &p.n));
+                    count += 1;
+                    ymin = ymin.min(y);
+                    ymax = ymax.max(y);
+                    if p.flat && nn.y <= -cos_cone {
+                        left += 1;
+                        nl += nn;
+                    } else if p.flat && nn.y >= cos_cone {
+                        right += 1;
+                        nr += nn;
+                    }
+                    if nn.y <= -cos_wide {
+                        wl += 1;
+                        nwl += nn;
+                    } else if nn.y >= cos_wide {
+                        wr += 1;
+                        nwr += nn;
+                    }
                 }
-                if nn.y <= -cos_wide {
-                    wl += 1;
-                    nwl += nn;
-                } else if nn.y >= cos_wide {
-                    wr += 1;
-                    nwr += nn;
+            }
+            if count == 0 {
+                return None;
+            }
+            let centre_local = Vector3::new(tip - h.centre_from_tip, (ymin + ymax) / 2.0, 0.0);
+            let centre = sample + rot * centre_local;
+            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
+            let contact_axis = if wl > 0 && wr > 0 {
+                rot * (nwr.normalize() - nwl.normalize())
+            } else {
+                Vector3::zeros()
+            };
+            let wide = (wl, wr);
+            Some(Hand {
+                candidate: GraspCandidate {
+                    pose: Isometry3::from_parts(Translation3::from(centre), q),
+                    width: ymax - ymin,
+                    sample: sample.into(),
+                    quality: (left + right) as f64 / count as f64,
+                    closing_points: count,
+                    contacts: (left, right),
+                    wide_contacts: (wl, wr),
+                    hand_offset: c - (ymin + ymax) / 2.0,
+                    aligned: false,
+                    antipodal: false,
+                },
+                contact_axis,
+                sides: (rot * nl, rot * nr),
+                wide,
+            })
+        };
+        let deepest = hand_at(tip)?;
+        if !self.s.stop_at_table || finger_bottom(&deepest.candidate, h) >= -self.s.table_tolerance
+        {
+            return Some(deepest);
+        }
+        // Fingers that would reach into the table (it is not in the cloud): back off along the
+        // approach to where a hand of the same width clears it — backing off by Δ raises the
+        // fingers by −approach.z·Δ — and on while the closing region's new width keeps them
+        // in it. A hand that does not point down cannot rise this way.
+        let short = -self.s.table_tolerance - finger_bottom(&deepest.candidate, h);
+        if approach.z < -1e-3 {
+            let steps = (short / (-approach.z * self.s.deepen_step) - 1e-9)
+                .ceil()
+                .max(1.0);
+            tip -= steps * self.s.deepen_step;
+            while tip >= tip0 - 1e-12 {
+                match hand_at(tip) {
+                    Some(hand) if finger_bottom(&hand.candidate, h) >= -self.s.table_tolerance => {
+                        return Some(hand)
+                    }
+                    Some(_) => tip -= self.s.deepen_step,
+                    None => break,
                 }
             }
         }
-        if count == 0 {
-            return None;
-        }
-        let centre_local = Vector3::new(tip - h.centre_from_tip, (ymin + ymax) / 2.0, 0.0);
-        let centre = sample + rot * centre_local;
-        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
-        let contact_axis = if wl > 0 && wr > 0 {
-            rot * (nwr.normalize() - nwl.normalize())
-        } else {
-            Vector3::zeros()
-        };
-        let wide = (wl, wr);
-        Some(Hand {
-            candidate: GraspCandidate {
-                pose: Isometry3::from_parts(Translation3::from(centre), q),
-                width: ymax - ymin,
-                sample: sample.into(),
-                quality: (left + right) as f64 / count as f64,
-                closing_points: count,
-                contacts: (left, right),
-                wide_contacts: (wl, wr),
-                hand_offset: c - (ymin + ymax) / 2.0,
-                aligned: false,
-                antipodal: false,
-            },
-            contact_axis,
-            sides: (rot * nl, rot * nr),
-            wide,
-        })
+        Some(deepest)
     }
 }
 

@@ -17,7 +17,7 @@ pub enum Method {
     Ours,
     /// The ablation: VPG's push reward (0.5 for a push that changed the scene).
     OursPushReward,
-    /// VPG (Zeng et al. 2018): dense top-down grasps (not trained by this build yet).
+    /// VPG (Zeng et al. 2018): dense push and top-down grasp maps, reward 1 / 0.5.
     Vpg,
 }
 
