@@ -304,11 +304,19 @@ pub struct Row {
     pub objects: usize,
     /// Grasps that carried more than one object to the bin.
     pub multi_object_grasps: usize,
+    /// Over every trial, completed or not: held / attempted grasps, and objects picked /
+    /// actions (None without grasps, actions).
+    pub pooled_gs: Option<f64>,
+    pub pooled_ae: Option<f64>,
     pub paper: Option<(f64, f64, f64)>,
 }
 
 fn row(c: &Cell, trials: &[TrialResult]) -> Row {
+    let sum = |f: fn(&TrialResult) -> usize| trials.iter().map(f).sum::<usize>();
+    let ratio = |a: usize, b: usize| (b > 0).then(|| a as f64 / b as f64);
     Row {
+        pooled_gs: ratio(sum(|t| t.grasp_successes), sum(|t| t.grasps)),
+        pooled_ae: ratio(sum(|t| t.picked), sum(|t| t.actions)),
         label: c.entry.label.clone(),
         suite: c.suite.name(),
         metrics: metrics(trials),
@@ -333,7 +341,7 @@ fn pct(v: Option<f64>) -> String {
 
 fn table(rows: &[&Row]) -> String {
     let mut s = String::from(
-        "| Policy | Suite | Completion % | AE % | GS % | Paper C / AE / GS % | Trials | Actions | Picked | Lost | Multi-object grasps |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| Policy | Suite | Completion % | AE % | GS % | Paper C / AE / GS % | AE, GS % over all trials | Trials | Actions | Picked | Lost | Multi-object grasps |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let m = &r.metrics;
@@ -341,12 +349,14 @@ fn table(rows: &[&Row]) -> String {
             format!("{c:.1} / {ae:.1} / {gs:.1}")
         });
         s += &format!(
-            "| {} | {} | {} | {} | {} | {paper} | {} | {} | {}/{} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {paper} | {} / {} | {} | {} | {}/{} | {} | {} |\n",
             r.label,
             r.suite,
             pct(Some(m.completion)),
             pct(m.action_efficiency),
             pct(m.grasp_success),
+            pct(r.pooled_ae),
+            pct(r.pooled_gs),
             m.n_trials,
             m.actions,
             r.picked,
@@ -395,7 +405,9 @@ pub fn write(
     md += &format!(
         "Master seed {}, configuration {}, commit {}, {trials} trial(s) per scene (per arrangement, per N). \
          Completion, AE (objects / actions) and GS (held / attempted grasps) in %, AE and GS averaged over \
-         completed trials (docs/results.md defines them); the paper's numbers beside ours. Multi-object grasps \
+         completed trials (docs/results.md defines them); the paper's numbers beside ours; the same pooled over \
+         every trial, completed or not (objects picked / actions, held / attempted grasps), since a trial that \
+         lost an object does not complete. Multi-object grasps \
          carried more than one object to the bin (they let AE exceed GS). Regenerate: `pushgrasp report` with \
          the options of docs/results.md.\n\n",
         cfg.seed,

@@ -49,6 +49,15 @@ fn shards_merge_into_the_unsharded_report() {
     assert!(wa.incomplete.is_empty());
     assert_eq!(wa.rows.len(), 1);
     assert_eq!(wa.rows[0].metrics.n_trials, 2);
+    // Pooled over every trial: objects picked / actions and held / attempted grasps.
+    let r = &wa.rows[0];
+    assert!(r.metrics.actions > 0);
+    assert_eq!(
+        r.pooled_ae,
+        Some(r.picked as f64 / r.metrics.actions as f64)
+    );
+    assert!(r.pooled_gs.is_some_and(|g| (0.0..=1.0).contains(&g)));
+    assert!(read(&wa.report).contains("AE, GS % over all trials"));
     assert!(
         read(&wa.report).contains("| geometric | cases:"),
         "{}",
