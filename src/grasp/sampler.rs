@@ -553,6 +553,7 @@ impl Searcher<'_> {
         {
             tip += self.s.deepen_step;
         }
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
         // The hand's closing region, contacts and pose with its fingertips at `tip`.
         let hand_at = |tip: f64| -> Option<Hand> {
             let (x0, x1) = (tip - h.depth, tip);
@@ -598,7 +599,6 @@ impl Searcher<'_> {
             }
             let centre_local = Vector3::new(tip - h.centre_from_tip, (ymin + ymax) / 2.0, 0.0);
             let centre = sample + rot * centre_local;
-            let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(rot));
             let contact_axis = if wl > 0 && wr > 0 {
                 rot * (nwr.normalize() - nwl.normalize())
             } else {
@@ -624,25 +624,24 @@ impl Searcher<'_> {
             })
         };
         let deepest = hand_at(tip)?;
-        if !self.s.stop_at_table || finger_bottom(&deepest.candidate, h) >= -self.s.table_tolerance
-        {
+        // How far the fingers reach below the table's tolerance (≤ 0: they clear it).
+        let short = |hand: &Hand| -self.s.table_tolerance - finger_bottom(&hand.candidate, h);
+        let too_deep = short(&deepest);
+        if !self.s.stop_at_table || too_deep <= 0.0 {
             return Some(deepest);
         }
         // Fingers that would reach into the table (it is not in the cloud): back off along the
         // approach to where a hand of the same width clears it — backing off by Δ raises the
         // fingers by −approach.z·Δ — and on while the closing region's new width keeps them
         // in it. A hand that does not point down cannot rise this way.
-        let short = -self.s.table_tolerance - finger_bottom(&deepest.candidate, h);
         if approach.z < -1e-3 {
-            let steps = (short / (-approach.z * self.s.deepen_step) - 1e-9)
+            let steps = (too_deep / (-approach.z * self.s.deepen_step) - 1e-9)
                 .ceil()
                 .max(1.0);
             tip -= steps * self.s.deepen_step;
             while tip >= tip0 - 1e-12 {
                 match hand_at(tip) {
-                    Some(hand) if finger_bottom(&hand.candidate, h) >= -self.s.table_tolerance => {
-                        return Some(hand)
-                    }
+                    Some(hand) if short(&hand) <= 0.0 => return Some(hand),
                     Some(_) => tip -= self.s.deepen_step,
                     None => break,
                 }
