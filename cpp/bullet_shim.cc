@@ -422,6 +422,10 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
   for (int i = 0; i < n; ++i) {
     if (links[i].joint == JointType::Fixed) continue;
     auto motor = std::make_unique<btMultiBodyJointMotor>(mb, i, 0.0, links[i].max_force * dt_);
+    // The velocity the motor asks of the joint (its position and velocity terms together) is
+    // clamped to the drive's top speed: a joint held back by an obstacle does not spring
+    // free faster than its drive can turn.
+    if (links[i].max_speed > 0.0) motor->setRhsClamp(links[i].max_speed);
     world_->addMultiBodyConstraint(motor.get());
     robot->motors[i] = std::move(motor);
   }

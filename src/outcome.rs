@@ -24,6 +24,9 @@ pub enum OutcomeKind {
     TableCollision,
     /// The guard stopped the arm.
     GuardStop,
+    /// The arm was held back (an obstacle: its following error passed
+    /// `control.max_following_error_rad`); it stopped where it was, opened, rose and went home.
+    Blocked,
     /// The run's tick budget ended it.
     Interrupted,
 }

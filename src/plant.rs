@@ -92,6 +92,7 @@ impl SimPlant {
             pedestal: cfg.robot.pedestal,
             finger_friction: cfg.robot.finger_friction,
             link_friction: cfg.sim.friction,
+            drive_speed_factor: cfg.robot.drive_speed_factor,
         };
         let body = Arc::new(model.body(&mount));
         let map = model.body_links();

@@ -149,6 +149,8 @@ pub struct PrimitiveStats {
     pub unreachable: usize,
     pub table_collisions: usize,
     pub guard_stops: usize,
+    /// Primitives stopped with the arm held back (`blocked`).
+    pub blocked: usize,
     pub interrupted: usize,
     pub push_ticks_mean: f64,
     pub grasp_ticks_mean: f64,
@@ -178,6 +180,7 @@ impl PrimitiveStats {
                 OutcomeKind::Unreachable => s.unreachable += 1,
                 OutcomeKind::TableCollision => s.table_collisions += 1,
                 OutcomeKind::GuardStop => s.guard_stops += 1,
+                OutcomeKind::Blocked => s.blocked += 1,
                 OutcomeKind::Interrupted => s.interrupted += 1,
                 OutcomeKind::Executed => {}
             }

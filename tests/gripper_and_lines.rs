@@ -418,3 +418,104 @@ fn the_plant_logs_which_step_moved_an_object_and_where_it_went() {
         "{lines:#?}"
     );
 }
+
+/// The fastest any arm joint turns, as a fraction of its URDF speed limit, while the plant is
+/// commanded toward `target` (a posture far from where the arm is) for `ticks`.
+fn fastest_toward(cfg: &Config, target: &[f64], ticks: usize) -> f64 {
+    use pushgrasp::control::{Command, Robot, RobotState};
+    let (model, _) = robot_setup(cfg).unwrap();
+    let mut plant =
+        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, cfg, &cfg.robot.home).unwrap();
+    let limits = model.arm_speed_limits();
+    let n = plant.dof();
+    let mut state = RobotState {
+        q: vec![0.0; n],
+        qd: vec![0.0; n],
+        fingers: vec![0.0; 2],
+        ..RobotState::default()
+    };
+    let cmd = Command {
+        q: target.to_vec(),
+        qd: vec![0.0; n],
+        finger_target: 0.0,
+        finger_force: 10.0,
+    };
+    let mut fastest: f64 = 0.0;
+    for _ in 0..ticks {
+        plant.write(&cmd).unwrap();
+        plant.tick().unwrap();
+        plant.read(&mut state).unwrap();
+        for (v, l) in state.qd.iter().zip(&limits) {
+            fastest = fastest.max(v.abs() / l);
+        }
+    }
+    fastest
+}
+
+#[test]
+fn a_joint_far_behind_its_target_turns_no_faster_than_its_drive() {
+    // Half a radian at the shoulder and the elbow at once: what a blocked arm's target has
+    // run ahead by when the obstacle gives way.
+    let mut cfg = Config::default();
+    let mut target = cfg.robot.home.clone();
+    target[1] += 0.5;
+    target[3] -= 0.5;
+    let clamped = fastest_toward(&cfg, &target, 400);
+    // (Within the constraint solver's 1 %: gravity acts on the joints after the motors.)
+    assert!(clamped <= 1.01, "{clamped} of the speed limit");
+    assert!(clamped > 0.9, "the drives ran at {clamped} of their limit");
+    // Bullet's motor alone springs the joints at several times their limit.
+    cfg.robot.drive_speed_factor = 0.0;
+    let free = fastest_toward(&cfg, &target, 400);
+    assert!(free > 2.0, "{free} of the speed limit without the clamp");
+}
+
+#[test]
+fn an_arm_held_back_stops_lets_go_and_goes_home() {
+    // A line that would take the fingertips 6 cm into the table: the table holds the arm back.
+    let mut cfg = Config::default();
+    cfg.control.max_following_error_rad = 0.1;
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant =
+        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let into =
+        primitives::prefer_closing(&top_down([-0.5, 0.0, -0.06], 0.0), &ctl.natural_closing());
+    let above = nalgebra::Translation3::new(0.0, 0.0, 0.16) * into;
+    let program = Program {
+        kind: PrimitiveKind::Grasp,
+        steps: vec![Step::JointToPose(above), Step::LineTo(into)],
+        on_failure: vec![],
+    };
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(
+        out.kind,
+        pushgrasp::control::OutcomeKind::Blocked,
+        "{out:?}"
+    );
+    let fault = out.fault.as_ref().unwrap();
+    assert!(
+        fault.blocked && fault.what.contains("following error"),
+        "{fault:?}"
+    );
+    // Back home, the command where the arm is (no spring left wound).
+    let home = ctl.home().to_vec();
+    ctl.hold(200).unwrap();
+    let q = ctl.state().q.clone();
+    for (a, b) in q.iter().zip(&home) {
+        assert!((a - b).abs() < 0.01, "{q:?} against home {home:?}");
+    }
+    // Without the check the same line presses on into the table and runs to its end.
+    let mut off = cfg.clone();
+    off.control.max_following_error_rad = 0.0;
+    let (model, kin) = robot_setup(&off).unwrap();
+    let plant =
+        SimPlant::new(World::new(&off.sim).unwrap(), &model, &off, &off.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &off, &off.robot.home);
+    let out = ctl.run(&program).unwrap();
+    assert_ne!(
+        out.kind,
+        pushgrasp::control::OutcomeKind::Blocked,
+        "{out:?}"
+    );
+}

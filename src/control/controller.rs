@@ -183,7 +183,11 @@ impl<R: Robot> Controller<R> {
         let t0 = self.times.as_ref().map(|_| Instant::now());
         self.robot.read(&mut self.state)?;
         let t1 = self.times.as_ref().map(|_| Instant::now());
-        let fault = self.guard.filter(self.tick, target, &mut self.cmd.q);
+        let blocked = self.following_error_stop();
+        let fault = self
+            .guard
+            .filter(self.tick, target, &mut self.cmd.q)
+            .or(blocked);
         self.q_target.copy_from_slice(target);
         self.cmd.qd.copy_from_slice(self.guard.velocity());
         self.q_cmd.copy_from_slice(&self.cmd.q);
@@ -239,6 +243,32 @@ impl<R: Robot> Controller<R> {
     }
 
     /// Holds the current command for `ticks`.
+    /// A joint that lags its last command by more than `control.max_following_error_rad` is
+    /// held back by something (the drives track free moves to ≈ 1e-4 rad): the arm stops where
+    /// it is, as a real arm's collision detection stops it, instead of pressing on toward a
+    /// target that runs ahead and springing at it when the obstacle gives way.
+    fn following_error_stop(&mut self) -> Option<GuardFault> {
+        let limit = self.cfg.control.max_following_error_rad;
+        if limit <= 0.0 || self.guard.fault().is_some() {
+            return None;
+        }
+        let (joint, error) = self
+            .state
+            .q
+            .iter()
+            .zip(&self.q_cmd)
+            .map(|(q, c)| (q - c).abs())
+            .enumerate()
+            .fold(
+                (0, 0.0),
+                |best, (j, e)| if e > best.1 { (j, e) } else { best },
+            );
+        (error > limit).then(|| {
+            self.guard
+                .stop_blocked(self.tick, joint, error, limit, &self.state.q)
+        })
+    }
+
     pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
         // The held target in a buffer of its own (reused: holding allocates nothing).
         let mut q = std::mem::take(&mut self.q_hold);
@@ -420,6 +450,14 @@ impl<R: Robot> Controller<R> {
                     }
                 },
             }
+        }
+        if out.kind == OutcomeKind::GuardStop && out.fault.as_ref().is_some_and(|f| f.blocked) {
+            // Held back: let go of whatever the fingers hold, rise clear and go home.
+            out.kind = OutcomeKind::Blocked;
+            self.robot.step_started("retreat");
+            self.retreat()?;
+            let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
+            self.follow(&home)?;
         }
         self.robot.step_started("end");
         out.ticks = self.tick - start;

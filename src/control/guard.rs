@@ -14,6 +14,8 @@ pub struct GuardFault {
     pub joint: usize,
     /// What was wrong.
     pub what: String,
+    /// The arm was held back (a following error), not commanded wrong.
+    pub blocked: bool,
 }
 
 /// Limits per joint.
@@ -69,6 +71,33 @@ impl Guard {
         self.fault = None;
     }
 
+    /// Stops the arm where it is, `measured`: the output holds that position from now on (no
+    /// spring toward a target it could not reach) and a fault is latched. For an arm held
+    /// back by an obstacle, whose following error passed `limit` on `joint`.
+    pub fn stop_blocked(
+        &mut self,
+        tick: u64,
+        joint: usize,
+        error: f64,
+        limit: f64,
+        measured: &[f64],
+    ) -> GuardFault {
+        self.q.copy_from_slice(measured);
+        self.prev_raw.copy_from_slice(measured);
+        self.v.iter_mut().for_each(|v| *v = 0.0);
+        let f = GuardFault {
+            tick,
+            joint,
+            what: format!(
+                "following error {error:.3} rad over the limit {limit:.3}: the arm is held back"
+            ),
+            blocked: true,
+        };
+        tracing::debug!(tick, joint, what = %f.what, "blocked stop");
+        self.fault = Some(f.clone());
+        f
+    }
+
     /// Last output velocity, rad/s.
     pub fn velocity(&self) -> &[f64] {
         &self.v
@@ -100,6 +129,7 @@ impl Guard {
                         tick,
                         joint: j,
                         what,
+                        blocked: false,
                     };
                     tracing::warn!(tick, joint = j, what = %f.what, "guard stop");
                     self.fault = Some(f.clone());

@@ -66,6 +66,14 @@ pub struct ControlConfig {
     pub bin_half: [f64; 2],
     /// Expected width of VPG's top-down grasps and the scripted ones, m. Default 0.06.
     pub topdown_grasp_width_m: f64,
+    /// The largest lag of a joint behind its command, rad, before the controller takes the arm
+    /// for held back by an obstacle and stops it there (then opens, rises and goes home: the
+    /// outcome `blocked`). Free moves track within ≈ 1e-4 rad, a hand pressing into clutter
+    /// or closing on an object lags up to ≈ 0.06, and more with the drives' speed clamp
+    /// (`robot.drive_speed_factor`), which leaves a lagging joint little speed to catch up:
+    /// at 0.1 it stopped a quarter of all actions (docs/decisions.md "Robot"). 0 = no check
+    /// (the default).
+    pub max_following_error_rad: f64,
     /// How the decision task runs: "inline" (default), "worker" (overlapped with the servo
     /// task's L ticks of holding; the same trajectory) or "real_time" (ticks paced to the wall
     /// clock).
@@ -96,6 +104,7 @@ impl Default for ControlConfig {
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.14, 0.14],
             topdown_grasp_width_m: 0.06,
+            max_following_error_rad: 0.0,
             decision_mode: crate::control::DecisionMode::Inline,
         }
     }
@@ -128,6 +137,13 @@ impl ControlConfig {
                 o,
                 "control.close_ticks",
                 "close_ticks must be > 0 and push_clearance_m >= 0",
+            ));
+        }
+        if !nonneg(c.max_following_error_rad) {
+            return Err(bad(
+                o,
+                "control.max_following_error_rad",
+                "must be >= 0 (0 = no check)",
             ));
         }
         if c.release_ticks == 0 {

@@ -412,6 +412,9 @@ pub struct Mount {
     pub finger_friction: f64,
     /// Friction of the other links.
     pub link_friction: f64,
+    /// The arm drives' top speed as a fraction of each joint's URDF velocity limit (0: no
+    /// limit beyond the force limit).
+    pub drive_speed_factor: f64,
 }
 
 impl RobotModel {
@@ -510,6 +513,11 @@ impl RobotModel {
                     .map(|(at, s)| (to_com * at, shape(s)))
                     .collect(),
                 max_force: j.effort,
+                max_speed: if self.fingers.contains(&ji) || matches!(j.kind, JointKind::Fixed) {
+                    0.0
+                } else {
+                    mount.drive_speed_factor * j.velocity
+                },
                 friction: if self.fingers.contains(&ji) {
                     mount.finger_friction
                 } else {

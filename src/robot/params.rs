@@ -31,6 +31,11 @@ pub struct RobotConfig {
     pub kp: f64,
     /// Motor velocity gain (kd). Default 1.0.
     pub kd: f64,
+    /// The arm drives' top speed as a fraction of the URDF's velocity limits: the velocity a
+    /// joint motor asks for is clamped to it, so a joint held back by an obstacle (its target
+    /// run ahead) does not spring free faster than a real drive could turn (docs/decisions.md
+    /// "Robot"). 0 = no clamp (Bullet's motor alone, the force limit its only bound). Default 1.
+    pub drive_speed_factor: f64,
     /// Finger-pad friction (Bullet multiplies it with the object's: 3.0 × 0.6 = 1.8, rubber pads;
     /// docs/decisions.md "Robot"). Default 3.0.
     pub finger_friction: f64,
@@ -56,6 +61,7 @@ impl Default for RobotConfig {
             speed_scale: 0.9,
             kp: 0.3,
             kd: 1.0,
+            drive_speed_factor: 1.0,
             finger_friction: 3.0,
             finger_kp: 0.5,
             finger_kd: 0.5,
@@ -101,6 +107,15 @@ impl RobotConfig {
         )?;
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
             return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));
+        }
+        if !(r.drive_speed_factor == 0.0 || r.drive_speed_factor >= r.speed_scale)
+            || !r.drive_speed_factor.is_finite()
+        {
+            return Err(bad(
+                o,
+                "robot.drive_speed_factor",
+                "must be 0 (no clamp) or at least speed_scale (slower drives would lag every planned move)",
+            ));
         }
         r.ik.validate(o)
     }

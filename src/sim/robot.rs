@@ -46,6 +46,8 @@ pub struct BodyLink {
     pub shapes: Vec<(Isometry3<f64>, BodyShape)>,
     /// Motor limit, N or N·m.
     pub max_force: f64,
+    /// The drive's top speed (rad/s or m/s); 0 = unlimited.
+    pub max_speed: f64,
     pub friction: f64,
     /// Offset from this link's centre-of-mass frame to its URDF link frame.
     pub com_to_link: Isometry3<f64>,
@@ -228,6 +230,7 @@ impl World {
                 shape_start: start,
                 shape_count: shapes.len() as u32 - start,
                 max_force: l.max_force,
+                max_speed: l.max_speed,
                 friction: l.friction,
             });
         }
