@@ -72,7 +72,24 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
     }
     let mut kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
     kin.ik = cfg.robot.ik;
+    if let Some((half, c)) = mount(cfg).pedestal_box() {
+        kin.set_obstacles(&[(
+            [c[0] - half[0], c[1] - half[1], c[2] - half[2]],
+            [c[0] + half[0], c[1] + half[1], c[2] + half[2]],
+        )]);
+    }
     Ok((model, kin))
+}
+
+/// How the configured robot is mounted and built into the simulator.
+pub fn mount(cfg: &Config) -> crate::robot::model::Mount {
+    crate::robot::model::Mount {
+        base: base_pose(cfg),
+        pedestal: cfg.robot.pedestal,
+        finger_friction: cfg.robot.finger_friction,
+        link_friction: cfg.sim.friction,
+        drive_speed_factor: cfg.robot.drive_speed_factor,
+    }
 }
 
 /// The configured base pose.
@@ -87,13 +104,7 @@ pub fn base_pose(cfg: &Config) -> Isometry3<f64> {
 impl SimPlant {
     /// Adds the robot to `world` at the arm posture `q_arm`, fingers open.
     pub fn new(mut world: World, model: &RobotModel, cfg: &Config, q_arm: &[f64]) -> Result<Self> {
-        let mount = crate::robot::model::Mount {
-            base: base_pose(cfg),
-            pedestal: cfg.robot.pedestal,
-            finger_friction: cfg.robot.finger_friction,
-            link_friction: cfg.sim.friction,
-            drive_speed_factor: cfg.robot.drive_speed_factor,
-        };
+        let mount = mount(cfg);
         let body = Arc::new(model.body(&mount));
         let map = model.body_links();
         let arm: Vec<usize> = model

@@ -250,6 +250,33 @@ fn the_mounting_reaches_the_workspace() {
     let cfg = Config::default();
     let (_, kin) = robot_setup(&cfg).unwrap();
     let r = reach::reachability(&kin, &cfg.workspace, 0.04, &IkOptions::default());
-    assert!(r.topdown >= 0.999, "top-down reach {r:?}");
+    // The row along the near edge beside the pedestal is out of top-down reach: the wrist's
+    // 6 cm link, straight above the hand, would touch the pedestal's face 5.6 cm away.
+    assert!(r.topdown >= 0.95, "top-down reach {r:?}");
     assert!(r.side >= 0.999, "side reach over the inner 80 % {r:?}");
+    let mut bare = cfg.clone();
+    bare.robot.pedestal = false;
+    let (_, kin) = robot_setup(&bare).unwrap();
+    let r = reach::reachability(&kin, &bare.workspace, 0.04, &IkOptions::default());
+    assert!(
+        r.topdown >= 0.999,
+        "top-down reach without the pedestal {r:?}"
+    );
+}
+
+#[test]
+fn a_posture_that_presses_the_arm_into_its_pedestal_is_refused() {
+    let cfg = Config::default();
+    let (_, kin) = robot_setup(&cfg).unwrap();
+    assert!(kin.clear_of_obstacles(&cfg.robot.rest));
+    assert!(kin.clear_of_obstacles(&cfg.robot.home));
+    // Traced (random-10, seed 2, trial 3): a tilted grasp's approach held the sixth link on
+    // the pedestal's edge; this is where the line's target had run to.
+    let pressed = [0.8669, -2.0740, -0.1645, 1.6930, 1.0469, 0.9177, 0.8368];
+    assert!(!kin.clear_of_obstacles(&pressed));
+    // Without a pedestal nothing is in the way.
+    let mut bare = cfg.clone();
+    bare.robot.pedestal = false;
+    let (_, kin) = robot_setup(&bare).unwrap();
+    assert!(kin.clear_of_obstacles(&pressed));
 }

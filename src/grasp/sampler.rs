@@ -944,8 +944,8 @@ pub fn finger_bottom(g: &GraspCandidate, hand: &HandGeometry) -> f64 {
 /// The grasp as the arm can execute it, or `None`: of its two symmetric forms, the one whose
 /// closing axis is nearer `natural` (the arm's at rest, so the wrist does not turn half a turn)
 /// first. Executable means the pre-grasp has an IK solution, the approach line from it reaches
-/// the grasp without an IK branch jump, and one of the lift heights the primitive tries is
-/// reachable by a line from there.
+/// the grasp without an IK branch jump, neither posture puts a link into the pedestal, and one
+/// of the lift heights the primitive tries is reachable by a line from there.
 pub fn executable(
     kin: &Kinematics,
     g: &GraspCandidate,
@@ -976,6 +976,11 @@ fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> b
     let Some(q) = kin.line_reachable(&q_pre, pose) else {
         return false;
     };
+    // An arm pressed on its own pedestal is held back there (and, before the drives' speed
+    // clamp, sprang free across the clutter): such a posture is not executable.
+    if !(kin.clear_of_obstacles(&q_pre) && kin.clear_of_obstacles(&q)) {
+        return false;
+    }
     crate::control::primitives::lift_heights(search.lift)
         .iter()
         .any(|h| {

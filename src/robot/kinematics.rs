@@ -87,6 +87,90 @@ pub struct Kinematics {
     pub rest: Vec<f64>,
     /// IK tolerances and effort of planned moves (`robot.ik`); the line checks derive theirs.
     pub ik: IkOptions,
+    /// Fixed boxes the arm's links must stay out of (the pedestal): world-frame (min, max).
+    obstacles: Vec<([f64; 3], [f64; 3])>,
+    /// Per link: whether it is mounted on an obstacle (touches one at the rest posture, as the
+    /// first links touch the pedestal they stand on) and so left out of the check.
+    mounted: Vec<bool>,
+}
+
+/// The extent of a link shape posed at `t` along world axis `i`: (min, max).
+fn shape_extent(shape: &LinkShape, t: &Isometry3<f64>, i: usize) -> (f64, f64) {
+    let m = t.rotation.to_rotation_matrix();
+    let m = m.matrix();
+    let c = t.translation.vector[i];
+    let half = match shape {
+        LinkShape::Box { half } => {
+            m[(i, 0)].abs() * half[0] + m[(i, 1)].abs() * half[1] + m[(i, 2)].abs() * half[2]
+        }
+        LinkShape::Sphere { radius } => *radius,
+        LinkShape::Cylinder {
+            radius,
+            half_length,
+        } => {
+            let a = m[(i, 2)].abs();
+            a * half_length + radius * (1.0 - a * a).max(0.0).sqrt()
+        }
+        LinkShape::Capsule {
+            radius,
+            half_length,
+        } => m[(i, 2)].abs() * half_length + radius,
+        LinkShape::Hull { points } => {
+            return points
+                .iter()
+                .map(|p| (t * nalgebra::Point3::from(*p))[i])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v), hi.max(v))
+                })
+        }
+    };
+    (c - half, c + half)
+}
+
+/// Whether a link shape posed at `t` comes within `margin` of the box (`lo`, `hi`): exact for
+/// spheres, for cylinders and capsules by the distance of their axis (sampled every 5 mm) to the
+/// box against the radius (a cylinder's rim corners count as a capsule's caps), by the shape's
+/// bounding box otherwise.
+fn shape_near_box(
+    shape: &LinkShape,
+    t: &Isometry3<f64>,
+    (lo, hi): (&[f64; 3], &[f64; 3]),
+    margin: f64,
+) -> bool {
+    let dist = |p: &Vector3<f64>| {
+        (0..3)
+            .map(|i| (lo[i] - p[i]).max(p[i] - hi[i]).max(0.0).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    match shape {
+        LinkShape::Sphere { radius } => dist(&t.translation.vector) < radius + margin,
+        LinkShape::Cylinder {
+            radius,
+            half_length,
+        }
+        | LinkShape::Capsule {
+            radius,
+            half_length,
+        } => {
+            let reach = if matches!(shape, LinkShape::Capsule { .. }) {
+                half_length + radius
+            } else {
+                *half_length
+            };
+            let axis = t.rotation * Vector3::z();
+            let n = ((2.0 * reach / 0.005).ceil() as usize).max(1);
+            (0..=n).any(|k| {
+                let s = -reach + 2.0 * reach * k as f64 / n as f64;
+                let along = s.clamp(-half_length, *half_length);
+                dist(&(t.translation.vector + axis * along)) < radius + margin
+            })
+        }
+        _ => (0..3).all(|i| {
+            let (a, b) = shape_extent(shape, t, i);
+            b > lo[i] - margin && a < hi[i] + margin
+        }),
+    }
 }
 
 fn motion(kind: JointKind, axis: &nalgebra::Unit<Vector3<f64>>, q: f64) -> Isometry3<f64> {
@@ -117,12 +201,58 @@ impl Kinematics {
                 format!("{} values for {} joints", rest.len(), model.dof()),
             ));
         }
+        let links = model.links.len();
         Ok(Self {
             model,
             base,
             rest,
             ik: IkOptions::default(),
+            obstacles: Vec::new(),
+            mounted: vec![false; links],
         })
+    }
+
+    /// Sets the fixed boxes (world (min, max), m) the arm's links are checked against; links
+    /// touching one at the rest posture stand on it and are left out.
+    pub fn set_obstacles(&mut self, boxes: &[([f64; 3], [f64; 3])]) {
+        self.obstacles = boxes.to_vec();
+        self.mounted = vec![false; self.model.links.len()];
+        let rest = self.rest.clone();
+        self.mounted = self.links_in_obstacles(&rest, 0.01);
+    }
+
+    /// Per link: whether its collision geometry's box (fingers open) comes within `margin` of
+    /// an obstacle at arm joints `q` (the root and mounted links never do).
+    fn links_in_obstacles(&self, q: &[f64], margin: f64) -> Vec<bool> {
+        let frames = self.link_frames(q, &self.open_fingers());
+        (0..self.model.links.len())
+            .map(|li| {
+                let link = &self.model.links[li];
+                li != self.model.root
+                    && !self.mounted[li]
+                    && self.obstacles.iter().any(|(lo, hi)| {
+                        link.shapes.iter().any(|(at, shape)| {
+                            shape_near_box(shape, &(frames[li] * at), (lo, hi), margin)
+                        })
+                    })
+            })
+            .collect()
+    }
+
+    /// Whether the arm at `q` (fingers open) keeps every link that does not stand on an
+    /// obstacle (the pedestal) out of it (cylinders and capsules tested as capsules, boxes and
+    /// hulls by their bounding boxes, so such a link near an edge may be refused that would
+    /// pass by it).
+    pub fn clear_of_obstacles(&self, q: &[f64]) -> bool {
+        self.obstacles.is_empty() || !self.links_in_obstacles(q, 0.0).iter().any(|b| *b)
+    }
+
+    fn open_fingers(&self) -> Vec<f64> {
+        self.model
+            .fingers
+            .iter()
+            .map(|&f| self.model.joints[f].upper)
+            .collect()
     }
 
     /// World frame of every link for arm joint values `q` and finger values `fingers`.
@@ -339,32 +469,7 @@ impl Kinematics {
             }
             let mut low = f64::INFINITY;
             for (at, shape) in &link.shapes {
-                let t = frames[li] * at;
-                let r = t.rotation.to_rotation_matrix();
-                let m = r.matrix();
-                let z = t.translation.vector.z;
-                let az = m[(2, 2)].abs();
-                let l = match shape {
-                    LinkShape::Box { half } => {
-                        z - (m[(2, 0)].abs() * half[0]
-                            + m[(2, 1)].abs() * half[1]
-                            + m[(2, 2)].abs() * half[2])
-                    }
-                    LinkShape::Sphere { radius } => z - radius,
-                    LinkShape::Cylinder {
-                        radius,
-                        half_length,
-                    } => z - (az * half_length + radius * (1.0 - az * az).max(0.0).sqrt()),
-                    LinkShape::Capsule {
-                        radius,
-                        half_length,
-                    } => z - az * half_length - radius,
-                    LinkShape::Hull { points } => points
-                        .iter()
-                        .map(|p| (t * nalgebra::Point3::from(*p)).z)
-                        .fold(f64::INFINITY, f64::min),
-                };
-                low = low.min(l);
+                low = low.min(shape_extent(shape, &(frames[li] * at), 2).0);
             }
             out.push((li, low));
         }
@@ -373,13 +478,7 @@ impl Kinematics {
 
     /// Whether the arm at `q` (fingers open) is clear of the table (z = 0) by `margin`.
     pub fn clear_of_table(&self, q: &[f64], margin: f64) -> bool {
-        let open: Vec<f64> = self
-            .model
-            .fingers
-            .iter()
-            .map(|&f| self.model.joints[f].upper)
-            .collect();
-        self.lowest_points(q, &open)
+        self.lowest_points(q, &self.open_fingers())
             .iter()
             .all(|(_, z)| *z >= margin)
     }

@@ -417,6 +417,14 @@ pub struct Mount {
     pub drive_speed_factor: f64,
 }
 
+impl Mount {
+    /// The static pedestal under an elevated base, if any: half extents and centre, m.
+    pub fn pedestal_box(&self) -> Option<([f64; 3], [f64; 3])> {
+        let t = self.base.translation.vector;
+        (self.pedestal && t.z > 0.001).then(|| ([0.12, 0.12, t.z / 2.0], [t.x, t.y, t.z / 2.0]))
+    }
+}
+
 impl RobotModel {
     /// Multibody link per joint (`None` for frame-only leaf links, which physics drops).
     pub fn body_links(&self) -> Vec<Option<usize>> {
@@ -527,11 +535,7 @@ impl RobotModel {
             });
         }
         let root = &self.links[self.root];
-        let z = mount.base.translation.vector.z;
-        let pedestal = (mount.pedestal && z > 0.001).then(|| {
-            let t = mount.base.translation.vector;
-            ([0.12, 0.12, z / 2.0], [t.x, t.y, z / 2.0])
-        });
+        let pedestal = mount.pedestal_box();
         // The fingers move together, as the gripper's linkage moves them.
         let finger_links: Vec<usize> = self
             .body_links()

@@ -90,7 +90,7 @@ pub fn reachability_with(
     };
     let ok = |target: &Isometry3<f64>| {
         kin.ik(target, opts)
-            .is_ok_and(|q| kin.clear_of_table(&q, -0.001))
+            .is_ok_and(|q| kin.clear_of_table(&q, -0.001) && kin.clear_of_obstacles(&q))
     };
     let all = grid(ws.x[0], ws.x[1], ws.y[0], ws.y[1]);
     let yaws = [
