@@ -2,9 +2,24 @@
 //! that run the Q-networks to `pushgrasp-nets` beside it — or, with none there, says which
 //! binary is missing and how to build it (crates/nets/tests/handoff.rs runs the handover).
 
-use std::process::Command;
+use std::process::{Command, Output};
 
 const BIN: &str = env!("CARGO_BIN_EXE_pushgrasp");
+
+/// Runs a freshly copied binary. A process another test forks at that moment can inherit the
+/// copy's still-open write handle, and the kernel then refuses to run the copy (ETXTBSY) until
+/// that process has exec'd: retried.
+fn output_of(cmd: &mut Command) -> Output {
+    for _ in 0..100 {
+        match cmd.output() {
+            Err(e) if e.kind() == std::io::ErrorKind::ExecutableFileBusy => {
+                std::thread::sleep(std::time::Duration::from_millis(20))
+            }
+            r => return r.unwrap(),
+        }
+    }
+    panic!("the copied binary stayed busy for 2 s");
+}
 
 #[test]
 fn the_binary_links_no_libtorch() {
@@ -30,11 +45,7 @@ fn a_nets_command_without_pushgrasp_nets_names_it() {
         &["bench", "nets", "--repeat", "1"][..],
         &["eval", "--policy", "model:x.ot", "--out", "unused"][..],
     ] {
-        let o = Command::new(&alone)
-            .args(args)
-            .env_remove("CARGO")
-            .output()
-            .unwrap();
+        let o = output_of(Command::new(&alone).args(args).env_remove("CARGO"));
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
         assert!(
@@ -44,9 +55,6 @@ fn a_nets_command_without_pushgrasp_nets_names_it() {
         assert!(!err.contains("panicked"), "{err}");
     }
     // The rest runs here.
-    let o = Command::new(&alone)
-        .args(["robot", "--no-reach", "--json"])
-        .output()
-        .unwrap();
+    let o = output_of(Command::new(&alone).args(["robot", "--no-reach", "--json"]));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -242,7 +242,6 @@ impl<R: Robot> Controller<R> {
         Ok(fault)
     }
 
-    /// Holds the current command for `ticks`.
     /// A joint that lags its last command by more than `control.max_following_error_rad` is
     /// held back by something (the drives track free moves to ≈ 1e-4 rad): the arm stops where
     /// it is, as a real arm's collision detection stops it, instead of pressing on toward a
@@ -269,6 +268,7 @@ impl<R: Robot> Controller<R> {
         })
     }
 
+    /// Holds the current command for `ticks`.
     pub fn hold(&mut self, ticks: u64) -> Result<Option<GuardFault>> {
         // The held target in a buffer of its own (reused: holding allocates nothing).
         let mut q = std::mem::take(&mut self.q_hold);

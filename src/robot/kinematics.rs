@@ -153,16 +153,10 @@ fn shape_near_box(
             radius,
             half_length,
         } => {
-            let reach = if matches!(shape, LinkShape::Capsule { .. }) {
-                half_length + radius
-            } else {
-                *half_length
-            };
             let axis = t.rotation * Vector3::z();
-            let n = ((2.0 * reach / 0.005).ceil() as usize).max(1);
+            let n = ((2.0 * half_length / 0.005).ceil() as usize).max(1);
             (0..=n).any(|k| {
-                let s = -reach + 2.0 * reach * k as f64 / n as f64;
-                let along = s.clamp(-half_length, *half_length);
+                let along = -half_length + 2.0 * half_length * k as f64 / n as f64;
                 dist(&(t.translation.vector + axis * along)) < radius + margin
             })
         }
@@ -221,8 +215,8 @@ impl Kinematics {
         self.mounted = self.links_in_obstacles(&rest, 0.01);
     }
 
-    /// Per link: whether its collision geometry's box (fingers open) comes within `margin` of
-    /// an obstacle at arm joints `q` (the root and mounted links never do).
+    /// Per link: whether its collision geometry (fingers open) comes within `margin` of an
+    /// obstacle at arm joints `q` (the root and mounted links never do).
     fn links_in_obstacles(&self, q: &[f64], margin: f64) -> Vec<bool> {
         let frames = self.link_frames(q, &self.open_fingers());
         (0..self.model.links.len())
