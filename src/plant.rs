@@ -70,7 +70,14 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
             ),
         });
     }
-    let mut kin = Kinematics::new(model.clone(), base_pose(cfg), cfg.robot.rest.clone())?;
+    let kin = kinematics(model.clone(), cfg, cfg.robot.rest.clone())?;
+    Ok((model, kin))
+}
+
+/// The kinematics of `model` as the config mounts it, with rest posture `rest`: its IK options,
+/// and the pedestal, if any, as the obstacle its links are kept out of.
+pub fn kinematics(model: Arc<RobotModel>, cfg: &Config, rest: Vec<f64>) -> Result<Kinematics> {
+    let mut kin = Kinematics::new(model, base_pose(cfg), rest)?;
     kin.ik = cfg.robot.ik;
     if let Some((half, c)) = mount(cfg).pedestal_box() {
         kin.set_obstacles(&[(
@@ -78,7 +85,7 @@ pub fn robot_setup(cfg: &Config) -> Result<(Arc<RobotModel>, Kinematics)> {
             [c[0] + half[0], c[1] + half[1], c[2] + half[2]],
         )]);
     }
-    Ok((model, kin))
+    Ok(kin)
 }
 
 /// How the configured robot is mounted and built into the simulator.

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use super::{parse_xyz, Report};
 use pushgrasp::config::Config;
-use pushgrasp::robot::{model::JointKind, reach, Kinematics, RobotModel};
+use pushgrasp::robot::{model::JointKind, reach, RobotModel};
 
 #[derive(Args)]
 pub struct RobotArgs {
@@ -117,8 +117,7 @@ pub fn robot(mut cfg: Config, a: RobotArgs) -> Result<()> {
     } else {
         vec![0.0; model.dof()]
     };
-    let mut kin = Kinematics::new(model.clone(), pushgrasp::plant::base_pose(&cfg), rest)?;
-    kin.ik = cfg.robot.ik;
+    let kin = pushgrasp::plant::kinematics(model.clone(), &cfg, rest)?;
     let t = Instant::now();
     let r = (!a.no_reach).then(|| {
         tracing::info!(spacing = a.spacing, "checking reachability");
