@@ -443,9 +443,7 @@ impl<R: Robot> Controller<R> {
                     Err(e) => {
                         out.kind = OutcomeKind::Unreachable;
                         out.detail = Some(e.to_string());
-                        self.retreat()?;
-                        let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
-                        self.follow(&home)?;
+                        self.retreat_home()?;
                         break;
                     }
                 },
@@ -455,9 +453,7 @@ impl<R: Robot> Controller<R> {
             // Held back: let go of whatever the fingers hold, rise clear and go home.
             out.kind = OutcomeKind::Blocked;
             self.robot.step_started("retreat");
-            self.retreat()?;
-            let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
-            self.follow(&home)?;
+            self.retreat_home()?;
         }
         self.robot.step_started("end");
         out.ticks = self.tick - start;
@@ -472,10 +468,11 @@ impl<R: Robot> Controller<R> {
         Ok(out)
     }
 
-    /// After an unreachable step: open the gripper where the arm is (whatever it holds stays in
-    /// the workspace), then rise straight up as far as the arm can (to the transfer height, or
-    /// less near the base), so the joint move home that follows sweeps over the clutter.
-    fn retreat(&mut self) -> Result<()> {
+    /// After an unreachable or blocked step: open the gripper where the arm is (whatever it
+    /// holds stays in the workspace), rise straight up as far as the arm can (to the transfer
+    /// height, or less near the base), so that the joint move home sweeps over the clutter,
+    /// then go home.
+    fn retreat_home(&mut self) -> Result<()> {
         self.gripper
             .set(super::GripperCommand::OPEN, self.state.gripper_gap);
         self.hold(200)?;
@@ -489,11 +486,11 @@ impl<R: Robot> Controller<R> {
         if let Some(rise) = self.first_line(&ups) {
             self.follow(&rise)?;
         }
+        let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
+        self.follow(&home)?;
         Ok(())
     }
 
-    /// A Cartesian line of the tool from the current target to `p`, at the configured line
-    /// speed within the scaled joint speed limits.
     /// A joint move from the current target to `to` at `scale` of the speed limits, timed by
     /// `control.profile`.
     fn joint_move(&self, to: &[f64], scale: f64) -> Trajectory {

@@ -210,27 +210,25 @@ impl Kinematics {
     /// touching one at the rest posture stand on it and are left out.
     pub fn set_obstacles(&mut self, boxes: &[([f64; 3], [f64; 3])]) {
         self.obstacles = boxes.to_vec();
+        // Measured with no link left out yet.
         self.mounted = vec![false; self.model.links.len()];
-        let rest = self.rest.clone();
-        self.mounted = self.links_in_obstacles(&rest, 0.01);
+        let frames = self.link_frames(&self.rest, &self.open_fingers());
+        self.mounted = (0..self.model.links.len())
+            .map(|li| self.link_in_obstacles(&frames, li, 0.01))
+            .collect();
     }
 
-    /// Per link: whether its collision geometry (fingers open) comes within `margin` of an
-    /// obstacle at arm joints `q` (the root and mounted links never do).
-    fn links_in_obstacles(&self, q: &[f64], margin: f64) -> Vec<bool> {
-        let frames = self.link_frames(q, &self.open_fingers());
-        (0..self.model.links.len())
-            .map(|li| {
-                let link = &self.model.links[li];
-                li != self.model.root
-                    && !self.mounted[li]
-                    && self.obstacles.iter().any(|(lo, hi)| {
-                        link.shapes.iter().any(|(at, shape)| {
-                            shape_near_box(shape, &(frames[li] * at), (lo, hi), margin)
-                        })
-                    })
+    /// Whether link `li`'s collision geometry, the links posed at `frames`, comes within
+    /// `margin` of an obstacle (the root and mounted links never do).
+    fn link_in_obstacles(&self, frames: &[Isometry3<f64>], li: usize, margin: f64) -> bool {
+        li != self.model.root
+            && !self.mounted[li]
+            && self.obstacles.iter().any(|(lo, hi)| {
+                self.model.links[li]
+                    .shapes
+                    .iter()
+                    .any(|(at, shape)| shape_near_box(shape, &(frames[li] * at), (lo, hi), margin))
             })
-            .collect()
     }
 
     /// Whether the arm at `q` (fingers open) keeps every link that does not stand on an
@@ -238,7 +236,11 @@ impl Kinematics {
     /// hulls by their bounding boxes, so such a link near an edge may be refused that would
     /// pass by it).
     pub fn clear_of_obstacles(&self, q: &[f64]) -> bool {
-        self.obstacles.is_empty() || !self.links_in_obstacles(q, 0.0).iter().any(|b| *b)
+        if self.obstacles.is_empty() {
+            return true;
+        }
+        let frames = self.link_frames(q, &self.open_fingers());
+        !(0..self.model.links.len()).any(|li| self.link_in_obstacles(&frames, li, 0.0))
     }
 
     fn open_fingers(&self) -> Vec<f64> {
