@@ -590,3 +590,42 @@ fn a_low_block_keeps_top_down_hands_that_stop_at_the_table() {
         assert!(g.pose.translation.z < 0.03 + stopping.hand.centre_from_tip);
     }
 }
+
+#[test]
+fn the_approach_filter_removes_exactly_the_hands_tilted_past_its_bound() {
+    // Dense clutter offers hands from pointing down to nearly horizontal; a 45° bound keeps
+    // the steeper ones unchanged and removes the rest, and a bound past π/2 is refused.
+    let all = GraspSearch {
+        samples: 300,
+        ..GraspSearch::default()
+    };
+    assert_eq!(all.max_tilt, std::f64::consts::FRAC_PI_2, "the default");
+    let bound = 45f64.to_radians();
+    let steep = GraspSearch {
+        max_tilt: bound,
+        ..all.clone()
+    };
+    let (cfg, cloud, normals) = dense_clutter_cloud(&all);
+    let (_, kept_all, rep_all) = search_fused(&cfg, &cloud, &normals, &all);
+    let (_, kept, rep) = search_fused(&cfg, &cloud, &normals, &steep);
+    let tilt = |g: &GraspCandidate| (-g.approach().z).acos();
+    let past = kept_all.iter().filter(|g| tilt(g) > bound).count();
+    assert!(past > 10, "the bound has hands to remove: {rep_all:?}");
+    assert!(kept.iter().all(|g| tilt(g) <= bound));
+    assert_eq!(kept.len() + past, kept_all.len());
+    // (A tilted hand the table filter removed before is now removed by the approach filter.)
+    assert_eq!(
+        rep.removed_approach + rep.removed_table,
+        rep_all.removed_approach + rep_all.removed_table + past
+    );
+    assert!(rep.removed_approach >= rep_all.removed_approach + past);
+    assert!(kept.iter().all(|g| kept_all.contains(g)));
+    let err = GraspSearch {
+        max_tilt: 2.0,
+        ..all.clone()
+    }
+    .validate("cfg.toml")
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("grasp.max_tilt"), "{err}");
+}

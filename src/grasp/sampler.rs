@@ -57,6 +57,10 @@ pub struct GraspSearch {
     /// table, and a top-down hand on an object lower than its fingers was never offered).
     /// Default true (docs/decisions.md "Grasp candidates").
     pub stop_at_table: bool,
+    /// The approach filter: hands whose approach is further than this from pointing straight
+    /// down are removed, rad. Default π/2 (none pointing up; the paper filters by approach
+    /// direction without giving its bound).
+    pub max_tilt: f64,
     /// Offer only antipodal hands. Default false: the paper hands the grasp net every
     /// collision-free hand that passes the workspace and approach filters.
     pub antipodal_only: bool,
@@ -90,6 +94,7 @@ impl GraspSearch {
                 ("normal_radius", self.normal_radius),
                 ("friction_cone", self.friction_cone),
                 ("axis_tolerance", self.axis_tolerance),
+                ("max_tilt", self.max_tilt),
                 ("deepen_step", self.deepen_step),
                 ("hand.finger_width", h.finger_width),
                 ("hand.outer_diameter", h.outer_diameter),
@@ -112,6 +117,13 @@ impl GraspSearch {
                 o,
                 "grasp.hand.outer_diameter",
                 "must exceed two finger widths",
+            ));
+        }
+        if self.max_tilt > std::f64::consts::FRAC_PI_2 {
+            return Err(bad(
+                o,
+                "grasp.max_tilt",
+                "must be at most π/2 (1.5708) rad: a hand pointing up comes from under the table",
             ));
         }
         if self.samples == 0 || self.orientations == 0 || self.placements == 0 {
@@ -140,6 +152,7 @@ impl Default for GraspSearch {
             max_contact_curvature: 0.05,
             axis_tolerance: 10f64.to_radians(),
             deepen_step: 0.005,
+            max_tilt: std::f64::consts::FRAC_PI_2,
             antipodal_only: false,
             body_check: false,
             table_tolerance: 0.01,
@@ -853,7 +866,7 @@ pub fn generate_views(
         let pre = g.pose.translation.vector - g.approach() * search.pregrasp;
         if !in_ws(&g.pose.translation.vector) || !in_ws(&pre) {
             rep.removed_workspace += 1;
-        } else if g.approach().z > 0.0 {
+        } else if g.approach().z > 0.0 || (-g.approach().z).acos() > search.max_tilt {
             rep.removed_approach += 1;
         } else if finger_bottom(&g, &search.hand) < -search.table_tolerance {
             rep.removed_table += 1;
