@@ -254,6 +254,7 @@ pub fn run_cells(
         let run = if n > 1 {
             let d = dir.join(format!("shard-{i}-of-{n}"));
             if o.resume && complete(&d)? {
+                eval::run::check_resume(cfg, &eval_opts(d))?;
                 CellRun::Kept
             } else {
                 eval::run::run_eval_with(cfg, &eval_opts(d), &|_, _| {}, step)?;
@@ -262,7 +263,10 @@ pub fn run_cells(
         } else {
             let whole = complete(&dir)?;
             match complete_shards(&dir).filter(|_| !whole) {
-                _ if o.resume && whole => CellRun::Kept,
+                _ if o.resume && whole => {
+                    eval::run::check_resume(cfg, &eval_opts(dir.clone()))?;
+                    CellRun::Kept
+                }
                 Some(shards) => {
                     eval::merge(&shards, &dir)?;
                     CellRun::Merged

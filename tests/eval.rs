@@ -96,6 +96,36 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
     ] {
         assert!(b.join(f).exists(), "{f} missing");
     }
+    // Resuming another run's records is refused naming what differs: the seed here...
+    let other = Config {
+        seed: cfg.seed + 1,
+        ..cfg.clone()
+    };
+    let e = run_eval(&other, &resume, &none).unwrap_err().to_string();
+    assert!(e.contains("--resume") && e.contains("seed"), "{e}");
+    // ...or a saved model whose weights file changed under the same path.
+    let weights = tmp.path().join("m.ot");
+    let policy = format!("model:{}", weights.display());
+    let meta_path = b.join("run.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta_path).unwrap()).unwrap();
+    meta["policy"] = policy.clone().into();
+    meta["model"] = format!("{:016x}", pushgrasp::rng::fnv1a(b"first weights")).into();
+    std::fs::write(&meta_path, meta.to_string()).unwrap();
+    let as_model = EvalOptions {
+        policy,
+        ..resume.clone()
+    };
+    std::fs::write(&weights, b"first weights").unwrap();
+    pushgrasp::eval::run::check_resume(&cfg, &as_model).unwrap();
+    std::fs::write(&weights, b"retrained weights").unwrap();
+    let e = pushgrasp::eval::run::check_resume(&cfg, &as_model)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("model fingerprint") && e.contains("run.json"),
+        "{e}"
+    );
 }
 
 #[test]

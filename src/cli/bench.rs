@@ -433,6 +433,7 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                 light_width: a.light_width.unwrap_or(cfg.policy.light_width),
                 rotations: cfg.policy.rotations,
                 rotate: a.rotate.unwrap_or(cfg.policy.rotate),
+                grasp_input: cfg.policy.grasp_input,
             };
             let threads = a.threads.unwrap_or(cfg.threads);
             pushgrasp_nets::bench::nets::latency(&cfg, spec, threads, a.candidates, a.repeat)?

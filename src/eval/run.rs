@@ -382,6 +382,85 @@ struct RunMeta {
     seed: u64,
     config_hash: String,
     suite_trials: usize,
+    /// A saved model's fingerprint (FNV-1a of its weights file; absent in older records and
+    /// for the baselines): a run resumed after the file changed would mix two models' trials.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model: Option<String>,
+}
+
+impl RunMeta {
+    /// The first field in which a run recorded as `self` differs from `now`, if any (a
+    /// fingerprint the older record lacks is not compared).
+    fn differs(&self, now: &RunMeta) -> Option<String> {
+        let named = [
+            ("policy", &self.policy, &now.policy),
+            ("suite", &self.suite, &now.suite),
+        ];
+        if let Some((f, a, b)) = named.iter().find(|(_, a, b)| a != b) {
+            return Some(format!("{f} {a:?} recorded, {b:?} now"));
+        }
+        if self.seed != now.seed {
+            return Some(format!("seed {} recorded, {} now", self.seed, now.seed));
+        }
+        if let (Some(a), Some(b)) = (&self.model, &now.model) {
+            if a != b {
+                return Some(format!(
+                    "model fingerprint {a} recorded, {b} now (the weights file changed)"
+                ));
+            }
+        }
+        (self.config_hash != now.config_hash).then(|| {
+            format!(
+                "config_hash {} recorded, {} now (another configuration, or a build with other settings)",
+                self.config_hash, now.config_hash
+            )
+        })
+    }
+}
+
+fn run_meta(cfg: &Config, opts: &EvalOptions, suite_trials: usize) -> Result<RunMeta> {
+    Ok(RunMeta {
+        policy: opts.policy.clone(),
+        suite: opts.suite.name(),
+        seed: cfg.seed,
+        config_hash: cfg.hash(),
+        suite_trials,
+        model: model_fingerprint(&opts.policy)?,
+    })
+}
+
+/// Refuses to go on with the records in `dir` when its `run.json` is another run's.
+fn check_recorded(dir: &Path, meta: &RunMeta) -> Result<()> {
+    let path = dir.join("run.json");
+    if !path.exists() {
+        return Ok(());
+    }
+    let before: RunMeta = read_json(&path)?;
+    match before.differs(meta) {
+        Some(d) => Err(Error::invalid(
+            "--resume",
+            format!(
+                "{} is another run's: {d}; --force without --resume replaces it",
+                path.display()
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Whether `opts.out`'s records may be kept or continued by this run (same policy and model,
+/// suite, seed and configuration); an error naming what differs otherwise.
+pub fn check_resume(cfg: &Config, opts: &EvalOptions) -> Result<()> {
+    check_recorded(&opts.out, &run_meta(cfg, opts, 0)?)
+}
+
+/// A `model:PATH` policy's fingerprint: FNV-1a of the weights file's bytes.
+fn model_fingerprint(policy: &str) -> Result<Option<String>> {
+    let Some(path) = policy.strip_prefix("model:") else {
+        return Ok(None);
+    };
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    Ok(Some(format!("{:016x}", crate::rng::fnv1a(&bytes))))
 }
 
 /// Runs the evaluation and writes its records under `opts.out`.
@@ -424,14 +503,11 @@ pub fn run_eval_with(
     if opts.force && !opts.resume && recorded > 0 {
         std::fs::remove_dir_all(&trials_dir).map_err(|e| Error::io(&trials_dir, e))?;
     }
+    let meta = run_meta(cfg, opts, specs.len())?;
+    if opts.resume && recorded > 0 {
+        check_recorded(&opts.out, &meta)?;
+    }
     std::fs::create_dir_all(&trials_dir).map_err(|e| Error::io(&opts.out, e))?;
-    let meta = RunMeta {
-        policy: opts.policy.clone(),
-        suite: opts.suite.name(),
-        seed: cfg.seed,
-        config_hash: cfg.hash(),
-        suite_trials: specs.len(),
-    };
     write_json(&opts.out.join("run.json"), &meta)?;
     let results: Mutex<Vec<Option<TrialResult>>> = Mutex::new(vec![None; mine.len()]);
     let wall: Mutex<Vec<(usize, f64, Vec<StepWall>)>> = Mutex::new(Vec::new());
@@ -609,23 +685,10 @@ pub fn merge(dirs: &[PathBuf], out: &Path) -> Result<EvalReport> {
     for d in dirs {
         let m: RunMeta = read_json(&d.join("run.json"))?;
         if let Some(first) = &meta {
-            if (
-                first.policy.as_str(),
-                first.suite.as_str(),
-                first.seed,
-                first.config_hash.as_str(),
-            ) != (
-                m.policy.as_str(),
-                m.suite.as_str(),
-                m.seed,
-                m.config_hash.as_str(),
-            ) {
+            if let Some(diff) = first.differs(&m) {
                 return Err(Error::invalid(
                     "merge",
-                    format!(
-                        "{} is from another run (policy, suite, seed or config differ)",
-                        d.display()
-                    ),
+                    format!("{} is from another run: {diff}", d.display()),
                 ));
             }
         } else {

@@ -103,6 +103,19 @@ pub const FEATURE_NAMES: [&str; FEATURE_LEN] = [
     "wide_contacts_weaker_per_10",
 ];
 
+/// Each feature's typical value and spread: the mean and standard deviation over the 5618
+/// grasps executed in three 3000-action training runs (rounded; means of the symmetric
+/// components set to 0). A grasp scorer built with `GraspInput::Standardised` feeds its
+/// layers (feature − mean) / std, so that every feature moves its weights alike
+/// (docs/decisions.md "Learning").
+pub const FEATURE_MEAN: [f32; FEATURE_LEN] = [
+    0.0, 0.0, 0.025, 0.0, 0.0, -0.75, 0.68, 0.0, 0.0, 0.06, 0.17, 5.6, 0.025, 3.8, 7.5,
+];
+/// See [`FEATURE_MEAN`].
+pub const FEATURE_STD: [f32; FEATURE_LEN] = [
+    0.09, 0.1, 0.012, 0.39, 0.45, 0.23, 0.35, 0.61, 0.2, 0.029, 0.15, 2.4, 0.012, 4.3, 5.8,
+];
+
 /// Hand geometry for the search, m (default: the Robotiq pinch hand).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

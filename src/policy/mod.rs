@@ -15,7 +15,7 @@ pub mod spec;
 
 pub use observation::{Action, Decision, Observation, Policy};
 pub use q::QValues;
-pub use spec::{Architecture, NetSpec, NetsMeta, ObservationSpec, TrainingMeta};
+pub use spec::{Architecture, GraspInput, NetSpec, NetsMeta, ObservationSpec, TrainingMeta};
 
 use std::path::Path;
 use std::sync::OnceLock;

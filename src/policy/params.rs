@@ -20,8 +20,16 @@ pub struct PolicyConfig {
     pub rotate: crate::policy::spec::RotateMode,
     /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
     pub imagenet_weights: Option<std::path::PathBuf>,
+    /// How the paper's grasp scorer reads a candidate's features: "standardised" (default;
+    /// centred and scaled, docs/decisions.md "Learning") or "raw".
+    pub grasp_input: crate::policy::spec::GraspInput,
     /// SGD learning rate. Default 1e-4 (VPG's).
     pub learning_rate: f64,
+    /// SGD learning rate of the paper's grasp scorer's fully connected layers (the colour
+    /// trunk under them keeps `learning_rate`). Default 1e-3: at VPG's 1e-4, with one
+    /// executed candidate per update, the layers had learned almost nothing after 3000
+    /// actions (docs/decisions.md "Learning").
+    pub grasp_head_learning_rate: f64,
     /// SGD momentum. Default 0.9 (VPG's).
     pub momentum: f64,
     /// SGD weight decay. Default 2e-5 (VPG's).
@@ -36,7 +44,9 @@ impl Default for PolicyConfig {
             rotations: 16,
             rotate: crate::policy::spec::RotateMode::Features,
             imagenet_weights: None,
+            grasp_input: crate::policy::spec::GraspInput::Standardised,
             learning_rate: 1e-4,
+            grasp_head_learning_rate: 1e-3,
             momentum: 0.9,
             weight_decay: 2e-5,
         }
@@ -51,7 +61,14 @@ impl PolicyConfig {
         if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
             return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));
         }
-        all_positive(o, "policy", &[("learning_rate", self.learning_rate)])?;
+        all_positive(
+            o,
+            "policy",
+            &[
+                ("learning_rate", self.learning_rate),
+                ("grasp_head_learning_rate", self.grasp_head_learning_rate),
+            ],
+        )?;
         if !(nonneg(self.momentum) && self.momentum < 1.0 && nonneg(self.weight_decay)) {
             return Err(bad(
                 o,

@@ -48,7 +48,19 @@ pub enum Architecture {
     Vpg,
 }
 
-/// What to build: everything that fixes the variables' names and shapes.
+/// What the grasp scorer feeds its layers of a candidate's features.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum GraspInput {
+    /// The features as they are (models saved before the choice existed).
+    #[default]
+    Raw,
+    /// Centred and scaled by `grasp::FEATURE_MEAN` / `FEATURE_STD`.
+    Standardised,
+}
+
+/// What to build: everything that fixes the variables' names and shapes, and how the nets
+/// read their input.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetSpec {
@@ -59,6 +71,9 @@ pub struct NetSpec {
     /// Push (and VPG grasp) rotations.
     pub rotations: i64,
     pub rotate: RotateMode,
+    /// The paper's grasp scorer's feature input (absent in older metadata: raw).
+    #[serde(default)]
+    pub grasp_input: GraspInput,
 }
 
 /// The metadata written next to a weights file (`<file>.meta.json`).

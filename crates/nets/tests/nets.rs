@@ -28,6 +28,7 @@ fn spec(
         light_width: 16,
         rotations,
         rotate,
+        grasp_input: pushgrasp::policy::GraspInput::Standardised,
     }
 }
 
@@ -51,8 +52,11 @@ fn paper(
     }
 }
 
+/// `n` candidates with features spread as real candidates' are, at random pixels.
 fn candidates(n: i64, side: i64) -> (Tensor, Tensor) {
-    let f = Tensor::randn(&[n, GRASP_FEATURES], (Kind::Float, Device::Cpu));
+    let mean = Tensor::of_slice(&pushgrasp::grasp::FEATURE_MEAN).unsqueeze(0);
+    let sd = Tensor::of_slice(&pushgrasp::grasp::FEATURE_STD).unsqueeze(0);
+    let f = Tensor::randn(&[n, GRASP_FEATURES], (Kind::Float, Device::Cpu)) * sd + mean;
     let px = Tensor::randint(side, &[n, 2], (Kind::Int64, Device::Cpu));
     (f, px)
 }
@@ -408,4 +412,64 @@ fn torchvision_named_densenet_weights_load_into_every_trunk() {
     )
     .unwrap();
     assert!(light.load_imagenet(&file).is_err());
+}
+
+#[test]
+fn a_standardised_grasp_net_feeds_its_layers_the_centred_scaled_features() {
+    // Same seed, same weights: the standardised net on features f scores as the raw net on
+    // (f − mean) / std.
+    let _serial = serial();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
+    let raw_spec = NetSpec {
+        grasp_input: pushgrasp::policy::GraspInput::Raw,
+        ..spec(Architecture::Paper, TrunkKind::Light, 4, RotateMode::Inputs)
+    };
+    let std_spec = NetSpec {
+        grasp_input: pushgrasp::policy::GraspInput::Standardised,
+        ..raw_spec
+    };
+    let (raw, std) = (
+        Nets::new(raw_spec, 4).unwrap(),
+        Nets::new(std_spec, 4).unwrap(),
+    );
+    let (color, _) = inputs(64, 6);
+    let (f, px) = candidates(12, 64);
+    let mean = Tensor::of_slice(&pushgrasp::grasp::FEATURE_MEAN).unsqueeze(0);
+    let sd = Tensor::of_slice(&pushgrasp::grasp::FEATURE_STD).unsqueeze(0);
+    let scaled = (&f - mean) / sd;
+    let q = |n: &Nets, x: &Tensor| {
+        let (_, g) = paper(n);
+        g.logits(&g.feature_map(&color, false).unwrap(), x, &px)
+            .unwrap()
+    };
+    let (a, b) = (q(&std, &f), q(&raw, &scaled));
+    assert!(a.allclose(&b, 1e-5, 1e-5, false), "{a:?} {b:?}");
+    assert!(!q(&raw, &f).allclose(&a, 1e-3, 1e-3, false));
+}
+
+#[test]
+fn a_model_saved_before_standardised_grasp_input_loads_reading_raw_features() {
+    // The shipped models' metadata predates the choice: they load as trained, on the raw
+    // features; asking for the other input is a clear error naming the file.
+    let _g = serial();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/ours.ot");
+    let text = std::fs::read_to_string(pushgrasp::policy::spec::meta_path(&path)).unwrap();
+    let shipped_raw = !text.contains("grasp_input");
+    let (nets, meta) = Nets::load_model(&path, &pushgrasp::config::Config::default()).unwrap();
+    if shipped_raw {
+        assert_eq!(nets.spec.grasp_input, pushgrasp::policy::GraspInput::Raw);
+    }
+    assert_eq!(nets.spec, meta.spec);
+    let other = NetSpec {
+        grasp_input: match meta.spec.grasp_input {
+            pushgrasp::policy::GraspInput::Raw => pushgrasp::policy::GraspInput::Standardised,
+            pushgrasp::policy::GraspInput::Standardised => pushgrasp::policy::GraspInput::Raw,
+        },
+        ..meta.spec
+    };
+    let e = Nets::load(&path, other)
+        .err()
+        .expect("mismatch")
+        .to_string();
+    assert!(e.contains("ours.ot") && e.contains("grasp_input"), "{e}");
 }

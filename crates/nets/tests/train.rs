@@ -10,9 +10,8 @@ use pushgrasp::config::Config;
 use pushgrasp::env::Env;
 use pushgrasp::rng::Seeds;
 use pushgrasp::sim::ShapeSet;
-use pushgrasp_nets::learn::sgd::Sgd;
 use pushgrasp_nets::learn::trainer::{
-    future_value, grasp_step, read_log, spec_of, target_push_q, LogLine,
+    future_value, grasp_optimiser, grasp_step, read_log, spec_of, target_push_q, LogLine,
 };
 use pushgrasp_nets::policy::learned::{candidate_tensors, evaluate};
 use pushgrasp_nets::policy::{Nets, TargetNet};
@@ -257,11 +256,13 @@ fn a_run_killed_with_sigkill_resumes_from_its_last_checkpoint() {
 }
 
 /// Candidates of a settled scene with a label the features determine (antipodal hands are
-/// "held"), split by index into halves; the scorer, trained on one half, should rank the
-/// other half's positives first.
-fn scorer_auc(shuffle: bool) -> f64 {
+/// "held"), split by index into halves; the scorer, trained with the trainer's optimiser
+/// under `policy` on one pass over 150 of one half (one update per candidate, as training
+/// makes one per executed grasp), should rank the other half's positives first.
+fn scorer_auc(shuffle: bool, policy: pushgrasp::policy::params::PolicyConfig) -> f64 {
     let cfg = Config {
         threads: 1,
+        policy,
         ..Default::default()
     };
     let mut env = Env::new(&cfg, Seeds::new(5)).unwrap();
@@ -286,24 +287,22 @@ fn scorer_auc(shuffle: bool) -> f64 {
     }
     let centre = cfg.workspace.centre();
     let nets = Nets::new(spec_of(&cfg), 1).unwrap();
-    let mut opt = Sgd::new("grasp.", 1e-3, 0.9, 2e-5);
+    let mut opt = grasp_optimiser(&cfg.policy, "grasp.");
     let h = &obs.heightmap;
     let feats: Vec<[f32; 15]> = obs.candidates.iter().map(|g| g.features(centre)).collect();
     let (_, pixels) = candidate_tensors(&obs, centre);
     let px: Vec<i64> = Vec::from(&pixels.flatten(0, -1));
     let train_idx: Vec<usize> = (0..n).filter(|i| i % 2 == 0).collect();
-    for _epoch in 0..4 {
-        for &i in train_idx.iter().take(150) {
-            grasp_step(
-                &nets,
-                &mut opt,
-                h,
-                &feats[i],
-                (px[2 * i] as usize, px[2 * i + 1] as usize),
-                labels[i],
-            )
-            .unwrap();
-        }
+    for &i in train_idx.iter().take(150) {
+        grasp_step(
+            &nets,
+            &mut opt,
+            h,
+            &feats[i],
+            (px[2 * i] as usize, px[2 * i + 1] as usize),
+            labels[i],
+        )
+        .unwrap();
     }
     let q = evaluate(&nets, &obs, centre).unwrap();
     let test: Vec<usize> = (0..n).filter(|i| i % 2 == 1).collect();
@@ -325,8 +324,9 @@ fn scorer_auc(shuffle: bool) -> f64 {
 
 #[test]
 fn the_grasp_scorer_learns_a_ranking_and_not_from_shuffled_labels() {
-    let learned = scorer_auc(false);
-    let shuffled = scorer_auc(true);
+    let default = pushgrasp::policy::params::PolicyConfig::default();
+    let learned = scorer_auc(false, default.clone());
+    let shuffled = scorer_auc(true, default);
     eprintln!("grasp scorer AUC: trained {learned:.3}, shuffled labels {shuffled:.3}");
     assert!(learned > 0.8, "AUC after training {learned:.3}");
     assert!(
@@ -535,4 +535,38 @@ fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() 
         },
     );
     assert_eq!(p.decide(&obs).action, first);
+}
+
+#[test]
+fn the_grasp_scorers_layers_step_at_their_own_rate() {
+    // The same gradient on a trunk variable and a layer variable of the grasp net: the layer
+    // moves by its own rate, the trunk by the common one; the push net is not in the group.
+    let vs = tch::nn::VarStore::new(tch::Device::Cpu);
+    let root = vs.root();
+    let trunk = (&root / "grasp" / "color").zeros("w", &[2]);
+    let layer = (&root / "grasp" / "fc1").zeros("w", &[2]);
+    let push = (&root / "push").zeros("w", &[2]);
+    let p = pushgrasp::policy::params::PolicyConfig {
+        momentum: 0.0,
+        weight_decay: 0.0,
+        ..Default::default()
+    };
+    let mut opt = grasp_optimiser(&p, "grasp.");
+    opt.zero_grad(&vs);
+    (trunk.sum(tch::Kind::Float) + layer.sum(tch::Kind::Float) + push.sum(tch::Kind::Float))
+        .backward();
+    opt.step(&vs);
+    let at = |t: &tch::Tensor| t.double_value(&[0]);
+    assert!(
+        (at(&trunk) + p.learning_rate).abs() < 1e-9,
+        "{}",
+        at(&trunk)
+    );
+    assert!(
+        (at(&layer) + p.grasp_head_learning_rate).abs() < 1e-9,
+        "{}",
+        at(&layer)
+    );
+    assert_eq!(at(&push), 0.0);
+    assert!(p.grasp_head_learning_rate > p.learning_rate, "the default");
 }

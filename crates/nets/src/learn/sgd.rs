@@ -2,7 +2,8 @@
 //! `torch.optim.SGD` computes it (dampening 0, no Nesterov): g ← ∇ + wd·w; b ← μ·b + g (b = g
 //! on the first step); w ← w − lr·b. Written here rather than taken from tch because tch's
 //! optimiser cannot save or restore its momentum buffers, and a resumed run must continue
-//! with exactly the buffers it stopped with.
+//! with exactly the buffers it stopped with. A group may give the variables under a prefix
+//! their own rate (the grasp scorer's layers, `policy.grasp_head_learning_rate`).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -16,6 +17,8 @@ pub struct Sgd {
     pub lr: f64,
     pub momentum: f64,
     pub weight_decay: f64,
+    /// Variables under this prefix step at their own rate (the grasp scorer's layers).
+    head: Option<(String, f64)>,
     buffers: BTreeMap<String, Tensor>,
     /// Steps taken.
     pub steps: u64,
@@ -29,8 +32,25 @@ impl Sgd {
             lr,
             momentum,
             weight_decay,
+            head: None,
             buffers: BTreeMap::new(),
             steps: 0,
+        }
+    }
+
+    /// The variables under `prefix` (within the group) step at `lr` instead.
+    pub fn with_head(self, prefix: &str, lr: f64) -> Self {
+        Self {
+            head: Some((prefix.into(), lr)),
+            ..self
+        }
+    }
+
+    /// The learning rate of the variable `name`.
+    fn lr_of(&self, name: &str) -> f64 {
+        match &self.head {
+            Some((prefix, lr)) if name.starts_with(prefix.as_str()) => *lr,
+            _ => self.lr,
         }
     }
 
@@ -50,9 +70,10 @@ impl Sgd {
 
     /// One step on the gradients the last backward pass left.
     pub fn step(&mut self, vs: &tch::nn::VarStore) {
-        let (lr, mu, wd) = (self.lr, self.momentum, self.weight_decay);
+        let (mu, wd) = (self.momentum, self.weight_decay);
         tch::no_grad(|| {
             for (name, mut w) in self.group(vs) {
+                let lr = self.lr_of(&name);
                 let g = w.grad();
                 if !g.defined() {
                     continue;

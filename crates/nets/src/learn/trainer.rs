@@ -175,6 +175,13 @@ pub fn spec_for(cfg: &Config, method: Method) -> NetSpec {
     }
 }
 
+/// The grasp net's optimiser over the variables under `prefix`: the config's SGD, the paper's
+/// grasp scorer's layers at their own rate (VPG's grasp FCN has none).
+pub fn grasp_optimiser(p: &pushgrasp::policy::params::PolicyConfig, prefix: &str) -> Sgd {
+    Sgd::new(prefix, p.learning_rate, p.momentum, p.weight_decay)
+        .with_head("grasp.fc", p.grasp_head_learning_rate)
+}
+
 /// The paper's nets' spec of a config.
 pub fn spec_of(cfg: &Config) -> NetSpec {
     NetSpec {
@@ -183,6 +190,7 @@ pub fn spec_of(cfg: &Config) -> NetSpec {
         light_width: cfg.policy.light_width,
         rotations: cfg.policy.rotations,
         rotate: cfg.policy.rotate,
+        grasp_input: cfg.policy.grasp_input,
     }
 }
 
@@ -335,7 +343,7 @@ impl Trainer {
             cfg: cfg.clone(),
             tc: cfg.train.clone(),
             opt_push: Sgd::new(push_prefix, p.learning_rate, p.momentum, p.weight_decay),
-            opt_grasp: Sgd::new(grasp_prefix, p.learning_rate, p.momentum, p.weight_decay),
+            opt_grasp: grasp_optimiser(p, grasp_prefix),
             opts,
             policy,
             target,

@@ -7,6 +7,7 @@ use tch::{Kind, Tensor};
 
 use super::trunk::{Trunk, TrunkKind};
 use pushgrasp::error::{Error, Result};
+use pushgrasp::policy::GraspInput;
 
 /// Length of a candidate's feature vector (DESIGN.md "Conventions": centre relative to the
 /// workspace centre (3), approach (3), closing axis (3), width, antipodal quality, closing-region
@@ -19,6 +20,8 @@ pub const PIXEL_FEATURES: i64 = 32;
 /// Scores grasp candidates.
 #[derive(Debug)]
 pub struct GraspNet {
+    /// How the features enter the layers.
+    input: GraspInput,
     trunk: Trunk,
     convs: nn::SequentialT,
     fc1: nn::Linear,
@@ -27,7 +30,7 @@ pub struct GraspNet {
 
 impl GraspNet {
     /// Builds the net under `p`.
-    pub fn new(p: &nn::Path, trunk: TrunkKind, light_width: i64) -> Self {
+    pub fn new(p: &nn::Path, trunk: TrunkKind, light_width: i64, input: GraspInput) -> Self {
         let trunk = Trunk::new(&(p / "color"), trunk, light_width);
         let cp = p / "convs";
         let convs = nn::seq_t()
@@ -65,6 +68,7 @@ impl GraspNet {
         );
         let fc2 = nn::linear(p / "fc2", 64, 1, Default::default());
         Self {
+            input,
             trunk,
             convs,
             fc1,
@@ -89,7 +93,7 @@ impl GraspNet {
             .squeeze_dim(0))
     }
 
-    /// Logits [N] for candidates with features [N, 13] at heightmap pixels [N, 2] (row, col; i64).
+    /// Logits [N] for candidates with features [N, GRASP_FEATURES] at heightmap pixels [N, 2] (row, col; i64).
     pub fn logits(
         &self,
         feature_map: &Tensor,
@@ -124,7 +128,16 @@ impl GraspNet {
         let flat = feature_map.view([fs[0], h * w]);
         let idx = &rows * w + &cols;
         let per = flat.index_select(1, &idx).transpose(0, 1);
-        let x = Tensor::cat(&[per, candidates.to_kind(Kind::Float)], 1);
+        let features = candidates.to_kind(Kind::Float);
+        let features = match self.input {
+            GraspInput::Raw => features,
+            GraspInput::Standardised => {
+                let mean = Tensor::of_slice(&pushgrasp::grasp::FEATURE_MEAN);
+                let std = Tensor::of_slice(&pushgrasp::grasp::FEATURE_STD);
+                (features - mean.unsqueeze(0)) / std.unsqueeze(0)
+            }
+        };
+        let x = Tensor::cat(&[per, features], 1);
         Ok(self
             .fc2
             .forward(&self.fc1.forward(&x).relu())

@@ -47,7 +47,12 @@ impl Nets {
                     spec.rotations,
                     spec.rotate,
                 ),
-                grasp: GraspNet::new(&(&root / "grasp"), spec.trunk, spec.light_width),
+                grasp: GraspNet::new(
+                    &(&root / "grasp"),
+                    spec.trunk,
+                    spec.light_width,
+                    spec.grasp_input,
+                ),
             },
             Architecture::Vpg => NetsKind::Vpg(VpgNets::new(
                 &(&root / "vpg"),
