@@ -250,6 +250,7 @@ pub fn run_cells(
             mesh_dir: o.mesh_dir.clone(),
             save_images: None,
             viewer: None,
+            story: false,
         };
         let run = if n > 1 {
             let d = dir.join(format!("shard-{i}-of-{n}"));

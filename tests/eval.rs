@@ -38,12 +38,34 @@ fn geometric_clears_lone_objects_and_results_are_reproducible() {
     assert_eq!(a.metrics.completion, 1.0);
     // Non-antipodal hands are offered too now: a first grasp may fail before one holds.
     assert!(a.metrics.grasp_success.unwrap() >= 0.5, "{:?}", a.metrics);
-    // Same run again, with two workers: byte-identical results.
-    run_eval(&cfg, &opts(&cases, tmp.path().join("b"), 2, (1, 1)), &none).unwrap();
+    // Same run again, with two workers and each trial drawn: byte-identical results, and a
+    // story per trial with a panel per action.
+    let drawn = EvalOptions {
+        story: true,
+        ..opts(&cases, tmp.path().join("b"), 2, (1, 1))
+    };
+    run_eval(&cfg, &drawn, &none).unwrap();
     assert_eq!(
         results(&tmp.path().join("a")),
         results(&tmp.path().join("b"))
     );
+    let hm = &cfg.perception;
+    let (rows, cols) = pushgrasp::perception::heightmap::Heightmap::shape(
+        &cfg.workspace,
+        hm.heightmap_resolution_m,
+    )
+    .unwrap();
+    for t in &a.trials {
+        let png = tmp.path().join(format!("b/story/trial_{:05}.png", t.index));
+        let size = image::image_dimensions(&png).unwrap();
+        assert_eq!(
+            size,
+            pushgrasp::eval::story::picture_size(t.actions, rows, cols),
+            "{}: {} actions",
+            png.display(),
+            t.actions
+        );
+    }
     // Two shards merged equal the unsharded run.
     run_eval(&cfg, &opts(&cases, tmp.path().join("s1"), 1, (1, 2)), &none).unwrap();
     run_eval(&cfg, &opts(&cases, tmp.path().join("s2"), 1, (2, 2)), &none).unwrap();

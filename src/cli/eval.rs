@@ -54,6 +54,11 @@ pub struct EvalArgs {
     /// map of a learned policy) under DIR/trial_NNNNN/.
     #[arg(long, value_name = "DIR")]
     save_images: Option<PathBuf>,
+    /// Draw each trial as a strip of pictures, one per action: the heightmap the policy saw
+    /// with the grasp or push it chose, green where it held or moved something, red where not
+    /// (OUT/story/trial_NNNNN.png).
+    #[arg(long)]
+    story: bool,
     /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
     /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
     /// needs a build with `--features rerun`.
@@ -110,6 +115,9 @@ struct EvalOutput {
     sim_seconds_mean: f64,
     wall_s: f64,
     out: PathBuf,
+    /// Where the trials' strips of pictures are (`--story`, the demo).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    story: Option<PathBuf>,
     trials: Vec<TrialSummary>,
     /// The paper's table for the human-readable output.
     #[serde(skip)]
@@ -133,6 +141,7 @@ impl EvalOutput {
             sim_seconds_mean: m.sim_seconds_mean,
             wall_s: started.elapsed().as_secs_f64(),
             out,
+            story: None,
             trials: r.trials,
             table,
         }
@@ -181,6 +190,13 @@ impl Report for EvalOutput {
         );
         if let Some(line) = stage_line(&self.out) {
             println!("{line}");
+        }
+        if let Some(story) = &self.story {
+            println!(
+                "each trial action by action: {}/trial_NNNNN.png; per trial: {}",
+                story.display(),
+                self.out.join("trials.png").display()
+            );
         }
     }
 }
@@ -240,12 +256,7 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool, each_action: bool)
     };
     let step = |p: eval::run::StepProgress| {
         if each_action && !json {
-            let what = match (p.primitive, p.grasped) {
-                (pushgrasp::outcome::PrimitiveKind::Grasp, Some(true)) => "grasp → held",
-                (pushgrasp::outcome::PrimitiveKind::Grasp, _) => "grasp → missed",
-                (_, _) if p.changed => "push → moved things",
-                _ => "push → changed nothing",
-            };
+            let (what, _) = eval::story::outcome_words(p.primitive, p.grasped, p.changed);
             let mut line = format!(
                 "  trial {} action {:>2}: {what:<24} score {:>6.3}   {} of {} objects left",
                 p.trial, p.actions, p.score, p.objects_left, p.objects
@@ -286,7 +297,12 @@ fn run_and_print(cfg: &Config, opts: EvalOptions, json: bool, each_action: bool)
     if let Some(b) = bar {
         b.finish_and_clear();
     }
-    EvalOutput::new(r, started, opts.out).emit(json)
+    let story = opts.story.then(|| opts.out.join("story"));
+    EvalOutput {
+        story,
+        ..EvalOutput::new(r, started, opts.out)
+    }
+    .emit(json)
 }
 
 pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
@@ -304,6 +320,7 @@ pub fn eval(mut cfg: Config, a: EvalArgs) -> Result<()> {
         mesh_dir: a.mesh_dir,
         save_images: a.save_images,
         viewer: super::viewer(&a.rerun, "eval")?,
+        story: a.story,
     };
     run_and_print(&cfg, opts, a.json, false)
 }
@@ -338,6 +355,7 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
         mesh_dir: ".".into(),
         save_images: None,
         viewer: super::viewer(&a.rerun, "demo")?,
+        story: true,
     };
     run_and_print(&cfg, opts, a.json, true)
 }

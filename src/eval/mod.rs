@@ -5,6 +5,7 @@ pub mod images;
 pub mod metrics;
 pub mod plot;
 pub mod run;
+pub mod story;
 pub mod suite;
 
 pub use metrics::{metrics, Metrics, StepRecord, TrialResult};

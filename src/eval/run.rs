@@ -36,6 +36,8 @@ pub struct EvalOptions {
     pub save_images: Option<PathBuf>,
     /// The viewer log every trial writes to (under `trial_NNNNN/`).
     pub viewer: Option<crate::viewer::Viewer>,
+    /// Each trial as a strip of pictures, one per action (`story/trial_NNNNN.png`).
+    pub story: bool,
 }
 
 /// What `results.json` holds (no wall-clock fields: identical runs give identical files).
@@ -127,6 +129,8 @@ pub struct TrialLogs<'a> {
     pub images: Option<&'a Path>,
     /// The viewer log (scoped to `trial_NNNNN`).
     pub viewer: Option<&'a crate::viewer::Viewer>,
+    /// The trial's strip of pictures (`trial_NNNNN.png`) under this directory.
+    pub story: Option<&'a Path>,
 }
 
 /// Where a running trial stands (after each action).
@@ -202,13 +206,16 @@ pub fn run_trial_timed(
     };
     let images = logs.images.map(|d| d.join(&scope));
     let mut walls = Vec::new();
+    let mut story = logs.story.map(|_| {
+        super::story::Story::new(cfg.control.push_length_m, cfg.control.topdown_grasp_width_m)
+    });
     match play(
         &mut env,
         policy.as_mut(),
         spec,
         (&mut r, &mut walls),
         step,
-        images.as_deref(),
+        (images.as_deref(), story.as_mut()),
     ) {
         Ok(end) => r.ended = end,
         Err(Error::SimDiverged { tick, body, what }) => {
@@ -227,6 +234,9 @@ pub fn run_trial_timed(
         && r.lost == 0
         && env.objects_left() == 0;
     r.sim_seconds = (env.sim_seconds() * 1e6).round() / 1e6;
+    if let (Some(dir), Some(story)) = (logs.story, &story) {
+        story.write(&r, &dir.join(format!("{scope}.png")))?;
+    }
     if let Some(v) = logs.viewer {
         v.flush()?;
     }
@@ -240,7 +250,7 @@ fn play(
     spec: &TrialSpec,
     (r, walls): (&mut TrialResult, &mut Vec<StepWall>),
     step: &(dyn Fn(StepProgress) + Sync),
-    images: Option<&Path>,
+    (images, mut story): (Option<&Path>, Option<&mut super::story::Story>),
 ) -> Result<TrialEnd> {
     let reset = env.reset(&spec.scene)?;
     r.objects = reset.objects;
@@ -302,6 +312,21 @@ fn play(
         }
         r.picked += out.binned.len();
         r.lost += out.gone.len();
+        if let Some(story) = story.as_deref_mut() {
+            story.record(
+                &obs,
+                &d.action,
+                &super::story::Happened {
+                    primitive: out.primitive,
+                    grasped: out.grasped,
+                    changed: out.changed,
+                    score: d.score,
+                    binned: out.binned.len(),
+                    lost: out.gone.len(),
+                    objects_left: out.objects_left,
+                },
+            );
+        }
         step(StepProgress {
             trial: spec.index,
             actions: r.actions,
@@ -520,6 +545,7 @@ pub fn run_eval_with(
             todo.push(k);
         }
     }
+    let story_dir = opts.story.then(|| opts.out.join("story"));
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(mine.len() - todo.len());
     let first_error: Mutex<Option<Error>> = Mutex::new(None);
@@ -541,6 +567,7 @@ pub fn run_eval_with(
                     &TrialLogs {
                         images: opts.save_images.as_deref(),
                         viewer: opts.viewer.as_ref(),
+                        story: story_dir.as_deref(),
                     },
                 ) {
                     Ok((t, steps)) => {

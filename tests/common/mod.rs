@@ -44,5 +44,6 @@ pub fn geometric(suite: Suite, trials: usize, out: PathBuf) -> EvalOptions {
         mesh_dir: ".".into(),
         save_images: None,
         viewer: None,
+        story: false,
     }
 }
