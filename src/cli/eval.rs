@@ -9,7 +9,6 @@ use std::time::Instant;
 use super::{apply_seed, Report, SetArg};
 use pushgrasp::config::Config;
 use pushgrasp::eval::{self, run::TrialSummary, EvalOptions, EvalReport, Suite};
-use pushgrasp::sim::ShapeSet;
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -91,6 +90,16 @@ pub struct DemoArgs {
     /// assets/models/ours.ot).
     #[arg(long)]
     pub(super) policy: Option<String>,
+    /// Objects per scene.
+    #[arg(long, default_value_t = 10)]
+    objects: usize,
+    /// Shape set: test (the 5 training blocks and 5 novel shapes, as in the paper's Table I),
+    /// train (the 5 blocks) or ycb.
+    #[arg(long, value_enum, default_value = "test")]
+    shapes: SetArg,
+    /// Scenes (trials), each seeded from the config's seed.
+    #[arg(long, default_value_t = 2)]
+    trials: usize,
     /// Write a viewer log (the bodies over simulated time, camera images, clouds, heightmaps,
     /// candidates by score, Q maps, each action and its outcome) for the rerun viewer 0.36;
     /// needs a build with `--features rerun`.
@@ -342,10 +351,10 @@ pub fn demo(cfg: Config, a: DemoArgs) -> Result<()> {
     let opts = EvalOptions {
         policy,
         suite: Suite::Random {
-            shapes: ShapeSet::Train,
-            objects: 4,
+            shapes: a.shapes.into(),
+            objects: a.objects,
         },
-        trials: 2,
+        trials: a.trials,
         workers: 1,
         shard: (1, 1),
         out: a.out,

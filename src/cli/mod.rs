@@ -48,8 +48,9 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Merge the records of eval shards into one result (identical to an unsharded run).
     Merge(eval::MergeArgs),
-    /// The main job: the shipped trained model (or --policy) on two seeded 4-block scenes, a
-    /// line per action, then the paper's table.
+    /// The main job: the shipped trained model (or --policy) clears seeded 10-object scenes
+    /// (two, of the test shapes, by default), a line per action, a picture of each trial
+    /// action by action, then the paper's table.
     Demo(eval::DemoArgs),
     /// Generate 6-DoF grasp candidates (GPG-style) from a cloud or a scene.
     Grasps(grasps::GraspsArgs),

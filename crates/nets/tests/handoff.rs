@@ -54,3 +54,24 @@ fn a_handover_from_other_sources_is_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn the_demo_runs_the_shipped_model_and_draws_each_trial() {
+    let out = tempfile::tempdir().unwrap();
+    let o = Command::new(face())
+        .args(["demo", "--objects", "3", "--trials", "1", "--json", "--out"])
+        .arg(out.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = last_json(&o.stdout);
+    let policy = v["policy"].as_str().unwrap();
+    assert!(
+        policy.starts_with("model:") && policy.ends_with("assets/models/ours.ot"),
+        "{v}"
+    );
+    assert_eq!(v["n_trials"], 1, "{v}");
+    assert_eq!(v["suite"], "random:test:3", "{v}");
+    assert!(v["actions"].as_u64().unwrap() >= 1, "{v}");
+    assert!(out.path().join("story/trial_00000.png").is_file());
+}
