@@ -147,16 +147,6 @@ impl Story {
         });
     }
 
-    /// Actions recorded so far.
-    pub fn len(&self) -> usize {
-        self.panels.len()
-    }
-
-    /// Whether no action was recorded.
-    pub fn is_empty(&self) -> bool {
-        self.panels.is_empty()
-    }
-
     /// Writes the strip to `path`, titled with `trial`'s summary.
     pub fn write(&self, trial: &TrialResult, path: &Path) -> Result<()> {
         init_font()?;
