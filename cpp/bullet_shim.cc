@@ -401,6 +401,8 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
     auto col = std::make_unique<btMultiBodyLinkCollider>(mb, link);
     col->setCollisionShape(compound.get());
     col->setFriction(link >= 0 ? links[link].friction : friction);
+    if (link >= 0 && links[link].contact_stiffness > 0.0)
+      col->setContactStiffnessAndDamping(links[link].contact_stiffness, links[link].contact_damping);
     col->setRollingFriction(0.0);
     col->setRestitution(0.0);
     robot->shapes.push_back(std::move(compound));

@@ -94,6 +94,10 @@ pub fn mount(cfg: &Config) -> crate::robot::model::Mount {
         base: base_pose(cfg),
         pedestal: cfg.robot.pedestal,
         finger_friction: cfg.robot.finger_friction,
+        finger_contact: (
+            cfg.robot.finger_contact_stiffness,
+            cfg.robot.finger_contact_damping,
+        ),
         link_friction: cfg.sim.friction,
         drive_speed_factor: cfg.robot.drive_speed_factor,
     }
@@ -244,6 +248,13 @@ impl Robot for SimPlant {
                         tick,
                         during = during.as_str(),
                         object = object.as_str(),
+                        reason = self
+                            .world
+                            .removals()
+                            .iter()
+                            .rev()
+                            .find(|r| r.id == *id)
+                            .map_or_else(|| "unknown".to_string(), |r| r.reason.to_string()),
                         "object removed"
                     ),
                     _ => {}

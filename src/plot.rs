@@ -79,6 +79,22 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo, hi)
 }
 
+/// An axis label: whole numbers as whole numbers ("3500", "2", not "3500.0", "2.00"), so the
+/// labels leave room for the axis' name; others with the decimals the axis' span needs.
+fn axis_label(span: f64, v: f64) -> String {
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        return format!("{v:.0}");
+    }
+    let decimals = if span >= 10.0 {
+        0
+    } else if span >= 1.0 {
+        1
+    } else {
+        2
+    };
+    format!("{v:.decimals$}")
+}
+
 /// A line chart of `series` (each in its palette colour, named in the legend). `y_range`
 /// fixes the y axis (e.g. 0–100 % for rates); otherwise it spans the data.
 pub fn lines(
@@ -101,17 +117,7 @@ pub fn lines(
         .y_label_area_size(60)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| err(path, e))?;
-    // Whole numbers on a wide axis ("3500", not "3500.0"), so the labels leave room for the
-    // axis' name.
-    let whole = |span: f64| {
-        move |v: &f64| {
-            if span >= 10.0 {
-                format!("{v:.0}")
-            } else {
-                format!("{v:.2}")
-            }
-        }
-    };
+    let whole = |span: f64| move |v: &f64| axis_label(span, *v);
     let (x_fmt, y_fmt) = (whole(x1 - x0), whole(y1 - y0));
     chart
         .configure_mesh()
@@ -327,5 +333,15 @@ mod tests {
         .unwrap();
         assert!(dark_in(&b, 0..30) > 30, "no title text");
         assert!(dark_in(&b, 280..320) > 30, "no axis label text");
+    }
+
+    #[test]
+    fn axis_labels_print_whole_numbers_whole() {
+        // Fig. 4's axis of 1…9 objects printed "1.00", "2.00".
+        assert_eq!(axis_label(8.0, 2.0), "2");
+        assert_eq!(axis_label(8.0, 2.5), "2.5");
+        assert_eq!(axis_label(3500.0, 1500.0), "1500");
+        assert_eq!(axis_label(0.5, 0.25), "0.25");
+        assert_eq!(axis_label(0.5, 0.0), "0");
     }
 }

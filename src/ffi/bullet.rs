@@ -120,6 +120,10 @@ pub(crate) mod ffi {
         pub max_speed: f64,
         /// Contact friction of this link's colliders.
         pub friction: f64,
+        /// Contact stiffness (N/m) and damping (N·s/m) of this link's colliders; a stiffness
+        /// of 0 leaves them rigid.
+        pub contact_stiffness: f64,
+        pub contact_damping: f64,
     }
 
     /// One collision shape of a robot link, in the link's centre-of-mass frame.

@@ -11,25 +11,39 @@ use crate::rng::Stream;
 const OCCUPIED: f32 = 0.01;
 
 /// Grasps the candidate with the best antipodal quality; pushes when there is none. It skips
-/// actions the arm already found unreachable in this trial (a deterministic policy would
-/// otherwise choose the same infeasible action until the trial's cap).
+/// actions the arm already found unreachable in this trial, and grasps at a spot where one
+/// already closed on nothing since the last object was picked or the last push moved something (a
+/// deterministic policy would otherwise choose the same infeasible or futile action until the
+/// trial's cap).
 #[derive(Debug, Default)]
 pub struct Geometric {
     unreachable_grasps: Vec<nalgebra::Isometry3<f64>>,
     unreachable_pushes: Vec<((usize, usize), usize)>,
+    failed_grasps: Vec<nalgebra::Isometry3<f64>>,
 }
 
 /// A candidate this near an unreachable grasp (position, m; approach, rad) is skipped.
 const SAME_GRASP: (f64, f64) = (0.01, 0.26);
+/// A candidate centred this near a grasp that closed on nothing is skipped, whatever its
+/// orientation, m: the hands offered at one spot of an object differ mostly in their yaw, and
+/// they fail together.
+const FAILED_SPOT_M: f64 = 0.015;
 /// A push this near an unreachable one (pixels, same rotation) is skipped.
 const SAME_PUSH_PX: usize = 10;
 
+fn same_grasp(a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>) -> bool {
+    (a.translation.vector - b.translation.vector).norm() < SAME_GRASP.0
+        && a.rotation.angle_to(&b.rotation) < SAME_GRASP.1
+}
+
 impl Geometric {
-    fn grasp_known_unreachable(&self, pose: &nalgebra::Isometry3<f64>) -> bool {
-        self.unreachable_grasps.iter().any(|u| {
-            (u.translation.vector - pose.translation.vector).norm() < SAME_GRASP.0
-                && u.rotation.angle_to(&pose.rotation) < SAME_GRASP.1
-        })
+    fn grasp_known_futile(&self, pose: &nalgebra::Isometry3<f64>) -> bool {
+        let at = pose.translation.vector;
+        self.unreachable_grasps.iter().any(|u| same_grasp(u, pose))
+            || self
+                .failed_grasps
+                .iter()
+                .any(|f| (f.translation.vector - at).norm() < FAILED_SPOT_M)
     }
 
     fn push_known_unreachable(&self, pixel: (usize, usize), rotation: usize) -> bool {
@@ -58,7 +72,7 @@ impl Policy for Geometric {
             .candidates
             .iter()
             .enumerate()
-            .filter(|(_, g)| !self.grasp_known_unreachable(&g.pose))
+            .filter(|(_, g)| !self.grasp_known_futile(&g.pose))
             .collect();
         // Stable on ties: the earlier candidate first.
         let weaker = |g: &crate::grasp::GraspCandidate| {
@@ -96,7 +110,18 @@ impl Policy for Geometric {
     }
 
     fn outcome(&mut self, obs: &Observation, action: &Action, out: &crate::outcome::StepOutcome) {
-        if out.kind != crate::outcome::OutcomeKind::Unreachable {
+        use crate::outcome::OutcomeKind;
+        let moved_something =
+            !out.binned.is_empty() || (matches!(action, Action::Push { .. }) && out.changed);
+        if moved_something {
+            self.failed_grasps.clear();
+        }
+        if let (Action::Grasp { candidate }, Some(false)) = (action, out.grasped) {
+            if let Some(g) = obs.candidates.get(*candidate) {
+                self.failed_grasps.push(g.pose);
+            }
+        }
+        if out.kind != OutcomeKind::Unreachable {
             return;
         }
         match action {
@@ -284,5 +309,96 @@ impl RandomPolicy {
             },
             score: 0.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grasp::GraspCandidate;
+    use crate::outcome::{OutcomeKind, StepOutcome};
+    use crate::perception::heightmap::Heightmap;
+    use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+    fn hand(x: f64, yaw: f64, quality: f64) -> GraspCandidate {
+        GraspCandidate {
+            pose: Isometry3::from_parts(
+                Vector3::new(x, 0.0, 0.02).into(),
+                UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+            ),
+            width: 0.04,
+            sample: [x, 0.0, 0.02],
+            quality,
+            closing_points: 50,
+            contacts: (10, 10),
+            wide_contacts: (20, 20),
+            hand_offset: 0.0,
+            aligned: true,
+            antipodal: true,
+        }
+    }
+
+    fn observation(candidates: Vec<GraspCandidate>) -> Observation {
+        let (rows, cols) = (8, 8);
+        let mut heights = vec![0.0; rows * cols];
+        heights[3 * cols + 3] = 0.03;
+        Observation {
+            heightmap: Heightmap {
+                rows,
+                cols,
+                resolution: 0.002,
+                workspace: Default::default(),
+                heights,
+                colors: vec![[0; 3]; rows * cols],
+            },
+            candidates,
+            rotations: 16,
+        }
+    }
+
+    fn outcome(grasped: Option<bool>, changed: bool, binned: &[&str]) -> StepOutcome {
+        StepOutcome {
+            primitive: crate::outcome::PrimitiveKind::Grasp,
+            grasped,
+            changed,
+            changed_pixels: 0,
+            kind: OutcomeKind::Executed,
+            detail: None,
+            ticks: 1,
+            binned: binned.iter().map(|s| s.to_string()).collect(),
+            gone: vec![],
+            objects_left: 1,
+        }
+    }
+
+    #[test]
+    fn geometric_leaves_a_spot_where_a_grasp_closed_on_nothing_until_something_moves() {
+        // Three hands at one spot, turned about it, and a worse one 5 cm away.
+        let obs = observation(vec![
+            hand(-0.50, 0.0, 0.9),
+            hand(-0.50, 0.5, 0.8),
+            hand(-0.505, 1.0, 0.7),
+            hand(-0.45, 0.0, 0.3),
+        ]);
+        let mut g = Geometric::default();
+        let first = g.decide(&obs);
+        assert_eq!(first.action, Action::Grasp { candidate: 0 });
+        // It closed on nothing: its turned neighbours at the same spot are skipped too.
+        g.outcome(&obs, &first.action, &outcome(Some(false), false, &[]));
+        assert_eq!(g.decide(&obs).action, Action::Grasp { candidate: 3 });
+        g.outcome(
+            &obs,
+            &Action::Grasp { candidate: 3 },
+            &outcome(Some(false), false, &[]),
+        );
+        // Every spot failed: it pushes.
+        assert!(matches!(g.decide(&obs).action, Action::Push { .. }));
+        // A pick changes the scene: every spot is tried again.
+        g.outcome(
+            &obs,
+            &Action::Grasp { candidate: 3 },
+            &outcome(Some(true), true, &["cube"]),
+        );
+        assert_eq!(g.decide(&obs).action, Action::Grasp { candidate: 0 });
     }
 }

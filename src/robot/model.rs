@@ -410,6 +410,8 @@ pub struct Mount {
     pub pedestal: bool,
     /// Friction of finger links (the pads).
     pub finger_friction: f64,
+    /// Finger links' contact stiffness (N/m) and damping (N·s/m); stiffness 0 = rigid.
+    pub finger_contact: (f64, f64),
     /// Friction of the other links.
     pub link_friction: f64,
     /// The arm drives' top speed as a fraction of each joint's URDF velocity limit (0: no
@@ -530,6 +532,11 @@ impl RobotModel {
                     mount.finger_friction
                 } else {
                     mount.link_friction
+                },
+                contact: if self.fingers.contains(&ji) {
+                    mount.finger_contact
+                } else {
+                    (0.0, 0.0)
                 },
                 com_to_link: to_com,
             });

@@ -39,6 +39,12 @@ pub struct RobotConfig {
     /// Finger-pad friction (Bullet multiplies it with the object's: 3.0 × 0.6 = 1.8, rubber pads;
     /// docs/decisions.md "Robot"). Default 3.0.
     pub finger_friction: f64,
+    /// Finger-pad contact stiffness, N/m: a pad that gives under load (Bullet's per-body contact
+    /// stiffness and damping; the contact then spreads over more points). 0 = rigid, as
+    /// every other body. Default 0.
+    pub finger_contact_stiffness: f64,
+    /// Finger-pad contact damping, N·s/m (used with a stiffness). Default 0.
+    pub finger_contact_damping: f64,
     /// Finger motor position gain. Default 0.5.
     pub finger_kp: f64,
     /// Finger motor velocity gain. Default 0.5.
@@ -63,6 +69,8 @@ impl Default for RobotConfig {
             kd: 1.0,
             drive_speed_factor: 1.0,
             finger_friction: 3.0,
+            finger_contact_stiffness: 0.0,
+            finger_contact_damping: 0.0,
             finger_kp: 0.5,
             finger_kd: 0.5,
             ik: crate::robot::IkOptions::default(),
@@ -105,6 +113,14 @@ impl RobotConfig {
                 ("finger_friction", r.finger_friction),
             ],
         )?;
+        for (name, v) in [
+            ("robot.finger_contact_stiffness", r.finger_contact_stiffness),
+            ("robot.finger_contact_damping", r.finger_contact_damping),
+        ] {
+            if !crate::config::nonneg(v) {
+                return Err(bad(o, name, "must be ≥ 0 (0 = rigid)"));
+            }
+        }
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
             return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));
         }

@@ -49,6 +49,8 @@ pub struct BodyLink {
     /// The drive's top speed (rad/s or m/s); 0 = unlimited.
     pub max_speed: f64,
     pub friction: f64,
+    /// Contact stiffness (N/m) and damping (N·s/m) of its colliders; stiffness 0 = rigid.
+    pub contact: (f64, f64),
     /// Offset from this link's centre-of-mass frame to its URDF link frame.
     pub com_to_link: Isometry3<f64>,
 }
@@ -232,6 +234,8 @@ impl World {
                 max_force: l.max_force,
                 max_speed: l.max_speed,
                 friction: l.friction,
+                contact_stiffness: l.contact.0,
+                contact_damping: l.contact.1,
             });
         }
         self.native
