@@ -303,6 +303,16 @@ fn save_load_is_bitwise_and_bad_files_are_errors() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("nets.ot");
     a.save(&path, "cfg").unwrap();
+    // The same weights make the same file (tch's own save wrote them in a hash map's order,
+    // which differs between two stores).
+    // (libtorch names the archive's entries after the file, so the same name, elsewhere.)
+    let dir_b = tempfile::tempdir().unwrap();
+    let path_b = dir_b.path().join("nets.ot");
+    b.save(&path_b, "cfg").unwrap();
+    assert!(
+        std::fs::read(&path).unwrap() == std::fs::read(&path_b).unwrap(),
+        "the same weights saved to files that differ"
+    );
     let loaded = Nets::load(&path, s).unwrap();
     let (c_in, d_in) = inputs(64, 3);
     let qa = paper(&a).0.forward_t(&c_in, &d_in, false).unwrap();

@@ -115,10 +115,7 @@ impl Nets {
 
     /// Writes the weights (libtorch's format) and `<path>.meta.json`.
     pub fn save(&self, path: &Path, config_hash: &str) -> Result<()> {
-        self.vs.save(path).map_err(|e| Error::Native {
-            lib: "libtorch",
-            message: format!("saving {}: {e}", path.display()),
-        })?;
+        save_sorted(&self.vs, path)?;
         let meta = serde_json::to_string_pretty(&self.meta(config_hash))
             .map_err(|e| Error::invalid("nets metadata", e.to_string()))?;
         let mp = spec::meta_path(path);
@@ -134,10 +131,7 @@ impl Nets {
         training: Option<&TrainingMeta>,
     ) -> Result<()> {
         let tmp = path.with_extension("ot.tmp");
-        self.vs.save(&tmp).map_err(|e| Error::Native {
-            lib: "libtorch",
-            message: format!("saving {}: {e}", tmp.display()),
-        })?;
+        save_sorted(&self.vs, &tmp)?;
         let meta = self.meta_with(
             config_hash,
             Some(ObservationSpec::of(cfg)?),
@@ -286,10 +280,7 @@ impl TargetNet {
 
     /// Writes the target's weights (libtorch's format).
     pub fn save(&self, path: &Path) -> Result<()> {
-        self.vs.save(path).map_err(|e| Error::Native {
-            lib: "libtorch",
-            message: format!("saving {}: {e}", path.display()),
-        })
+        save_sorted(&self.vs, path)
     }
 
     /// Reads weights written by [`TargetNet::save`].
@@ -326,4 +317,17 @@ impl TargetNet {
             Ok(())
         })
     }
+}
+
+/// Writes a var store's weights (libtorch's multi-tensor format, which `VarStore::load` reads)
+/// in the order of their names: `VarStore::save` writes them in its hash map's order, which
+/// changes from process to process, so two identical runs wrote files that differed in every
+/// byte (the weights the same).
+fn save_sorted(vs: &tch::nn::VarStore, path: &Path) -> Result<()> {
+    let mut named: Vec<(String, tch::Tensor)> = vs.variables().into_iter().collect();
+    named.sort_by(|a, b| a.0.cmp(&b.0));
+    tch::Tensor::save_multi(&named, path).map_err(|e| Error::Native {
+        lib: "libtorch",
+        message: format!("saving {}: {e}", path.display()),
+    })
 }
