@@ -19,7 +19,8 @@ const OCCUPIED: f32 = 0.01;
 pub struct Geometric {
     unreachable_grasps: Vec<nalgebra::Isometry3<f64>>,
     unreachable_pushes: Vec<((usize, usize), usize)>,
-    failed_grasps: Vec<nalgebra::Isometry3<f64>>,
+    /// Centres of grasps that closed on nothing since something last moved.
+    failed_spots: Vec<nalgebra::Vector3<f64>>,
 }
 
 /// A candidate this near an unreachable grasp (position, m; approach, rad) is skipped.
@@ -41,9 +42,9 @@ impl Geometric {
         let at = pose.translation.vector;
         self.unreachable_grasps.iter().any(|u| same_grasp(u, pose))
             || self
-                .failed_grasps
+                .failed_spots
                 .iter()
-                .any(|f| (f.translation.vector - at).norm() < FAILED_SPOT_M)
+                .any(|f| (f - at).norm() < FAILED_SPOT_M)
     }
 
     fn push_known_unreachable(&self, pixel: (usize, usize), rotation: usize) -> bool {
@@ -114,11 +115,11 @@ impl Policy for Geometric {
         let moved_something =
             !out.binned.is_empty() || (matches!(action, Action::Push { .. }) && out.changed);
         if moved_something {
-            self.failed_grasps.clear();
+            self.failed_spots.clear();
         }
         if let (Action::Grasp { candidate }, Some(false)) = (action, out.grasped) {
             if let Some(g) = obs.candidates.get(*candidate) {
-                self.failed_grasps.push(g.pose);
+                self.failed_spots.push(g.pose.translation.vector);
             }
         }
         if out.kind != OutcomeKind::Unreachable {
