@@ -51,6 +51,9 @@ pub struct ControlConfig {
     pub home_after_grasp: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
+    /// The speed register (0–255) the fingers close at in a grasp: the gap closes at
+    /// `gripper.min_speed` … `max_speed` (0.022–0.22 m/s). Default 255.
+    pub close_speed: u8,
     /// Ticks the arm stays over the bin with the fingers opening, so the released object falls
     /// clear before the arm moves on. Default 300.
     pub release_ticks: u64,
@@ -99,6 +102,7 @@ impl Default for ControlConfig {
             push_profile: super::trajectory::Profile::Quintic,
             home_after_grasp: true,
             close_ticks: 500,
+            close_speed: 255,
             release_ticks: 300,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],

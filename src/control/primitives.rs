@@ -288,7 +288,13 @@ pub fn grasp(
                 to: pre,
             },
             Step::LineTo(*pose),
-            Step::Gripper(GripperCommand::CLOSE, c.close_ticks),
+            Step::Gripper(
+                GripperCommand {
+                    speed: c.close_speed,
+                    ..GripperCommand::CLOSE
+                },
+                c.close_ticks,
+            ),
             Step::LineToFirst(lifts),
             Step::CheckGrasp,
             rise,
