@@ -29,6 +29,10 @@ const SAME_GRASP: (f64, f64) = (0.01, 0.26);
 /// orientation, m: the hands offered at one spot of an object differ mostly in their yaw, and
 /// they fail together.
 const FAILED_SPOT_M: f64 = 0.015;
+/// One-sided hands (not antipodal) tilted further than this from pointing down go after the
+/// other one-sided hands, rad: over the rule's random-clutter grasps those beyond 55° held 23 %
+/// and flung more objects than any other kind (docs/decisions.md "Grasp candidates").
+const STEEP_ONE_SIDED: f64 = std::f64::consts::FRAC_PI_4;
 /// A push this near an unreachable one (pixels, same rotation) is skipped.
 const SAME_PUSH_PX: usize = 10;
 
@@ -65,9 +69,9 @@ impl Policy for Geometric {
         self.ranked(obs).remove(0)
     }
 
-    /// Antipodal candidates by quality, then the other hands by the weaker side's contacts
-    /// within 45° (a hand with contacts on one side only holds nothing) and quality, then the
-    /// push.
+    /// Antipodal candidates by quality, then the other hands — those within
+    /// [`STEEP_ONE_SIDED`] of pointing down first — by the weaker side's contacts within 45°
+    /// (a hand with contacts on one side only holds nothing) and quality, then the push.
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
         let mut grasps: Vec<(usize, &crate::grasp::GraspCandidate)> = obs
             .candidates
@@ -78,9 +82,11 @@ impl Policy for Geometric {
         // Stable on ties: the earlier candidate first.
         let weaker = |g: &crate::grasp::GraspCandidate| {
             if g.antipodal {
-                usize::MAX
+                (2, usize::MAX)
             } else {
-                g.wide_contacts.0.min(g.wide_contacts.1)
+                let tilt = (-g.approach().z).clamp(-1.0, 1.0).acos();
+                let tier = u8::from(tilt <= STEEP_ONE_SIDED);
+                (tier, g.wide_contacts.0.min(g.wide_contacts.1))
             }
         };
         grasps.sort_by(|a, b| {
@@ -401,5 +407,40 @@ mod tests {
             &outcome(Some(true), true, &["cube"]),
         );
         assert_eq!(g.decide(&obs).action, Action::Grasp { candidate: 0 });
+    }
+
+    #[test]
+    fn geometric_takes_a_steep_one_sided_hand_after_the_others() {
+        // Turned about y by `beta`, the approach (the hand's x) tilts 90° − beta from down.
+        let tilted = |x: f64, beta_deg: f64, weaker: usize, antipodal: bool| GraspCandidate {
+            pose: Isometry3::from_parts(
+                Vector3::new(x, 0.0, 0.02).into(),
+                UnitQuaternion::from_euler_angles(0.0, beta_deg.to_radians(), 0.0),
+            ),
+            wide_contacts: (weaker, 30),
+            contacts: (0, 10),
+            antipodal,
+            aligned: false,
+            ..hand(x, 0.0, 0.5)
+        };
+        let obs = observation(vec![
+            tilted(-0.50, 30.0, 12, false), // 60° from down, one-sided
+            tilted(-0.45, 80.0, 3, false),  // 10° from down, one-sided, fewer contacts
+            tilted(-0.40, 30.0, 0, true),   // 60° from down, antipodal
+        ]);
+        let ranked: Vec<Action> = Geometric::default()
+            .ranked(&obs)
+            .into_iter()
+            .map(|d| d.action)
+            .collect();
+        assert_eq!(
+            ranked[..3],
+            [
+                Action::Grasp { candidate: 2 },
+                Action::Grasp { candidate: 1 },
+                Action::Grasp { candidate: 0 },
+            ]
+        );
+        assert!(matches!(ranked[3], Action::Push { .. }));
     }
 }
