@@ -243,6 +243,10 @@ impl GraspCandidate {
     pub fn approach(&self) -> Vector3<f64> {
         self.pose.rotation * Vector3::x()
     }
+    /// The approach's angle from pointing straight down, rad (0 … π).
+    pub fn tilt(&self) -> f64 {
+        (-self.approach().z).clamp(-1.0, 1.0).acos()
+    }
     /// Closing direction (unit), world frame.
     pub fn closing(&self) -> Vector3<f64> {
         self.pose.rotation * Vector3::y()

@@ -866,7 +866,7 @@ pub fn generate_views(
         let pre = g.pose.translation.vector - g.approach() * search.pregrasp;
         if !in_ws(&g.pose.translation.vector) || !in_ws(&pre) {
             rep.removed_workspace += 1;
-        } else if g.approach().z > 0.0 || (-g.approach().z).acos() > search.max_tilt {
+        } else if g.approach().z > 0.0 || g.tilt() > search.max_tilt {
             rep.removed_approach += 1;
         } else if finger_bottom(&g, &search.hand) < -search.table_tolerance {
             rep.removed_table += 1;

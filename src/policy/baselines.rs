@@ -80,18 +80,18 @@ impl Policy for Geometric {
             .filter(|(_, g)| !self.grasp_known_futile(&g.pose))
             .collect();
         // Stable on ties: the earlier candidate first.
-        let weaker = |g: &crate::grasp::GraspCandidate| {
+        // Antipodal first; then one-sided hands, the steep ones last, by the weaker side.
+        let rank = |g: &crate::grasp::GraspCandidate| {
             if g.antipodal {
                 (2, usize::MAX)
             } else {
-                let tilt = (-g.approach().z).clamp(-1.0, 1.0).acos();
-                let tier = u8::from(tilt <= STEEP_ONE_SIDED);
+                let tier = u8::from(g.tilt() <= STEEP_ONE_SIDED);
                 (tier, g.wide_contacts.0.min(g.wide_contacts.1))
             }
         };
         grasps.sort_by(|a, b| {
-            weaker(b.1)
-                .cmp(&weaker(a.1))
+            rank(b.1)
+                .cmp(&rank(a.1))
                 .then(b.1.quality.total_cmp(&a.1.quality))
                 .then(a.0.cmp(&b.0))
         });
