@@ -405,6 +405,8 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
       col->setContactStiffnessAndDamping(links[link].contact_stiffness, links[link].contact_damping);
     col->setRollingFriction(0.0);
     col->setRestitution(0.0);
+    if (link >= 0 && links[link].friction_anchor)
+      col->setCollisionFlags(col->getCollisionFlags() | btCollisionObject::CF_HAS_FRICTION_ANCHOR);
     robot->shapes.push_back(std::move(compound));
     if (link < 0) {
       col->setWorldTransform(mb->getBaseWorldTransform());

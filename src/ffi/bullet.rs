@@ -124,6 +124,11 @@ pub(crate) mod ffi {
         /// of 0 leaves them rigid.
         pub contact_stiffness: f64,
         pub contact_damping: f64,
+        /// Whether this link's contacts keep their friction anchors (Bullet's
+        /// `CF_HAS_FRICTION_ANCHOR`: a contact point persists while its friction stays inside
+        /// the friction cone, and the solver corrects the tangential drift between its two
+        /// points, so a held object does not creep out of the pads).
+        pub friction_anchor: bool,
     }
 
     /// One collision shape of a robot link, in the link's centre-of-mass frame.

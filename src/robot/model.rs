@@ -412,6 +412,8 @@ pub struct Mount {
     pub finger_friction: f64,
     /// Finger links' contact stiffness (N/m) and damping (N·s/m); stiffness 0 = rigid.
     pub finger_contact: (f64, f64),
+    /// Whether the finger links' contacts keep friction anchors.
+    pub finger_friction_anchor: bool,
     /// Friction of the other links.
     pub link_friction: f64,
     /// The arm drives' top speed as a fraction of each joint's URDF velocity limit (0: no
@@ -538,6 +540,7 @@ impl RobotModel {
                 } else {
                     (0.0, 0.0)
                 },
+                friction_anchor: self.fingers.contains(&ji) && mount.finger_friction_anchor,
                 com_to_link: to_com,
             });
         }

@@ -45,6 +45,11 @@ pub struct RobotConfig {
     pub finger_contact_stiffness: f64,
     /// Finger-pad contact damping, N·s/m (used with a stiffness). Default 0.
     pub finger_contact_damping: f64,
+    /// Whether the pads' contacts keep friction anchors: Bullet keeps a sticking contact's
+    /// point from step to step and corrects the tangential drift between its two sides, so a
+    /// held object does not creep out of the pads under a constant load (docs/decisions.md
+    /// "Robot"). Default false.
+    pub finger_friction_anchor: bool,
     /// Finger motor position gain. Default 0.5.
     pub finger_kp: f64,
     /// Finger motor velocity gain. Default 0.5.
@@ -71,6 +76,7 @@ impl Default for RobotConfig {
             finger_friction: 3.0,
             finger_contact_stiffness: 0.0,
             finger_contact_damping: 0.0,
+            finger_friction_anchor: false,
             finger_kp: 0.5,
             finger_kd: 0.5,
             ik: crate::robot::IkOptions::default(),

@@ -51,6 +51,8 @@ pub struct BodyLink {
     pub friction: f64,
     /// Contact stiffness (N/m) and damping (N·s/m) of its colliders; stiffness 0 = rigid.
     pub contact: (f64, f64),
+    /// Whether its contacts keep friction anchors (no tangential creep while they stick).
+    pub friction_anchor: bool,
     /// Offset from this link's centre-of-mass frame to its URDF link frame.
     pub com_to_link: Isometry3<f64>,
 }
@@ -236,6 +238,7 @@ impl World {
                 friction: l.friction,
                 contact_stiffness: l.contact.0,
                 contact_damping: l.contact.1,
+                friction_anchor: l.friction_anchor,
             });
         }
         self.native
