@@ -404,6 +404,7 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
     if (link >= 0 && links[link].contact_stiffness > 0.0)
       col->setContactStiffnessAndDamping(links[link].contact_stiffness, links[link].contact_damping);
     col->setRollingFriction(0.0);
+    col->setSpinningFriction(link >= 0 ? links[link].spinning_friction : 0.0);
     col->setRestitution(0.0);
     if (link >= 0 && links[link].friction_anchor)
       col->setCollisionFlags(col->getCollisionFlags() | btCollisionObject::CF_HAS_FRICTION_ANCHOR);

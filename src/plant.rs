@@ -99,6 +99,7 @@ pub fn mount(cfg: &Config) -> crate::robot::model::Mount {
             cfg.robot.finger_contact_damping,
         ),
         finger_friction_anchor: cfg.robot.finger_friction_anchor,
+        finger_spinning_friction: cfg.robot.finger_spinning_friction,
         link_friction: cfg.sim.friction,
         drive_speed_factor: cfg.robot.drive_speed_factor,
     }

@@ -129,6 +129,10 @@ pub(crate) mod ffi {
         /// the friction cone, and the solver corrects the tangential drift between its two
         /// points, so a held object does not creep out of the pads).
         pub friction_anchor: bool,
+        /// Spinning (torsional) friction of this link's colliders, m: Bullet multiplies it with
+        /// the other body's, and a contact resists turning about its normal up to the product
+        /// times its normal force.
+        pub spinning_friction: f64,
     }
 
     /// One collision shape of a robot link, in the link's centre-of-mass frame.

@@ -414,6 +414,8 @@ pub struct Mount {
     pub finger_contact: (f64, f64),
     /// Whether the finger links' contacts keep friction anchors.
     pub finger_friction_anchor: bool,
+    /// Spinning friction of the finger links.
+    pub finger_spinning_friction: f64,
     /// Friction of the other links.
     pub link_friction: f64,
     /// The arm drives' top speed as a fraction of each joint's URDF velocity limit (0: no
@@ -541,6 +543,11 @@ impl RobotModel {
                     (0.0, 0.0)
                 },
                 friction_anchor: self.fingers.contains(&ji) && mount.finger_friction_anchor,
+                spinning_friction: if self.fingers.contains(&ji) {
+                    mount.finger_spinning_friction
+                } else {
+                    0.0
+                },
                 com_to_link: to_com,
             });
         }

@@ -50,6 +50,12 @@ pub struct RobotConfig {
     /// held object does not creep out of the pads under a constant load (docs/decisions.md
     /// "Robot"). Default false.
     pub finger_friction_anchor: bool,
+    /// Finger-pad spinning friction: Bullet multiplies it with the object's
+    /// (`sim.spinning_friction`), and a pad's contact resists turning about its normal up to
+    /// the product (m) times its normal force, as a rubber pad's contact patch does; at 0 a
+    /// pinched object pivots freely about the closing axis (docs/decisions.md "Robot").
+    /// Default 0.
+    pub finger_spinning_friction: f64,
     /// Finger motor position gain. Default 0.5.
     pub finger_kp: f64,
     /// Finger motor velocity gain. Default 0.5.
@@ -77,6 +83,7 @@ impl Default for RobotConfig {
             finger_contact_stiffness: 0.0,
             finger_contact_damping: 0.0,
             finger_friction_anchor: false,
+            finger_spinning_friction: 0.0,
             finger_kp: 0.5,
             finger_kd: 0.5,
             ik: crate::robot::IkOptions::default(),
@@ -126,6 +133,13 @@ impl RobotConfig {
             if !crate::config::nonneg(v) {
                 return Err(bad(o, name, "must be ≥ 0 (0 = rigid)"));
             }
+        }
+        if !crate::config::nonneg(r.finger_spinning_friction) {
+            return Err(bad(
+                o,
+                "robot.finger_spinning_friction",
+                "must be ≥ 0 (0 = none)",
+            ));
         }
         if !(r.speed_scale > 0.0 && r.speed_scale <= 1.0) {
             return Err(bad(o, "robot.speed_scale", "must be in (0, 1]"));

@@ -53,6 +53,8 @@ pub struct BodyLink {
     pub contact: (f64, f64),
     /// Whether its contacts keep friction anchors (no tangential creep while they stick).
     pub friction_anchor: bool,
+    /// Spinning friction of its colliders (Bullet multiplies it with the other body's), m.
+    pub spinning_friction: f64,
     /// Offset from this link's centre-of-mass frame to its URDF link frame.
     pub com_to_link: Isometry3<f64>,
 }
@@ -239,6 +241,7 @@ impl World {
                 contact_stiffness: l.contact.0,
                 contact_damping: l.contact.1,
                 friction_anchor: l.friction_anchor,
+                spinning_friction: l.spinning_friction,
             });
         }
         self.native
