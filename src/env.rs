@@ -477,8 +477,6 @@ impl Env {
         let natural = self.lp.ctl.natural_closing();
         let home = self.lp.ctl.home().to_vec();
         let tip = self.search.hand.centre_from_tip;
-        // The clutter's highest point: what a grasp lifts must clear it on the way to the bin.
-        let clutter_top = h.heights.iter().fold(0.0f32, |m, v| m.max(*v)) as f64;
         let check_pixel = |p: (usize, usize)| {
             if p.0 >= h.rows || p.1 >= h.cols {
                 Err(Error::invalid(
@@ -522,7 +520,6 @@ impl Env {
                 primitives::grasp(
                     &g.pose,
                     g.width,
-                    clutter_top,
                     &home,
                     &self.lp.ctl.bin_pose(),
                     &self.lp.ctl.gripper_model(),
@@ -536,7 +533,6 @@ impl Env {
                 primitives::grasp(
                     &primitives::prefer_closing(&pose, &natural),
                     c.topdown_grasp_width_m,
-                    clutter_top,
                     &home,
                     &self.lp.ctl.bin_pose(),
                     &self.lp.ctl.gripper_model(),

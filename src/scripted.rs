@@ -330,8 +330,6 @@ pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
             Action::Grasp { pose, width } => primitives::grasp(
                 &primitives::prefer_closing(&pose, &ctl.natural_closing()),
                 width,
-                // The scripted cell keeps no heightmap: its grasps carry at the transfer height.
-                0.0,
                 ctl.home(),
                 &ctl.bin_pose(),
                 &ctl.gripper_model(),

@@ -30,7 +30,6 @@ fn a_lone_cube_is_grasped_top_down_and_held() {
     let program = primitives::grasp(
         &primitives::prefer_closing(&pose, &ctl.natural_closing()),
         0.05,
-        0.05, // the lone cube is the clutter's top
         ctl.home(),
         &ctl.bin_pose(),
         &ctl.gripper_model(),

@@ -50,7 +50,6 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
     let program = primitives::grasp(
         &primitives::prefer_closing(&pose, &ctl.natural_closing()),
         0.012,
-        0.05, // the plate on its stand
         ctl.home(),
         &ctl.bin_pose(),
         &ctl.gripper_model(),

@@ -51,7 +51,6 @@ fn grasp_program(
     primitives::grasp(
         pose,
         width,
-        0.05, // a lone cube or prism is the clutter's top
         ctl.home(),
         &ctl.bin_pose(),
         &ctl.gripper_model(),

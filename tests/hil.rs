@@ -21,7 +21,6 @@ fn program(
     primitives::grasp(
         &top_down([c[0], c[1], 0.03], 0.3),
         0.05,
-        0.05,
         ctl_home,
         bin,
         &g,

@@ -341,15 +341,16 @@ impl<R: Robot> Controller<R> {
         let scale = self.cfg.robot.speed_scale;
         let opts = self.kin.ik;
         Ok(match step {
-            Step::JointToPose(p) => {
+            Step::JointToPose(p) | Step::JointToPoseScaled(p, _) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.
                 let q = self.kin.ik(p, &opts)?;
-                Some(self.joint_move(&q, scale))
+                let f = if let Step::JointToPoseScaled(_, f) = step {
+                    f.clamp(0.05, 1.0)
+                } else {
+                    1.0
+                };
+                Some(self.joint_move(&q, scale * f))
             }
-            Step::CarryTo(poses, f) => Some(first_of(poses, |p| {
-                let q = self.kin.ik(p, &opts)?;
-                Ok(self.joint_move(&q, scale * f.clamp(0.05, 1.0)))
-            })?),
             Step::JointTo(q) => Some(self.joint_move(q, scale)),
             Step::JointToFirst(poses) => Some(first_of(poses, |p| {
                 let q = self.kin.ik(p, &opts)?;

@@ -31,11 +31,6 @@ pub struct ControlConfig {
     /// Tool height the arm rises to before moving across the table (to the bin, or onto a
     /// pre-grasp), m. Default 0.30.
     pub transfer_height_m: f64,
-    /// A grasp rises higher than the transfer height where what it holds could hang down into
-    /// the clutter: to its grasp height + the clutter's top + this, m (at most 0.6 m; the bin
-    /// pose is raised by as much). Default 0.03: a tall YCB object held near its top swept its
-    /// neighbours out of the workspace on the way to the bin (docs/decisions.md "Robot").
-    pub carry_clearance_m: f64,
     /// Fraction of the planned joint speed used while carrying an object. Default 1.0 (a held
     /// object slips with time more than with speed: docs/decisions.md "Primitive timing").
     pub carry_speed_scale: f64,
@@ -101,7 +96,6 @@ impl Default for ControlConfig {
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
-            carry_clearance_m: 0.03,
             carry_speed_scale: 1.0,
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,
@@ -155,9 +149,6 @@ impl ControlConfig {
                 "control.max_following_error_rad",
                 "must be >= 0 (0 = no check)",
             ));
-        }
-        if !nonneg(c.carry_clearance_m) {
-            return Err(bad(o, "control.carry_clearance_m", "must be >= 0, m"));
         }
         if c.release_ticks == 0 {
             return Err(bad(o, "control.release_ticks", "must be > 0"));

@@ -11,9 +11,8 @@ use crate::robot::reach::grasp_frame;
 pub enum Step {
     /// Joint move to the IK solution of a tool pose.
     JointToPose(Isometry3<f64>),
-    /// Joint move to the first of these tool poses with an IK solution, at this fraction of
-    /// the planned speed (carrying an object).
-    CarryTo(Vec<Isometry3<f64>>, f64),
+    /// As `JointToPose`, at this fraction of the planned speed (carrying an object).
+    JointToPoseScaled(Isometry3<f64>, f64),
     /// Joint move to joint values.
     JointTo(Vec<f64>),
     /// Straight line of the tool.
@@ -49,7 +48,7 @@ impl Step {
     pub fn name(&self) -> &'static str {
         match self {
             Step::JointToPose(_) => "joint_to_pose",
-            Step::CarryTo(..) => "carry",
+            Step::JointToPoseScaled(..) => "carry",
             Step::JointTo(_) => "joint_to",
             Step::LineTo(_) => "line_to",
             Step::Stroke(_) => "stroke",
@@ -72,18 +71,6 @@ pub struct Program {
 }
 
 pub use crate::outcome::PrimitiveKind;
-
-/// The bin pose raised by `extra` (m; the rise's height above the transfer height), then
-/// halfway, then as it is: the first the arm reaches is where a grasp releases.
-fn carry_targets(bin_pose: &Isometry3<f64>, extra: f64) -> Vec<Isometry3<f64>> {
-    let mut targets: Vec<Isometry3<f64>> = [extra, extra / 2.0]
-        .into_iter()
-        .filter(|e| *e > 1e-6)
-        .map(|e| Translation3::new(0.0, 0.0, e) * bin_pose)
-        .collect();
-    targets.push(*bin_pose);
-    targets
-}
 
 /// Waypoint heights from `top` down toward `low` (the last is `low` itself): near the base the
 /// arm cannot rise as high.
@@ -241,29 +228,13 @@ pub fn push_reachable(
         .is_some()
 }
 
-/// The tool height a grasp at tool height `grasp_z` rises to before it carries, m: the
-/// transfer height, or higher where what it holds could hang down into the clutter. A held
-/// object reaches at most `grasp_z` below the tool (it stood on the table), so at
-/// `grasp_z + clutter_top + control.carry_clearance_m` its lowest point clears everything up
-/// to `clutter_top` (m above the table) by the clearance; at most [`MAX_CARRY_HEIGHT_M`].
-pub fn carry_height(grasp_z: f64, clutter_top: f64, c: &ControlConfig) -> f64 {
-    let wanted = grasp_z + clutter_top.max(0.0) + c.carry_clearance_m;
-    wanted.min(MAX_CARRY_HEIGHT_M).max(c.transfer_height_m)
-}
-
-/// The highest a grasp rises to carry, m: well inside the arm's reach above the workspace.
-pub const MAX_CARRY_HEIGHT_M: f64 = 0.6;
-
 /// A 6-DoF grasp at `pose` as given (callers choose between its two symmetric forms, e.g.
 /// with [`prefer_closing`]): open to `width` + 2 cm, to the pre-grasp (0.10 m back along the
 /// approach), in along the approach, close with the force limit, lift 0.15 m (or less where
-/// the arm cannot), check the gap; if held, rise to [`carry_height`] (`clutter_top`: the
-/// highest point of the clutter, m above the table), carry to the bin (raised by as much as
-/// the rise went above the transfer height) and open; then home.
+/// the arm cannot), check the gap; if held, carry to the bin and open; then home.
 pub fn grasp(
     pose: &Isometry3<f64>,
     width: f64,
-    clutter_top: f64,
     home: &[f64],
     bin_pose: &Isometry3<f64>,
     gripper: &super::GripperModel,
@@ -291,8 +262,7 @@ pub fn grasp(
     // Rise to the transfer height before carrying: straight up holding the grasp's
     // orientation, else turning toward the bin pose's on the way up (a tilted grasp often
     // cannot rise far as it is), else by a joint move, else stay.
-    let top = carry_height(pose.translation.vector.z, clutter_top, c);
-    let up: Vec<f64> = heights(top, lift.translation.vector.z)
+    let up: Vec<f64> = heights(c.transfer_height_m, lift.translation.vector.z)
         .filter(|h| *h > lift.translation.vector.z + 1e-6)
         .collect();
     let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
@@ -328,10 +298,7 @@ pub fn grasp(
             Step::LineToFirst(lifts),
             Step::CheckGrasp,
             rise,
-            Step::CarryTo(
-                carry_targets(bin_pose, top - c.transfer_height_m),
-                c.carry_speed_scale,
-            ),
+            Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
             Step::Gripper(GripperCommand::OPEN, c.release_ticks),
         ]
         .into_iter()
@@ -342,31 +309,5 @@ pub fn grasp(
             Step::LineToFirst(transfer),
             Step::JointTo(home.to_vec()),
         ],
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_tall_object_is_carried_above_the_clutter_and_released_from_as_high() {
-        let c = ControlConfig::default();
-        // Low clutter: the transfer height, and the bin pose as it is.
-        assert_eq!(carry_height(0.03, 0.06, &c), c.transfer_height_m);
-        // A 25 cm can held at its top beside a 21 cm box: its bottom clears the box.
-        let top = carry_height(0.24, 0.21, &c);
-        assert!((top - (0.24 + 0.21 + c.carry_clearance_m)).abs() < 1e-12);
-        // Never past the cap, whatever the heightmap says.
-        assert_eq!(carry_height(0.5, 3.0, &c), MAX_CARRY_HEIGHT_M);
-        let bin = crate::robot::reach::top_down(c.bin, 0.0);
-        let targets = carry_targets(&bin, top - c.transfer_height_m);
-        let z: Vec<f64> = targets.iter().map(|p| p.translation.vector.z).collect();
-        let raised = c.bin[2] + top - c.transfer_height_m;
-        assert!(
-            (z[0] - raised).abs() < 1e-12 && z[2] == c.bin[2] && z[1] < z[0],
-            "{z:?}"
-        );
-        assert_eq!(carry_targets(&bin, 0.0), vec![bin]);
     }
 }
