@@ -31,6 +31,10 @@ pub struct ControlConfig {
     /// Tool height the arm rises to before moving across the table (to the bin, or onto a
     /// pre-grasp), m. Default 0.30.
     pub transfer_height_m: f64,
+    /// Whether the gripper's check of a grasp (the finger gap) comes after the rise to the
+    /// transfer height instead of right after the lift: an object slipping out of the pads
+    /// has then fallen out, and the grasp counts as failed. Default false.
+    pub check_after_rise: bool,
     /// Fraction of the planned joint speed used while carrying an object. Default 1.0 (a held
     /// object slips with time more than with speed: docs/decisions.md "Primitive timing").
     pub carry_speed_scale: f64,
@@ -96,6 +100,7 @@ impl Default for ControlConfig {
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
+            check_after_rise: false,
             carry_speed_scale: 1.0,
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,

@@ -296,12 +296,17 @@ pub fn grasp(
                 c.close_ticks,
             ),
             Step::LineToFirst(lifts),
-            Step::CheckGrasp,
-            rise,
-            Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
-            Step::Gripper(GripperCommand::OPEN, c.release_ticks),
         ]
         .into_iter()
+        .chain(if c.check_after_rise {
+            vec![rise, Step::CheckGrasp]
+        } else {
+            vec![Step::CheckGrasp, rise]
+        })
+        .chain([
+            Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
+            Step::Gripper(GripperCommand::OPEN, c.release_ticks),
+        ])
         .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))
         .collect(),
         on_failure: vec![
