@@ -316,3 +316,37 @@ pub fn grasp(
         ],
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grasp_check_comes_after_the_lift_or_after_the_rise() {
+        let pose = crate::robot::reach::top_down([-0.5, 0.0, 0.03], 0.0);
+        let bin = crate::robot::reach::top_down([-0.12, -0.25, 0.25], 0.0);
+        let gripper = super::super::GripperModel::default();
+        let order = |check_after_rise: bool| {
+            let c = ControlConfig {
+                check_after_rise,
+                ..ControlConfig::default()
+            };
+            let names: Vec<&str> = grasp(&pose, 0.05, &[0.0; 7], &bin, &gripper, &c)
+                .steps
+                .iter()
+                .map(Step::name)
+                .collect();
+            let at = |n: &str| names.iter().position(|s| *s == n).unwrap();
+            (
+                at("line_to_first"),
+                at("check_grasp"),
+                at("rise"),
+                at("carry"),
+            )
+        };
+        let (lift, check, rise, carry) = order(false);
+        assert!(lift < check && check < rise && rise < carry);
+        let (lift, check, rise, carry) = order(true);
+        assert!(lift < rise && rise < check && check < carry);
+    }
+}

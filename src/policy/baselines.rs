@@ -33,6 +33,11 @@ const FAILED_SPOT_M: f64 = 0.015;
 /// other one-sided hands, rad: over the rule's random-clutter grasps those beyond 55° held 23 %
 /// and flung more objects than any other kind (docs/decisions.md "Grasp candidates").
 const STEEP_ONE_SIDED: f64 = std::f64::consts::FRAC_PI_4;
+/// Antipodal hands tilted further than this from pointing down go after the other antipodal
+/// hands (still before every one-sided hand), rad: over the rule's random-10 grasps at three
+/// seeds, those at 55–65° held 49 % and lost 7 objects, those within 55° held 84 % and lost
+/// none (docs/decisions.md "Grasp candidates").
+const STEEP_ANTIPODAL: f64 = 55.0 * std::f64::consts::PI / 180.0;
 /// A push this near an unreachable one (pixels, same rotation) is skipped.
 const SAME_PUSH_PX: usize = 10;
 
@@ -80,10 +85,11 @@ impl Policy for Geometric {
             .filter(|(_, g)| !self.grasp_known_futile(&g.pose))
             .collect();
         // Stable on ties: the earlier candidate first.
-        // Antipodal first; then one-sided hands, the steep ones last, by the weaker side.
+        // Antipodal first, the steep ones after the others; then one-sided hands, the steep
+        // ones last, by the weaker side.
         let rank = |g: &crate::grasp::GraspCandidate| {
             if g.antipodal {
-                (2, usize::MAX)
+                (2 + u8::from(g.tilt() <= STEEP_ANTIPODAL), usize::MAX)
             } else {
                 let tier = u8::from(g.tilt() <= STEEP_ONE_SIDED);
                 (tier, g.wide_contacts.0.min(g.wide_contacts.1))
@@ -410,7 +416,7 @@ mod tests {
     }
 
     #[test]
-    fn geometric_takes_a_steep_one_sided_hand_after_the_others() {
+    fn geometric_takes_steep_hands_after_the_others() {
         // Turned about y by `beta`, the approach (the hand's x) tilts 90° − beta from down.
         let tilted = |x: f64, beta_deg: f64, weaker: usize, antipodal: bool| GraspCandidate {
             pose: Isometry3::from_parts(
@@ -427,6 +433,10 @@ mod tests {
             tilted(-0.50, 30.0, 12, false), // 60° from down, one-sided
             tilted(-0.45, 80.0, 3, false),  // 10° from down, one-sided, fewer contacts
             tilted(-0.40, 30.0, 0, true),   // 60° from down, antipodal
+            GraspCandidate {
+                quality: 0.3,
+                ..tilted(-0.35, 80.0, 0, true) // 10° from down, antipodal, lower quality
+            },
         ]);
         let ranked: Vec<Action> = Geometric::default()
             .ranked(&obs)
@@ -434,13 +444,14 @@ mod tests {
             .map(|d| d.action)
             .collect();
         assert_eq!(
-            ranked[..3],
+            ranked[..4],
             [
+                Action::Grasp { candidate: 3 },
                 Action::Grasp { candidate: 2 },
                 Action::Grasp { candidate: 1 },
                 Action::Grasp { candidate: 0 },
             ]
         );
-        assert!(matches!(ranked[3], Action::Push { .. }));
+        assert!(matches!(ranked[4], Action::Push { .. }));
     }
 }
