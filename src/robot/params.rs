@@ -52,8 +52,9 @@ pub struct RobotConfig {
     pub finger_friction_anchor: bool,
     /// Finger-pad spinning friction: Bullet multiplies it with the object's
     /// (`sim.spinning_friction`), and a pad's contact resists turning about its normal up to
-    /// the product (m) times its normal force, as a rubber pad's contact patch does; at 0 a
-    /// pinched object pivots freely about the closing axis (docs/decisions.md "Robot").
+    /// the product (m) times its normal force, as a rubber pad's contact patch does; at 0 only
+    /// the spread of a contact's points resists a pinched object turning about the closing
+    /// axis (docs/decisions.md "Robot").
     /// Default 0.
     pub finger_spinning_friction: f64,
     /// Finger motor position gain. Default 0.5.
