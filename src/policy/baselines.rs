@@ -74,7 +74,8 @@ impl Policy for Geometric {
         self.ranked(obs).remove(0)
     }
 
-    /// Antipodal candidates by quality, then the other hands — those within
+    /// Antipodal candidates — those within [`STEEP_ANTIPODAL`] of pointing down first — by
+    /// quality, then the other hands — those within
     /// [`STEEP_ONE_SIDED`] of pointing down first — by the weaker side's contacts within 45°
     /// (a hand with contacts on one side only holds nothing) and quality, then the push.
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {

@@ -507,6 +507,7 @@ impl RobotModel {
             };
             let to_com =
                 Isometry3::from_parts(Translation3::from(-child.com), UnitQuaternion::identity());
+            let finger = self.fingers.contains(&ji);
             links.push(BodyLink {
                 name: child.name.clone(),
                 parent,
@@ -527,23 +528,23 @@ impl RobotModel {
                     .map(|(at, s)| (to_com * at, shape(s)))
                     .collect(),
                 max_force: j.effort,
-                max_speed: if self.fingers.contains(&ji) || matches!(j.kind, JointKind::Fixed) {
+                max_speed: if finger || matches!(j.kind, JointKind::Fixed) {
                     0.0
                 } else {
                     mount.drive_speed_factor * j.velocity
                 },
-                friction: if self.fingers.contains(&ji) {
+                friction: if finger {
                     mount.finger_friction
                 } else {
                     mount.link_friction
                 },
-                contact: if self.fingers.contains(&ji) {
+                contact: if finger {
                     mount.finger_contact
                 } else {
                     (0.0, 0.0)
                 },
-                friction_anchor: self.fingers.contains(&ji) && mount.finger_friction_anchor,
-                spinning_friction: if self.fingers.contains(&ji) {
+                friction_anchor: finger && mount.finger_friction_anchor,
+                spinning_friction: if finger {
                     mount.finger_spinning_friction
                 } else {
                     0.0
