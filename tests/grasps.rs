@@ -455,9 +455,18 @@ fn a_rendered_cloud_round_trips_into_grasps_with_its_viewpoint() {
     let pcd = dir.path().join("cloud_cam0.pcd");
     let g = run(&["grasps", "--cloud", pcd.to_str().unwrap(), "--json"]);
     assert!(g["candidates"].as_u64().unwrap() > 0, "{g}");
-    // The fused cloud with its normals reproduces the in-scene search within 10 %.
+    // The fused cloud with its normals reproduces the in-scene search within 10 % (with GPG's
+    // 1000 samples: the counts of two searches over differently sampled points differ by
+    // their sampling noise too, which the default 300 would let reach the 10 %).
     let fused = dir.path().join("cloud.pcd");
-    let f = run(&["grasps", "--cloud", fused.to_str().unwrap(), "--json"]);
+    let f = run(&[
+        "grasps",
+        "--cloud",
+        fused.to_str().unwrap(),
+        "--samples",
+        "1000",
+        "--json",
+    ]);
     let s = run(&[
         "grasps",
         "--set",
@@ -468,6 +477,8 @@ fn a_rendered_cloud_round_trips_into_grasps_with_its_viewpoint() {
         "2",
         "--ik",
         "false",
+        "--samples",
+        "1000",
         "--json",
     ]);
     for k in ["candidates", "antipodal"] {

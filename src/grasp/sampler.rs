@@ -26,7 +26,9 @@ use crate::robot::{IkOptions, Kinematics};
 pub struct GraspSearch {
     /// The hand's geometry (`[grasp.hand]`). Default: the Robotiq 3-finger in pinch mode.
     pub hand: HandGeometry,
-    /// Sample points drawn from the cloud. Default 1000.
+    /// Sample points drawn from the cloud. Default 300 (GPG's 1000 cost the decision its
+    /// budget, and the learned policy's grasp success did not change with 300:
+    /// docs/decisions.md "Grasp candidates").
     pub samples: usize,
     /// Hand orientations about the curvature axis, evenly in [−π/2, π/2). Default 8.
     pub orientations: usize,
@@ -141,7 +143,7 @@ impl Default for GraspSearch {
     fn default() -> Self {
         Self {
             hand: HandGeometry::robotiq_pinch(),
-            samples: 1000,
+            samples: 300,
             orientations: 8,
             placements: 10,
             voxel: 0.003,
