@@ -111,7 +111,7 @@ rust::Vec<float> estimate_normals(rust::Slice<const float> xyz, float radius,
   auto cloud = to_cloud(xyz);
   pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(threads > 0 ? threads : 1);
   ne.setInputCloud(cloud);
-  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>());
+  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>(false));
   ne.setRadiusSearch(radius);
   ne.setViewPoint(viewpoint[0], viewpoint[1], viewpoint[2]);
   pcl::PointCloud<pcl::Normal> normals;
