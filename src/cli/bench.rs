@@ -216,8 +216,8 @@ pub struct BenchDecisionArgs {
 impl Report for pushgrasp_nets::bench::decision::DecisionReport {
     fn print(&self) {
         println!(
-            "bench decision: {} objects, {} candidates, {} ranking, trunk {}, {} threads, median of {}",
-            self.objects, self.candidates, self.policy, self.trunk, self.threads, self.repeat
+            "bench decision: {} objects, {} candidates from {} samples, {} ranking, trunk {}, {} threads, median of {}",
+            self.objects, self.candidates, self.samples, self.policy, self.trunk, self.threads, self.repeat
         );
         for (name, v) in [
             ("render", self.render_ms),

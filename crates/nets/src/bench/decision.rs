@@ -27,6 +27,8 @@ pub struct DecisionReport {
     pub trunk: String,
     /// Who ranked the candidates: "learned (untrained)", "model:PATH" or "geometric".
     pub policy: String,
+    /// The grasp search's sample points (`grasp.samples`).
+    pub samples: usize,
     /// Candidates the last repetition offered.
     pub candidates: usize,
     /// The cameras' images.
@@ -125,6 +127,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         threads: cfg.threads,
         trunk: cfg.policy.trunk.name().into(),
         policy: ranker.name().into(),
+        samples: cfg.grasp.samples,
         candidates: offered,
         render_ms: med(0),
         cloud_ms: med(1),
