@@ -253,6 +253,32 @@ fn a_diverged_trial_is_recorded_and_the_run_goes_on() {
 }
 
 #[test]
+fn a_grasp_ending_over_the_bin_lets_go_before_the_next_action() {
+    // Without the move home the arm waits over the bin: the next action must not start while
+    // the fingers still hold what they carried (a 4 cm cube needs about half a second to be
+    // let go at the gripper's full speed), or the object leaves with the arm and is lost.
+    let mut cfg = Config::default();
+    cfg.control.home_after_grasp = false;
+    cfg.control.release_ticks = 1000;
+    let tmp = tempfile::tempdir().unwrap();
+    let cases = lone_cases(tmp.path());
+    let r = run_eval(
+        &cfg,
+        &opts(&cases, tmp.path().join("out"), 1, (1, 1)),
+        &|_, _| {},
+    )
+    .unwrap();
+    for t in &r.trials {
+        assert!(
+            t.completed && t.lost == 0,
+            "trial {} ({}): {t:?}",
+            t.index,
+            t.scene
+        );
+    }
+}
+
+#[test]
 fn a_lone_object_of_every_catalogue_shape_reaches_the_bin() {
     // Each catalogue object alone at the workspace centre (listed at the table's height: the
     // placement moves it out of the table without velocity), one trial each.

@@ -8,7 +8,7 @@ use nalgebra::Isometry3;
 use serde::Serialize;
 use std::time::{Duration, Instant};
 
-use super::gripper::{GripperModel, GripperServo};
+use super::gripper::{GripperCommand, GripperModel, GripperServo};
 use super::guard::{Guard, GuardFault, JointLimits};
 use super::primitives::{PrimitiveKind, Program, Step};
 use super::trajectory::{Profile, Trajectory};
@@ -413,6 +413,25 @@ impl<R: Robot> Controller<R> {
                     if let Some(f) = self.hold(*ticks)? {
                         out.kind = OutcomeKind::GuardStop;
                         out.fault = Some(f);
+                        break;
+                    }
+                }
+                Step::Release(max) => {
+                    self.gripper
+                        .set(GripperCommand::OPEN, self.state.gripper_gap);
+                    let open =
+                        self.gripper.model.max_aperture - super::primitives::RELEASED_WITHIN_M;
+                    let mut waited = 0;
+                    while waited < *max && self.state.gripper_gap < open {
+                        let window = FINGERS_STOP_WINDOW.min(*max - waited);
+                        if let Some(f) = self.hold(window)? {
+                            out.kind = OutcomeKind::GuardStop;
+                            out.fault = Some(f);
+                            break;
+                        }
+                        waited += window;
+                    }
+                    if out.fault.is_some() {
                         break;
                     }
                 }

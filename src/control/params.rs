@@ -59,7 +59,8 @@ pub struct ControlConfig {
     /// `gripper.min_speed` … `max_speed` (0.022–0.22 m/s). Default 255.
     pub close_speed: u8,
     /// Ticks the arm stays over the bin with the fingers opening, so the released object falls
-    /// clear before the arm moves on. Default 300.
+    /// clear before the arm moves on. Default 300. With `home_after_grasp = false` the most it
+    /// waits there: it moves on as soon as the fingers are open.
     pub release_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
     /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).

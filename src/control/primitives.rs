@@ -41,7 +41,14 @@ pub enum Step {
     Gripper(GripperCommand, u64),
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
     CheckGrasp,
+    /// Open fully and hold until the fingers are open (their gap within
+    /// [`RELEASED_WITHIN_M`] of the full aperture), at most this many ticks: a grasp that ends
+    /// over the bin moves on only once it has let go.
+    Release(u64),
 }
+
+/// How near the full aperture the fingers' gap must be for [`Step::Release`] to end, m.
+pub const RELEASED_WITHIN_M: f64 = 0.005;
 
 impl Step {
     /// The step's kind, for logs.
@@ -58,6 +65,7 @@ impl Step {
             Step::RiseTo { .. } => "rise",
             Step::Gripper(..) => "gripper",
             Step::CheckGrasp => "check_grasp",
+            Step::Release(_) => "release",
         }
     }
 }
@@ -305,7 +313,11 @@ pub fn grasp(
         })
         .chain([
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
-            Step::Gripper(GripperCommand::OPEN, c.release_ticks),
+            if c.home_after_grasp {
+                Step::Gripper(GripperCommand::OPEN, c.release_ticks)
+            } else {
+                Step::Release(c.release_ticks)
+            },
         ])
         .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))
         .collect(),
@@ -348,5 +360,31 @@ mod tests {
         assert!(lift < check && check < rise && rise < carry);
         let (lift, check, rise, carry) = order(true);
         assert!(lift < rise && rise < check && check < carry);
+    }
+
+    #[test]
+    fn a_grasp_ends_home_after_a_fixed_release_or_over_the_bin_once_let_go() {
+        let pose = crate::robot::reach::top_down([-0.5, 0.0, 0.03], 0.0);
+        let bin = crate::robot::reach::top_down([-0.12, -0.25, 0.25], 0.0);
+        let gripper = super::super::GripperModel::default();
+        let tail = |home_after_grasp: bool| {
+            let c = ControlConfig {
+                home_after_grasp,
+                release_ticks: 700,
+                ..ControlConfig::default()
+            };
+            let steps = grasp(&pose, 0.05, &[0.0; 7], &bin, &gripper, &c).steps;
+            steps[steps.len() - 2..].to_vec()
+        };
+        assert_eq!(
+            tail(true),
+            [
+                Step::Gripper(GripperCommand::OPEN, 700),
+                Step::JointTo(vec![0.0; 7])
+            ]
+        );
+        let last = tail(false);
+        assert_eq!(last[0].name(), "carry");
+        assert_eq!(last[1], Step::Release(700));
     }
 }
