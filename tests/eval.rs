@@ -257,8 +257,9 @@ fn a_grasp_ending_over_the_bin_lets_go_before_the_next_action() {
     // Without the move home the arm waits over the bin: the next action must not start while
     // the fingers still hold what they carried (a 4 cm cube needs about half a second to be
     // let go at the gripper's full speed), or the object leaves with the arm and is lost.
-    let cfg = Config::default();
-    assert!(!cfg.control.home_after_grasp);
+    let mut cfg = Config::default();
+    cfg.control.home_after_grasp = false;
+    cfg.control.release_ticks = 1000;
     let tmp = tempfile::tempdir().unwrap();
     let cases = lone_cases(tmp.path());
     let r = run_eval(

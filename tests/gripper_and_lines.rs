@@ -409,7 +409,7 @@ fn the_plant_logs_which_step_moved_an_object_and_where_it_went() {
     assert!(
         lines
             .iter()
-            .any(|l| l.contains("object removed") && l.contains("during=\"release\"")),
+            .any(|l| l.contains("object removed") && l.contains("during=\"gripper\"")),
         "{lines:#?}"
     );
     // Nothing moved before the fingers closed on it (the approach touches nothing).

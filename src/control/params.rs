@@ -51,18 +51,16 @@ pub struct ControlConfig {
     /// a smooth stroke's quicker stop (`tests/push_moves_cube.rs`).
     pub push_profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
-    /// cameras' view of the workspace, and the next primitive starts from there). Default
-    /// false: 2–3 s less per grasp, and objects held as well (docs/decisions.md "Primitive
-    /// timing").
+    /// cameras' view of the workspace, and the next primitive starts from there). Default true.
     pub home_after_grasp: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
     /// The speed register (0–255) the fingers close at in a grasp: the gap closes at
     /// `gripper.min_speed` … `max_speed` (0.022–0.22 m/s). Default 255.
     pub close_speed: u8,
-    /// The most ticks the arm waits over the bin for the fingers to open (it moves on as soon
-    /// as they are: a grasp's released object must not leave with the arm). Default 1000 (a
-    /// 4 cm grasp opens in about 0.55 s at the gripper's full speed).
+    /// Ticks the arm stays over the bin with the fingers opening, so the released object falls
+    /// clear before the arm moves on. Default 300. With `home_after_grasp = false` the most it
+    /// waits there: it moves on as soon as the fingers are open.
     pub release_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
     /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).
@@ -108,10 +106,10 @@ impl Default for ControlConfig {
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,
             push_profile: super::trajectory::Profile::Quintic,
-            home_after_grasp: false,
+            home_after_grasp: true,
             close_ticks: 500,
             close_speed: 255,
-            release_ticks: 1000,
+            release_ticks: 300,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.14, 0.14],

@@ -42,8 +42,8 @@ pub enum Step {
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
     CheckGrasp,
     /// Open fully and hold until the fingers are open (their gap within
-    /// [`RELEASED_WITHIN_M`] of the full aperture), at most this many ticks: the arm leaves
-    /// the bin only once it has let go.
+    /// [`RELEASED_WITHIN_M`] of the full aperture), at most this many ticks: a grasp that ends
+    /// over the bin moves on only once it has let go.
     Release(u64),
 }
 
@@ -313,7 +313,11 @@ pub fn grasp(
         })
         .chain([
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
-            Step::Release(c.release_ticks),
+            if c.home_after_grasp {
+                Step::Gripper(GripperCommand::OPEN, c.release_ticks)
+            } else {
+                Step::Release(c.release_ticks)
+            },
         ])
         .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))
         .collect(),
@@ -359,7 +363,7 @@ mod tests {
     }
 
     #[test]
-    fn a_grasp_lets_go_over_the_bin_then_goes_home_or_stays() {
+    fn a_grasp_ends_home_after_a_fixed_release_or_over_the_bin_once_let_go() {
         let pose = crate::robot::reach::top_down([-0.5, 0.0, 0.03], 0.0);
         let bin = crate::robot::reach::top_down([-0.12, -0.25, 0.25], 0.0);
         let gripper = super::super::GripperModel::default();
@@ -374,7 +378,10 @@ mod tests {
         };
         assert_eq!(
             tail(true),
-            [Step::Release(700), Step::JointTo(vec![0.0; 7])]
+            [
+                Step::Gripper(GripperCommand::OPEN, 700),
+                Step::JointTo(vec![0.0; 7])
+            ]
         );
         let last = tail(false);
         assert_eq!(last[0].name(), "carry");
