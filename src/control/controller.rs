@@ -309,6 +309,23 @@ impl<R: Robot> Controller<R> {
         Ok(None)
     }
 
+    /// Opens the gripper fully and holds until the fingers are open (their gap within
+    /// [`super::primitives::RELEASED_WITHIN_M`] of the full aperture), at most `max` ticks.
+    fn release(&mut self, max: u64) -> Result<Option<GuardFault>> {
+        self.gripper
+            .set(GripperCommand::OPEN, self.state.gripper_gap);
+        let open = self.gripper.model.max_aperture - super::primitives::RELEASED_WITHIN_M;
+        let mut waited = 0;
+        while waited < max && self.state.gripper_gap < open {
+            let window = FINGERS_STOP_WINDOW.min(max - waited);
+            if let Some(f) = self.hold(window)? {
+                return Ok(Some(f));
+            }
+            waited += window;
+        }
+        Ok(None)
+    }
+
     /// Whether the tick budget is spent.
     pub fn out_of_ticks(&self) -> bool {
         self.stop_at.is_some_and(|s| self.tick >= s)
@@ -417,21 +434,9 @@ impl<R: Robot> Controller<R> {
                     }
                 }
                 Step::Release(max) => {
-                    self.gripper
-                        .set(GripperCommand::OPEN, self.state.gripper_gap);
-                    let open =
-                        self.gripper.model.max_aperture - super::primitives::RELEASED_WITHIN_M;
-                    let mut waited = 0;
-                    while waited < *max && self.state.gripper_gap < open {
-                        let window = FINGERS_STOP_WINDOW.min(*max - waited);
-                        if let Some(f) = self.hold(window)? {
-                            out.kind = OutcomeKind::GuardStop;
-                            out.fault = Some(f);
-                            break;
-                        }
-                        waited += window;
-                    }
-                    if out.fault.is_some() {
+                    if let Some(f) = self.release(*max)? {
+                        out.kind = OutcomeKind::GuardStop;
+                        out.fault = Some(f);
                         break;
                     }
                 }

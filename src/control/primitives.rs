@@ -333,21 +333,22 @@ pub fn grasp(
 mod tests {
     use super::*;
 
-    #[test]
-    fn the_grasp_check_comes_after_the_lift_or_after_the_rise() {
+    /// The steps of a 5 cm top-down grasp at the workspace centre, home at all-zero joints.
+    fn grasp_steps(c: &ControlConfig) -> Vec<Step> {
         let pose = crate::robot::reach::top_down([-0.5, 0.0, 0.03], 0.0);
         let bin = crate::robot::reach::top_down([-0.12, -0.25, 0.25], 0.0);
         let gripper = super::super::GripperModel::default();
+        grasp(&pose, 0.05, &[0.0; 7], &bin, &gripper, c).steps
+    }
+
+    #[test]
+    fn the_grasp_check_comes_after_the_lift_or_after_the_rise() {
         let order = |check_after_rise: bool| {
             let c = ControlConfig {
                 check_after_rise,
                 ..ControlConfig::default()
             };
-            let names: Vec<&str> = grasp(&pose, 0.05, &[0.0; 7], &bin, &gripper, &c)
-                .steps
-                .iter()
-                .map(Step::name)
-                .collect();
+            let names: Vec<&str> = grasp_steps(&c).iter().map(Step::name).collect();
             let at = |n: &str| names.iter().position(|s| *s == n).unwrap();
             (
                 at("line_to_first"),
@@ -364,16 +365,12 @@ mod tests {
 
     #[test]
     fn a_grasp_ends_home_after_a_fixed_release_or_over_the_bin_once_let_go() {
-        let pose = crate::robot::reach::top_down([-0.5, 0.0, 0.03], 0.0);
-        let bin = crate::robot::reach::top_down([-0.12, -0.25, 0.25], 0.0);
-        let gripper = super::super::GripperModel::default();
         let tail = |home_after_grasp: bool| {
-            let c = ControlConfig {
+            let steps = grasp_steps(&ControlConfig {
                 home_after_grasp,
                 release_ticks: 700,
                 ..ControlConfig::default()
-            };
-            let steps = grasp(&pose, 0.05, &[0.0; 7], &bin, &gripper, &c).steps;
+            });
             steps[steps.len() - 2..].to_vec()
         };
         assert_eq!(
