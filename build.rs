@@ -36,9 +36,6 @@ fn shim(
         .std("c++17")
         .flag_if_supported("-w")
         .opt_level(2);
-    if lib == "pushgrasp_pcl" {
-        build.flag("-fopenmp");
-    }
     for inc in includes {
         build.include(inc);
     }
@@ -97,7 +94,6 @@ fn main() {
         &pcl_includes,
         &[("PCL_NO_PRECOMPILE".into(), None)],
     );
-    println!("cargo:rustc-link-lib=gomp");
 
     // OpenCV 4.6: only core and imgproc are used.
     let cv_inc = env_var("OPENCV_INCLUDE").unwrap_or_else(|| "/usr/include/opencv4".into());

@@ -1,7 +1,8 @@
 #include "pushgrasp/cpp/pcl_shim.h"
 
 #include <pcl/features/integral_image_normal.h>
-#include <pcl/features/normal_3d_omp.h>
+#include <pcl/common/centroid.h>
+#include <pcl/features/normal_3d.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/point_cloud.h>
@@ -9,6 +10,7 @@
 #include <pcl/search/kdtree.h>
 
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 namespace pushgrasp {
@@ -105,18 +107,53 @@ rust::Vec<float> voxel_filter(rust::Slice<const float> xyz, float leaf) {
   return flatten(out);
 }
 
-rust::Vec<float> estimate_normals(rust::Slice<const float> xyz, float radius,
-                                  std::array<float, 3> viewpoint, int32_t threads) {
+struct NormalEstimator::Impl {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud;
+  pcl::search::KdTree<pcl::PointXYZ> tree{false};  // unsorted: the normal ignores the order
+  float radius;
+  std::array<float, 3> viewpoint;
+};
+
+NormalEstimator::NormalEstimator() : impl(std::make_unique<Impl>()) {}
+NormalEstimator::~NormalEstimator() = default;
+
+std::unique_ptr<NormalEstimator> normal_estimator(rust::Slice<const float> xyz, float radius,
+                                                  std::array<float, 3> viewpoint) {
   if (!(radius > 0.0f)) throw std::invalid_argument("normal radius must be > 0");
-  auto cloud = to_cloud(xyz);
-  pcl::NormalEstimationOMP<pcl::PointXYZ, pcl::Normal> ne(threads > 0 ? threads : 1);
-  ne.setInputCloud(cloud);
-  ne.setSearchMethod(pcl::make_shared<pcl::search::KdTree<pcl::PointXYZ>>(false));
-  ne.setRadiusSearch(radius);
-  ne.setViewPoint(viewpoint[0], viewpoint[1], viewpoint[2]);
-  pcl::PointCloud<pcl::Normal> normals;
-  ne.compute(normals);
-  return flatten(normals);
+  auto e = std::make_unique<NormalEstimator>();
+  auto& m = *e->impl;
+  m.cloud = to_cloud(xyz);
+  m.radius = radius;
+  m.viewpoint = viewpoint;
+  if (!m.cloud->empty()) m.tree.setInputCloud(m.cloud);
+  return e;
+}
+
+rust::Vec<float> estimate_normals_range(const NormalEstimator& estimator, size_t start, size_t end) {
+  const auto& e = *estimator.impl;
+  if (start > end || end > e.cloud->size()) throw std::out_of_range("normal range outside the cloud");
+  // NormalEstimation::computeFeature, point by point (the same calls, the same order).
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  rust::Vec<float> v;
+  v.reserve((end - start) * 4);
+  pcl::Indices nn;
+  std::vector<float> d2;
+  Eigen::Matrix3f covariance;
+  Eigen::Vector4f centroid;
+  for (size_t i = start; i < end; ++i) {
+    const auto& p = (*e.cloud)[i];
+    float nx = nan, ny = nan, nz = nan, curvature = nan;
+    if (e.tree.radiusSearch(p, e.radius, nn, d2) >= 3 &&
+        pcl::computeMeanAndCovarianceMatrix(*e.cloud, nn, covariance, centroid) != 0) {
+      pcl::solvePlaneParameters(covariance, nx, ny, nz, curvature);
+      pcl::flipNormalTowardsViewpoint(p, e.viewpoint[0], e.viewpoint[1], e.viewpoint[2], nx, ny, nz);
+    }
+    v.push_back(nx);
+    v.push_back(ny);
+    v.push_back(nz);
+    v.push_back(curvature);
+  }
+  return v;
 }
 
 }  // namespace pushgrasp

@@ -43,6 +43,43 @@ fn pcl_voxel_filter_and_normals_on_a_plane() {
 }
 
 #[test]
+fn radius_normals_do_not_depend_on_the_thread_count() {
+    // A dome (curved, so every normal differs) of 2000 points, plus isolated points that
+    // have too few neighbours: the split across threads must change neither.
+    let mut points = Vec::new();
+    for i in 0..40 {
+        for j in 0..50 {
+            let (u, v) = (i as f32 * 0.002 - 0.04, j as f32 * 0.002 - 0.05);
+            points.push([u, v, 0.1 - (u * u + v * v) * 4.0]);
+        }
+    }
+    points.extend((0..7).map(|k| [0.5 + k as f32 * 0.1, 0.3, 0.0]));
+    let cloud = Cloud::from_points(points);
+    let bits = |threads| {
+        let n = cloud.normals(0.006, [0.0, 0.0, 1.0], threads).unwrap();
+        assert_eq!(n.normals.len(), cloud.points.len());
+        n.normals
+            .iter()
+            .flatten()
+            .chain(&n.curvature)
+            .map(|x| x.to_bits())
+            .collect::<Vec<u32>>()
+    };
+    let one = bits(1);
+    assert_eq!(one, bits(2));
+    assert_eq!(one, bits(3));
+    let n = cloud.normals(0.006, [0.0, 0.0, 1.0], 2).unwrap();
+    assert!(
+        n.normals[..2000].iter().all(|v| v[2] > 0.5),
+        "dome normals face the viewpoint"
+    );
+    assert!(
+        n.normals[2000..].iter().all(|v| v[0].is_nan()),
+        "a lone point has no normal"
+    );
+}
+
+#[test]
 fn opencv_counts_changed_pixels_within_thresholds() {
     let (rows, cols) = (224, 224);
     let before = vec![0.02f32; rows * cols];

@@ -15,13 +15,25 @@ pub(crate) mod ffi {
             max_depth_change: f32,
             smoothing: f32,
         ) -> Result<Vec<f32>>;
-        fn estimate_normals(
+        type NormalEstimator;
+        fn normal_estimator(
             xyz: &[f32],
             radius: f32,
             viewpoint: [f32; 3],
-            threads: i32,
+        ) -> Result<UniquePtr<NormalEstimator>>;
+        fn estimate_normals_range(
+            e: &NormalEstimator,
+            start: usize,
+            end: usize,
         ) -> Result<Vec<f32>>;
     }
 }
+
+// SAFETY: the estimator is immutable once built; `estimate_normals_range` takes it by const
+// reference and only reads the cloud and the kd-tree (FLANN's searches are const, as
+// NormalEstimationOMP relies on), each call with its own neighbour buffers.
+unsafe impl Sync for ffi::NormalEstimator {}
+// SAFETY: it owns its cloud and tree; nothing in it is tied to the thread that built it.
+unsafe impl Send for ffi::NormalEstimator {}
 
 pub(crate) use ffi::*;

@@ -162,16 +162,36 @@ impl Cloud {
         ))
     }
 
-    /// PCL radius normals (`NormalEstimationOMP`) of the valid points, flipped toward
-    /// `viewpoint`. An empty cloud gives empty normals.
+    /// PCL radius normals (NormalEstimation's computation) of the valid points, flipped
+    /// toward `viewpoint`, on `threads` rayon threads over disjoint ranges (the result does not
+    /// depend on the split). An empty cloud gives empty normals.
     pub fn normals(&self, radius: f32, viewpoint: [f32; 3], threads: usize) -> Result<Normals> {
+        use rayon::prelude::*;
+        /// Points per task: a few per thread, so that dense regions even out.
+        const CHUNK: usize = 512;
         let flat = self.dense_flat();
         if flat.is_empty() && radius > 0.0 {
             return Ok(Normals::default());
         }
-        let out =
-            ffi::estimate_normals(&flat, radius, viewpoint, threads as i32).map_err(Error::pcl)?;
-        Ok(split_normals(&out))
+        let est = ffi::normal_estimator(&flat, radius, viewpoint).map_err(Error::pcl)?;
+        let est: &ffi::NormalEstimator = &est;
+        let n = flat.len() / 3;
+        let ranges: Vec<(usize, usize)> = (0..n)
+            .step_by(CHUNK)
+            .map(|s| (s, (s + CHUNK).min(n)))
+            .collect();
+        let one =
+            |&(s, e): &(usize, usize)| ffi::estimate_normals_range(est, s, e).map_err(Error::pcl);
+        let parts: Vec<Vec<f32>> = if threads > 1 {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .map_err(|e| Error::invalid("threads", e.to_string()))?
+                .install(|| ranges.par_iter().map(one).collect::<Result<_>>())?
+        } else {
+            ranges.iter().map(one).collect::<Result<_>>()?
+        };
+        Ok(split_normals(&parts.concat()))
     }
 
     /// PCL integral-image normals of an organised cloud (one per pixel, NaN where undefined),
