@@ -3,6 +3,7 @@
 #include <btBulletDynamicsCommon.h>
 #include <BulletDynamics/Featherstone/btMultiBody.h>
 #include <BulletDynamics/Featherstone/btMultiBodyConstraintSolver.h>
+#include <BulletDynamics/Featherstone/btMultiBodyJointLimitConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyJointMotor.h>
 #include <BulletDynamics/Featherstone/btMultiBodyGearConstraint.h>
 #include <BulletDynamics/Featherstone/btMultiBodyLinkCollider.h>
@@ -67,6 +68,7 @@ World::~World() {
       if (m) world_->removeMultiBodyConstraint(m.get());
     }
     for (auto& c : robot_->couplings) world_->removeMultiBodyConstraint(c.get());
+    for (auto& c : robot_->limits) world_->removeMultiBodyConstraint(c.get());
     for (auto& c : robot_->colliders) world_->removeCollisionObject(c.get());
     world_->removeMultiBody(robot_->body.get());
   }
@@ -433,6 +435,13 @@ void World::add_robot(const Pose& base, uint32_t base_shapes, rust::Slice<const 
     if (links[i].max_speed > 0.0) motor->setRhsClamp(links[i].max_speed);
     world_->addMultiBodyConstraint(motor.get());
     robot->motors[i] = std::move(motor);
+    // The model's position limits hold against the motors and contacts alike (without them
+    // a finger driven open kept going past its stop).
+    if (links[i].lower < links[i].upper) {
+      auto limit = std::make_unique<btMultiBodyJointLimitConstraint>(mb, i, links[i].lower, links[i].upper);
+      world_->addMultiBodyConstraint(limit.get());
+      robot->limits.push_back(std::move(limit));
+    }
   }
   btAlignedObjectArray<btQuaternion> q;
   btAlignedObjectArray<btVector3> m;

@@ -20,6 +20,7 @@ class btMultiBody;
 class btMultiBodyLinkCollider;
 class btMultiBodyJointMotor;
 class btMultiBodyGearConstraint;
+class btMultiBodyJointLimitConstraint;
 
 namespace pushgrasp {
 
@@ -44,6 +45,7 @@ struct Robot {
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
   std::vector<std::unique_ptr<btMultiBodyJointMotor>> motors;  // null for fixed links
   std::vector<std::unique_ptr<btMultiBodyGearConstraint>> couplings;
+  std::vector<std::unique_ptr<btMultiBodyJointLimitConstraint>> limits;
 };
 
 /// A Bullet multibody dynamics world with a fixed step.

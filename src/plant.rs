@@ -237,13 +237,14 @@ impl Robot for SimPlant {
             let tick = self.world.tick();
             for (id, object, was) in before {
                 match now.iter().find(|(i, ..)| i == id) {
-                    Some((.., p)) if (p.xy() - was.xy()).norm() > 0.01 => tracing::debug!(
+                    Some((.., p)) if (p - was).norm() > 0.01 => tracing::debug!(
                         tick,
                         during = during.as_str(),
                         object = object.as_str(),
-                        moved_mm = (p.xy() - was.xy()).norm() * 1e3,
+                        moved_mm = (p - was).norm() * 1e3,
                         x = p.x,
                         y = p.y,
+                        z = p.z,
                         "object moved"
                     ),
                     None => tracing::debug!(

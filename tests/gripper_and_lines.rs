@@ -519,3 +519,44 @@ fn an_arm_held_back_stops_lets_go_and_goes_home() {
         "{out:?}"
     );
 }
+
+#[test]
+fn fingers_opened_at_full_speed_stop_at_their_limit_while_the_world_settles() {
+    // Traced (YCB, seed 2, trial 6, the grasp ending over the bin): the release ended with the
+    // fingers still opening at their top speed, the end-of-action settle stepped the world
+    // with that drive, and the fingers ran 2 m past their 77.5 mm stop; every later grasp
+    // then read a gap of metres as "held". The model's limits now hold in the simulator.
+    let cfg = Config::default();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant =
+        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let program = Program {
+        kind: PrimitiveKind::Grasp,
+        steps: vec![
+            Step::Gripper(GripperCommand::CLOSE, 800),
+            Step::Release(1000),
+        ],
+        on_failure: vec![],
+    };
+    ctl.run(&program).unwrap();
+    ctl.robot.world.settle().unwrap();
+    ctl.robot.world.step(3000).unwrap();
+    let links = model.body_links();
+    let n = links.iter().flatten().count();
+    let (mut q, mut qd) = (vec![0.0; n], vec![0.0; n]);
+    ctl.robot.world.robot_joints_into(&mut q, &mut qd).unwrap();
+    let upper = model.joints[model.fingers[0]].upper;
+    let fingers: Vec<f64> = model
+        .fingers
+        .iter()
+        .map(|&j| q[links[j].expect("a finger is a link")])
+        .collect();
+    assert_eq!(fingers.len(), 2, "the two finger links");
+    for f in fingers {
+        assert!(
+            f <= upper + 1e-3 && f >= upper - 0.01,
+            "finger at {f} m, its stop at {upper}"
+        );
+    }
+}

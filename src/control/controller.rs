@@ -422,7 +422,7 @@ impl<R: Robot> Controller<R> {
         while i < steps.len() {
             let step = steps[i].clone();
             i += 1;
-            tracing::trace!(tick = self.tick, step = ?step, "step");
+            tracing::trace!(tick = self.tick, fingers = ?self.state.fingers, step = ?step, "step");
             self.robot.step_started(step.name());
             match &step {
                 Step::Gripper(cmd, ticks) => {
@@ -488,7 +488,7 @@ impl<R: Robot> Controller<R> {
         if out.kind == OutcomeKind::Executed && self.table_ticks > 0 {
             out.kind = OutcomeKind::TableCollision;
         }
-        tracing::debug!(primitive = ?out.primitive, kind = ?out.kind, ticks = out.ticks, grasped = ?out.grasped, "primitive done");
+        tracing::debug!(primitive = ?out.primitive, kind = ?out.kind, ticks = out.ticks, grasped = ?out.grasped, gap_m = ?out.gap_m, fingers = ?self.state.fingers, "primitive done");
         Ok(out)
     }
 

@@ -116,6 +116,9 @@ pub(crate) mod ffi {
         pub shape_count: u32,
         /// Motor force/torque limit, N or N·m.
         pub max_force: f64,
+        /// Joint position limits, rad or m, held by a limit constraint when lower < upper.
+        pub lower: f64,
+        pub upper: f64,
         /// The drive's top speed, rad/s or m/s (the motor never asks for more); 0 = none.
         pub max_speed: f64,
         /// Contact friction of this link's colliders.

@@ -67,9 +67,12 @@ pub struct Joint {
     pub origin: Isometry3<f64>,
     /// Axis in the joint frame.
     pub axis: Unit<Vector3<f64>>,
-    /// Position limits, rad or m.
+    /// Position limits, rad or m (a continuous joint's: ±2π for the planner, none in the
+    /// simulator).
     pub lower: f64,
     pub upper: f64,
+    /// A URDF `continuous` joint: it turns without limit.
+    pub continuous: bool,
     /// Speed limit, rad/s or m/s.
     pub velocity: f64,
     /// Force/torque limit, N or N·m.
@@ -308,6 +311,7 @@ impl RobotModel {
                 axis,
                 lower,
                 upper,
+                continuous: matches!(j.joint_type, urdf_rs::JointType::Continuous),
                 velocity: j.limit.velocity,
                 effort: j.limit.effort,
             });
@@ -528,6 +532,8 @@ impl RobotModel {
                     .map(|(at, s)| (to_com * at, shape(s)))
                     .collect(),
                 max_force: j.effort,
+                limits: (!matches!(j.kind, JointKind::Fixed) && !j.continuous)
+                    .then_some((j.lower, j.upper)),
                 max_speed: if finger || matches!(j.kind, JointKind::Fixed) {
                     0.0
                 } else {

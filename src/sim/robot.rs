@@ -46,6 +46,8 @@ pub struct BodyLink {
     pub shapes: Vec<(Isometry3<f64>, BodyShape)>,
     /// Motor limit, N or N·m.
     pub max_force: f64,
+    /// The joint's position limits (rad or m), held by a limit constraint; `None`: free.
+    pub limits: Option<(f64, f64)>,
     /// The drive's top speed (rad/s or m/s); 0 = unlimited.
     pub max_speed: f64,
     pub friction: f64,
@@ -236,6 +238,9 @@ impl World {
                 shape_start: start,
                 shape_count: shapes.len() as u32 - start,
                 max_force: l.max_force,
+                // An empty range (lower ≥ upper) is no limit.
+                lower: l.limits.map_or(0.0, |r| r.0),
+                upper: l.limits.map_or(0.0, |r| r.1),
                 max_speed: l.max_speed,
                 friction: l.friction,
                 contact_stiffness: l.contact.0,

@@ -539,7 +539,34 @@ impl World {
             }
         }
         self.remove_fallen()?;
-        tracing::warn!(ticks, "scene did not settle within the tick cap");
+        // Name the body that kept moving (the fastest), so that the warning can be traced.
+        let fastest = self
+            .objects()
+            .filter_map(|(id, o)| {
+                let (v, w) = self.velocity(id).ok()?;
+                let p = self.centre_of_mass(id).ok()?;
+                Some((
+                    v.norm().max(w.norm() * 0.05),
+                    o.model.name.clone(),
+                    v.norm(),
+                    w.norm(),
+                    p,
+                ))
+            })
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        match fastest {
+            Some((_, name, v, w, p)) => tracing::warn!(
+                ticks,
+                object = %name,
+                speed_m_s = v,
+                spin_rad_s = w,
+                x = p.x,
+                y = p.y,
+                z = p.z,
+                "scene did not settle within the tick cap"
+            ),
+            None => tracing::warn!(ticks, "scene did not settle within the tick cap"),
+        }
         Ok(Settle {
             ticks,
             settled: false,
