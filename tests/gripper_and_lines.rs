@@ -9,18 +9,23 @@ use pushgrasp::control::trajectory::Trajectory;
 use pushgrasp::control::{Controller, GripperCommand};
 use pushgrasp::plant::{robot_setup, SimPlant};
 use pushgrasp::robot::reach::top_down;
+use pushgrasp::robot::RobotModel;
 use pushgrasp::sim::objects::ObjectModel;
 use pushgrasp::sim::World;
 use std::sync::Arc;
+
+/// The controller of the configured robot at home over an empty table, and its model.
+fn empty_table(cfg: &Config) -> (Controller<SimPlant>, Arc<RobotModel>) {
+    let (model, kin) = robot_setup(cfg).unwrap();
+    let plant = SimPlant::new(World::new(&cfg.sim).unwrap(), &model, cfg, &cfg.robot.home).unwrap();
+    (Controller::new(plant, kin, cfg, &cfg.robot.home), model)
+}
 
 /// A 4 cm cube whose centre is `offset` along the grasp's closing axis from the grasp centre.
 fn off_centre_cube(offset: f64) -> (Controller<SimPlant>, Isometry3<f64>, Config) {
     let cfg = Config::default();
     let mut world = World::new(&cfg.sim).unwrap();
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant_probe =
-        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
-    let probe = Controller::new(plant_probe, kin.clone(), &cfg, &cfg.robot.home);
+    let (probe, model) = empty_table(&cfg);
     let pose =
         primitives::prefer_closing(&top_down([-0.5, 0.0, 0.02], 0.4), &probe.natural_closing());
     let closing = pose.rotation * Vector3::y();
@@ -36,7 +41,7 @@ fn off_centre_cube(offset: f64) -> (Controller<SimPlant>, Isometry3<f64>, Config
         .unwrap();
     world.settle().unwrap();
     let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let mut ctl = Controller::new(plant, probe.kin.clone(), &cfg, &cfg.robot.home);
     ctl.hold(100).unwrap();
     (ctl, pose, cfg)
 }
@@ -316,10 +321,8 @@ fn a_tilted_grasp_comes_down_from_above_the_clutter_turned_toward_vertical() {
     // the table and sweep the arm through whatever stood on the way. Turned toward pointing
     // down it is reachable higher, and the line down turns it back.
     let cfg = Config::default();
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant =
-        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
-    let ctl = Controller::new(plant, kin.clone(), &cfg, &cfg.robot.home);
+    let (ctl, _) = empty_table(&cfg);
+    let kin = &ctl.kin;
     let approach = Vector3::new(0.0, 0.84, -0.54).normalize();
     let closing = approach.cross(&Vector3::z()).normalize();
     let pose = primitives::prefer_closing(
@@ -475,10 +478,7 @@ fn an_arm_held_back_stops_lets_go_and_goes_home() {
     // A line that would take the fingertips 6 cm into the table: the table holds the arm back.
     let mut cfg = Config::default();
     cfg.control.max_following_error_rad = 0.1;
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant =
-        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let (mut ctl, _) = empty_table(&cfg);
     let into =
         primitives::prefer_closing(&top_down([-0.5, 0.0, -0.06], 0.0), &ctl.natural_closing());
     let above = nalgebra::Translation3::new(0.0, 0.0, 0.16) * into;
@@ -508,10 +508,7 @@ fn an_arm_held_back_stops_lets_go_and_goes_home() {
     // Without the check the same line presses on into the table and runs to its end.
     let mut off = cfg.clone();
     off.control.max_following_error_rad = 0.0;
-    let (model, kin) = robot_setup(&off).unwrap();
-    let plant =
-        SimPlant::new(World::new(&off.sim).unwrap(), &model, &off, &off.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &off, &off.robot.home);
+    let (mut ctl, _) = empty_table(&off);
     let out = ctl.run(&program).unwrap();
     assert_ne!(
         out.kind,
@@ -527,10 +524,7 @@ fn fingers_opened_at_full_speed_stop_at_their_limit_while_the_world_settles() {
     // with that drive, and the fingers ran 2 m past their 77.5 mm stop; every later grasp
     // then read a gap of metres as "held". The model's limits now hold in the simulator.
     let cfg = Config::default();
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant =
-        SimPlant::new(World::new(&cfg.sim).unwrap(), &model, &cfg, &cfg.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let (mut ctl, model) = empty_table(&cfg);
     let program = Program {
         kind: PrimitiveKind::Grasp,
         steps: vec![
