@@ -5,6 +5,7 @@
 
 pub mod assets;
 pub mod bench;
+pub mod blas;
 pub mod cell;
 pub mod config;
 pub mod control;

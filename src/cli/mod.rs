@@ -97,6 +97,8 @@ pub fn init_logging(verbose: u8) {
 
 /// A binary's whole life: parse the arguments, log to stderr, run, and exit 1 with the error.
 pub fn main() {
+    // Before anything else runs on the other core.
+    pushgrasp::blas::shut_idle_pool();
     let args = Cli::parse();
     init_logging(args.verbose);
     if let Err(e) = run(args) {

@@ -59,3 +59,33 @@ fn libtorch_runs_a_conv_net_forward_and_backward_with_the_configured_threads() {
         "training did not reduce the loss: {loss1}"
     );
 }
+
+#[test]
+fn libtorch_computes_the_same_after_the_openblas_pool_is_shut_down() {
+    // Every pushgrasp process shuts OpenBLAS's idle pool down at start (src/blas.rs); a
+    // later matrix product of libtorch's must start it again and give the same numbers.
+    tch::manual_seed(7);
+    let a = Tensor::randn(&[384, 384], (Kind::Float, Device::Cpu));
+    let before = a.matmul(&a);
+    assert!(
+        pushgrasp::blas::shut_idle_pool(),
+        "OpenBLAS is not loaded: the native stack installs libopenblas0-pthread"
+    );
+    let after = a.matmul(&a);
+    assert!(
+        pushgrasp::blas::shut_idle_pool(),
+        "shutting down twice is a no-op"
+    );
+    let again = a.matmul(&a);
+    let bits = |t: &Tensor| -> Vec<u32> {
+        Vec::<f32>::from(&t.flatten(0, -1))
+            .iter()
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    assert_eq!(bits(&before), bits(&after));
+    assert_eq!(bits(&before), bits(&again));
+    assert!(Vec::<f32>::from(&after.flatten(0, -1))
+        .iter()
+        .any(|v| *v != 0.0));
+}
