@@ -98,7 +98,7 @@ pub fn init_logging(verbose: u8) {
 /// A binary's whole life: parse the arguments, log to stderr, run, and exit 1 with the error.
 pub fn main() {
     // Before anything else runs on the other core.
-    pushgrasp::blas::shut_idle_pool();
+    pushgrasp::blas::single_threaded();
     let args = Cli::parse();
     init_logging(args.verbose);
     if let Err(e) = run(args) {

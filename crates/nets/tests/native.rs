@@ -61,20 +61,20 @@ fn libtorch_runs_a_conv_net_forward_and_backward_with_the_configured_threads() {
 }
 
 #[test]
-fn libtorch_computes_the_same_after_the_openblas_pool_is_shut_down() {
-    // Every pushgrasp process shuts OpenBLAS's idle pool down at start (src/blas.rs); a
-    // later matrix product of libtorch's must start it again and give the same numbers.
+fn libtorch_computes_the_same_with_openblas_kept_to_one_thread() {
+    // Every pushgrasp process keeps OpenBLAS to the calling thread at start (src/blas.rs);
+    // libtorch's matrix products must give the same numbers as with OpenBLAS's pool.
     tch::manual_seed(7);
     let a = Tensor::randn(&[384, 384], (Kind::Float, Device::Cpu));
     let before = a.matmul(&a);
     assert!(
-        pushgrasp::blas::shut_idle_pool(),
+        pushgrasp::blas::single_threaded(),
         "OpenBLAS is not loaded: the native stack installs libopenblas0-pthread"
     );
     let after = a.matmul(&a);
     assert!(
-        pushgrasp::blas::shut_idle_pool(),
-        "shutting down twice is a no-op"
+        pushgrasp::blas::single_threaded(),
+        "a second call changes nothing"
     );
     let again = a.matmul(&a);
     let bits = |t: &Tensor| -> Vec<u32> {
