@@ -38,6 +38,10 @@ const STEEP_ONE_SIDED: f64 = std::f64::consts::FRAC_PI_4;
 /// seeds, those at 55–65° held 49 % and lost 7 objects, those within 55° held 84 % and lost
 /// none (docs/decisions.md "Grasp candidates").
 const STEEP_ANTIPODAL: f64 = 55.0 * std::f64::consts::PI / 180.0;
+/// Antipodal hands wider than this go after the other antipodal hands, m: in random clutter
+/// such a hand mostly closes around two or three blocks at once, which fall back on the way up
+/// (docs/decisions.md "Grasp candidates").
+const WIDE_ANTIPODAL_M: f64 = 0.10;
 /// A push this near an unreachable one (pixels, same rotation) is skipped.
 const SAME_PUSH_PX: usize = 10;
 
@@ -74,8 +78,8 @@ impl Policy for Geometric {
         self.ranked(obs).remove(0)
     }
 
-    /// Antipodal candidates — those within [`STEEP_ANTIPODAL`] of pointing down first — by
-    /// quality, then the other hands — those within
+    /// Antipodal candidates — those within [`STEEP_ANTIPODAL`] of pointing down and at most
+    /// [`WIDE_ANTIPODAL_M`] wide first — by quality, then the other hands — those within
     /// [`STEEP_ONE_SIDED`] of pointing down first — by the weaker side's contacts within 45°
     /// (a hand with contacts on one side only holds nothing) and quality, then the push.
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
@@ -86,11 +90,12 @@ impl Policy for Geometric {
             .filter(|(_, g)| !self.grasp_known_futile(&g.pose))
             .collect();
         // Stable on ties: the earlier candidate first.
-        // Antipodal first, the steep ones after the others; then one-sided hands, the steep
-        // ones last, by the weaker side.
+        // Antipodal first, the steep and the wide ones after the others; then one-sided hands,
+        // the steep ones last, by the weaker side.
         let rank = |g: &crate::grasp::GraspCandidate| {
             if g.antipodal {
-                (2 + u8::from(g.tilt() <= STEEP_ANTIPODAL), usize::MAX)
+                let plain = g.tilt() <= STEEP_ANTIPODAL && g.width <= WIDE_ANTIPODAL_M;
+                (2 + u8::from(plain), usize::MAX)
             } else {
                 let tier = u8::from(g.tilt() <= STEEP_ONE_SIDED);
                 (tier, g.wide_contacts.0.min(g.wide_contacts.1))
@@ -454,5 +459,41 @@ mod tests {
             ]
         );
         assert!(matches!(ranked[4], Action::Push { .. }));
+    }
+
+    #[test]
+    fn geometric_takes_wide_antipodal_hands_after_the_other_antipodal_ones() {
+        // 10° from pointing down (turned 80° about y), antipodal unless said.
+        let down = |x: f64, width: f64, quality: f64| GraspCandidate {
+            pose: Isometry3::from_parts(
+                Vector3::new(x, 0.0, 0.02).into(),
+                UnitQuaternion::from_euler_angles(0.0, 80f64.to_radians(), 0.0),
+            ),
+            width,
+            ..hand(x, 0.0, quality)
+        };
+        let obs = observation(vec![
+            down(-0.50, 0.115, 0.9), // wide: around two or three blocks at once
+            down(-0.45, 0.04, 0.3),
+            GraspCandidate {
+                antipodal: false,
+                contacts: (0, 10),
+                ..down(-0.40, 0.04, 0.95)
+            },
+        ]);
+        let ranked: Vec<Action> = Geometric::default()
+            .ranked(&obs)
+            .into_iter()
+            .map(|d| d.action)
+            .collect();
+        assert_eq!(
+            ranked[..3],
+            [
+                Action::Grasp { candidate: 1 },
+                Action::Grasp { candidate: 0 },
+                Action::Grasp { candidate: 2 },
+            ]
+        );
+        assert!(matches!(ranked[3], Action::Push { .. }));
     }
 }
