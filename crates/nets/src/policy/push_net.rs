@@ -41,6 +41,17 @@ fn rotate(xs: &Tensor, thetas: &Tensor) -> Tensor {
     xs.grid_sampler(&grid, 0, 0, false)
 }
 
+/// [`rotate`] followed by the crop of rows and columns `lo .. lo + side`, sampling only the
+/// pixels kept (each output pixel reads its own grid point alone, so the values are those of
+/// the whole rotation's crop).
+fn rotate_cropped(xs: &Tensor, thetas: &Tensor, lo: i64, side: i64) -> Tensor {
+    let size = xs.size();
+    let grid = Tensor::affine_grid_generator(thetas, &size, false)
+        .narrow(1, lo, side)
+        .narrow(2, lo, side);
+    xs.grid_sampler(&grid, 0, 0, false)
+}
+
 /// Side of the square the heightmap is padded to so that rotation never cuts a corner:
 /// ⌈side·√2⌉ rounded up to a multiple of 32 (VPG's rule; 224 → 320).
 pub fn padded_side(side: i64) -> i64 {
@@ -172,8 +183,7 @@ impl RotatedFcn {
         };
         let q = self.head.forward_t(&features, train);
         let q = q.upsample_bilinear2d(&[padded, padded], false, None, None);
-        let q = rotate(&q, &back);
-        Ok(q.narrow(2, lo, side).narrow(3, lo, side).squeeze_dim(1))
+        Ok(rotate_cropped(&q, &back, lo, side).squeeze_dim(1))
     }
 }
 
@@ -205,4 +215,45 @@ pub fn check_finite(q: &Tensor, what: &str) -> Result<()> {
         return Err(Error::invalid(what, "contains NaN or infinite values"));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tch::{Device, Kind};
+
+    #[test]
+    fn the_cropped_rotation_is_the_rotation_cropped_bit_for_bit() {
+        tch::manual_seed(3);
+        let x = Tensor::randn(&[16, 1, 64, 64], (Kind::Float, Device::Cpu)).set_requires_grad(true);
+        let thetas = rotation_thetas(16, -1.0);
+        let (lo, side) = (10, 45);
+        let whole = rotate(&x, &thetas).narrow(2, lo, side).narrow(3, lo, side);
+        let cropped = rotate_cropped(&x, &thetas, lo, side);
+        let bits = |t: &Tensor| -> Vec<u32> {
+            Vec::<f32>::from(&t.detach().flatten(0, -1))
+                .iter()
+                .map(|v| v.to_bits())
+                .collect()
+        };
+        assert_eq!(whole.size(), cropped.size());
+        assert_eq!(bits(&whole), bits(&cropped));
+        // The gradient the training step takes through it (one executed pixel, paper III-A)
+        // is the same bit for bit; a loss over every pixel sums the same terms in another
+        // grouping, equal to rounding.
+        let grad = |q: &Tensor, w: &Tensor| {
+            Tensor::run_backward(&[(q * w).sum(Kind::Float)], &[&x], true, false).remove(0)
+        };
+        let one = Tensor::zeros(&[16, 1, side, side], (Kind::Float, Device::Cpu));
+        let _ = one.get(5).get(0).get(20).get(31).fill_(1.0);
+        assert_eq!(bits(&grad(&whole, &one)), bits(&grad(&cropped, &one)));
+        let dense = Tensor::randn(&[16, 1, side, side], (Kind::Float, Device::Cpu));
+        let (g1, g2) = (grad(&whole, &dense), grad(&cropped, &dense));
+        let off = (&g1 - &g2).abs().max().double_value(&[]);
+        let scale = g1.abs().max().double_value(&[]);
+        assert!(
+            scale > 0.0 && off <= 1e-5 * scale,
+            "gradients differ by {off} of {scale}"
+        );
+    }
 }
