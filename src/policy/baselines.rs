@@ -421,14 +421,28 @@ mod tests {
         assert_eq!(g.decide(&obs).action, Action::Grasp { candidate: 0 });
     }
 
+    /// A hand at (x, 0, 0.02) turned about y by `beta_deg`: its approach (the hand's x) tilts
+    /// 90° − beta from pointing down.
+    fn turned_about_y(x: f64, beta_deg: f64) -> Isometry3<f64> {
+        Isometry3::from_parts(
+            Vector3::new(x, 0.0, 0.02).into(),
+            UnitQuaternion::from_euler_angles(0.0, beta_deg.to_radians(), 0.0),
+        )
+    }
+
+    /// The geometric rule's ranking of `obs`, actions only.
+    fn ranked_actions(obs: &Observation) -> Vec<Action> {
+        Geometric::default()
+            .ranked(obs)
+            .into_iter()
+            .map(|d| d.action)
+            .collect()
+    }
+
     #[test]
     fn geometric_takes_steep_hands_after_the_others() {
-        // Turned about y by `beta`, the approach (the hand's x) tilts 90° − beta from down.
         let tilted = |x: f64, beta_deg: f64, weaker: usize, antipodal: bool| GraspCandidate {
-            pose: Isometry3::from_parts(
-                Vector3::new(x, 0.0, 0.02).into(),
-                UnitQuaternion::from_euler_angles(0.0, beta_deg.to_radians(), 0.0),
-            ),
+            pose: turned_about_y(x, beta_deg),
             wide_contacts: (weaker, 30),
             contacts: (0, 10),
             antipodal,
@@ -444,11 +458,7 @@ mod tests {
                 ..tilted(-0.35, 80.0, 0, true) // 10° from down, antipodal, lower quality
             },
         ]);
-        let ranked: Vec<Action> = Geometric::default()
-            .ranked(&obs)
-            .into_iter()
-            .map(|d| d.action)
-            .collect();
+        let ranked = ranked_actions(&obs);
         assert_eq!(
             ranked[..4],
             [
@@ -465,10 +475,7 @@ mod tests {
     fn geometric_takes_wide_antipodal_hands_after_the_other_antipodal_ones() {
         // 10° from pointing down (turned 80° about y), antipodal unless said.
         let down = |x: f64, width: f64, quality: f64| GraspCandidate {
-            pose: Isometry3::from_parts(
-                Vector3::new(x, 0.0, 0.02).into(),
-                UnitQuaternion::from_euler_angles(0.0, 80f64.to_radians(), 0.0),
-            ),
+            pose: turned_about_y(x, 80.0),
             width,
             ..hand(x, 0.0, quality)
         };
@@ -481,11 +488,7 @@ mod tests {
                 ..down(-0.40, 0.04, 0.95)
             },
         ]);
-        let ranked: Vec<Action> = Geometric::default()
-            .ranked(&obs)
-            .into_iter()
-            .map(|d| d.action)
-            .collect();
+        let ranked = ranked_actions(&obs);
         assert_eq!(
             ranked[..3],
             [
