@@ -219,14 +219,32 @@ impl DecisionTask<SimPlant> for PolicyTask<'_> {
     }
 }
 
+/// The hand pose of VPG's top-down grasp at `pixel` (inside the heightmap) and `rotation` of
+/// `obs`: 2 cm below the surface there (at least 2 cm above the table), the closing axis along
+/// the rotation, turned to the one of its two symmetric forms nearer `natural`.
+pub fn topdown_pose(
+    obs: &Observation,
+    pixel: (usize, usize),
+    rotation: usize,
+    natural: &nalgebra::Vector3<f64>,
+) -> nalgebra::Isometry3<f64> {
+    let h = &obs.heightmap;
+    let [x, y] = h.world_of(pixel.0, pixel.1);
+    let top = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64;
+    let theta = std::f64::consts::TAU * rotation as f64 / obs.rotations.max(1) as f64;
+    let pose = top_down([x, y, (top - 0.02).max(0.02)], theta);
+    primitives::prefer_closing(&pose, natural)
+}
+
 /// Grasp candidates checked for reachability per decision, at most (each check is a few IK
 /// solves; the ranked list can hold thousands).
 pub const MAX_REACH_CHECKS: usize = 64;
 
 /// The first of `ranked` the arm can execute: a grasp candidate is checked (pre-grasp, approach
-/// line, lift) and replaced in `obs` by its executable form; an unreachable one gives way to the
-/// next. Pushes are taken as they are (the push primitive picks its reachable closing sign).
-/// When no candidate is executable and the list holds no push, the best cluster push.
+/// line, lift) and replaced in `obs` by its executable form, a top-down grasp (VPG's) checked the
+/// same way at the pose the primitive closes at; an unreachable one gives way to the next.
+/// Pushes are taken as they are (the push primitive picks its reachable closing sign). When no
+/// grasp is executable and the list holds no push, the best cluster push.
 pub fn executable_choice(
     obs: &mut Observation,
     ranked: Vec<Decision>,
@@ -243,6 +261,23 @@ pub fn executable_choice(
             && a.rotation.angle_to(&b.rotation) < 15f64.to_radians()
     };
     for d in ranked {
+        if let Action::GraspTopDown { pixel, rotation } = d.action {
+            let h = &obs.heightmap;
+            if checks >= MAX_REACH_CHECKS || pixel.0 >= h.rows || pixel.1 >= h.cols {
+                continue;
+            }
+            let pose = topdown_pose(obs, pixel, rotation, &natural);
+            if failed.iter().any(|f| near(f, &pose)) {
+                continue;
+            }
+            checks += 1;
+            if grasp::sampler::pose_executable(kin, &pose, search) {
+                tracing::debug!(?pixel, rotation, checks, "top-down grasp chosen");
+                return d;
+            }
+            failed.push(pose);
+            continue;
+        }
         let Action::Grasp { candidate } = d.action else {
             tracing::debug!(candidates = obs.candidates.len(), checks, "push chosen");
             return d;
@@ -527,11 +562,9 @@ impl Env {
                 )
             }
             Action::GraspTopDown { pixel, rotation } => {
-                let [x, y] = check_pixel(*pixel)?;
-                let top = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64;
-                let pose = top_down([x, y, (top - 0.02).max(0.02)], theta(*rotation));
+                check_pixel(*pixel)?;
                 primitives::grasp(
-                    &primitives::prefer_closing(&pose, &natural),
+                    &topdown_pose(obs, *pixel, *rotation, &natural),
                     c.topdown_grasp_width_m,
                     &home,
                     &self.lp.ctl.bin_pose(),

@@ -640,3 +640,60 @@ fn the_approach_filter_removes_exactly_the_hands_tilted_past_its_bound() {
     .to_string();
     assert!(err.contains("grasp.max_tilt"), "{err}");
 }
+
+/// VPG's top-down grasps get the executability check Ours's candidates get: of a ranked list
+/// whose first grasp the arm cannot execute, the environment chooses the next one it can.
+#[test]
+fn an_unreachable_top_down_grasp_gives_way_to_the_next_ranked() {
+    use pushgrasp::env::{executable_choice, topdown_pose, Env, SceneSpec};
+    use pushgrasp::policy::{Action, Decision};
+    let cfg = pushgrasp::config::Config::default();
+    let mut env = Env::new(&cfg, pushgrasp::rng::Seeds::new(cfg.seed)).unwrap();
+    env.reset(&SceneSpec::Random {
+        set: pushgrasp::sim::ShapeSet::Test,
+        n: 4,
+    })
+    .unwrap();
+    let mut obs = env.observe().unwrap();
+    let (_, kin) = pushgrasp::plant::robot_setup(&cfg).unwrap();
+    let search = cfg.grasp_search();
+    let natural = env.control().ctl.natural_closing();
+    let h = &obs.heightmap;
+    // Scan the workspace coarsely for one hand the arm cannot execute and one it can.
+    let (mut bad, mut good) = (None, None);
+    for row in (0..h.rows).step_by(8) {
+        for col in (0..h.cols).step_by(8) {
+            for rotation in [0, 4] {
+                let pose = topdown_pose(&obs, (row, col), rotation, &natural);
+                let ok = pushgrasp::grasp::sampler::pose_executable(&kin, &pose, &search);
+                let slot = if ok { &mut good } else { &mut bad };
+                slot.get_or_insert(((row, col), rotation));
+            }
+        }
+    }
+    let (bad, good) = (
+        bad.expect("an unreachable hand"),
+        good.expect("a reachable one"),
+    );
+    let grasp = |(pixel, rotation): ((usize, usize), usize), score| Decision {
+        action: Action::GraspTopDown { pixel, rotation },
+        score,
+    };
+    let push = Decision {
+        action: Action::Push {
+            pixel: (0, 0),
+            rotation: 0,
+        },
+        score: 0.1,
+    };
+    let chosen = executable_choice(
+        &mut obs,
+        vec![grasp(bad, 0.9), grasp(good, 0.5), push.clone()],
+        &kin,
+        &search,
+    );
+    assert_eq!(chosen.action, grasp(good, 0.5).action);
+    // With no executable grasp ranked above it, the push.
+    let chosen = executable_choice(&mut obs, vec![grasp(bad, 0.9), push.clone()], &kin, &search);
+    assert_eq!(chosen.action, push.action);
+}

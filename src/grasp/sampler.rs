@@ -975,10 +975,12 @@ pub fn executable(
     let other = preferred.flipped();
     [preferred, other]
         .into_iter()
-        .find(|c| reachable(kin, &c.pose, search))
+        .find(|c| pose_executable(kin, &c.pose, search))
 }
 
-fn reachable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> bool {
+/// Whether the grasp primitive can execute a hand at `pose` as it stands (the tests of
+/// [`executable`], without the symmetric form).
+pub fn pose_executable(kin: &Kinematics, pose: &Isometry3<f64>, search: &GraspSearch) -> bool {
     let opts = IkOptions {
         restarts: 2,
         ..kin.ik

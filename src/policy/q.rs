@@ -125,45 +125,61 @@ pub fn clamp_pixel(h: &crate::perception::heightmap::Heightmap, x: f64, y: f64) 
     (row as usize, col as usize)
 }
 
+/// VPG's top-down grasps ranked in the greedy order, at most (the environment checks the
+/// first [`crate::env::MAX_REACH_CHECKS`] distinct hands among them for reachability).
+pub const TOPDOWN_RANKED: usize = 512;
+
+/// The `k` best top-down grasps among the occupied pixels, best first (ties to the lower
+/// index, as [`QValues::best_topdown`]); knocked-out (non-finite) entries left out.
+fn ranked_topdown(q: &QValues, k: usize) -> Vec<((usize, usize), usize, f32)> {
+    let n = q.grasp_mask.len();
+    let mut all: Vec<(usize, f32)> = q
+        .grasp_map
+        .iter()
+        .enumerate()
+        .filter(|(i, v)| q.grasp_mask[i % n] && v.is_finite())
+        .map(|(i, v)| (i, *v))
+        .collect();
+    let order = |a: &(usize, f32), b: &(usize, f32)| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0));
+    if all.len() > k {
+        all.select_nth_unstable_by(k, order);
+        all.truncate(k);
+    }
+    all.sort_by(order);
+    all.into_iter()
+        .map(|(i, v)| (((i % n) / q.cols, (i % n) % q.cols), i / n, v))
+        .collect()
+}
+
 /// The greedy order of a Q evaluation: grasps better than the best push (best first), the
 /// push, then the other grasps (the environment takes the first the arm can execute).
 pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     if !q.grasp_map.is_empty() {
-        // VPG: the better of the two maps' best.
-        let push = q.best_push();
-        let grasp = q.best_topdown();
-        let d = match (push, grasp) {
-            // Ties go to the grasp (an untrained VPG values everything at 0).
-            (Some(p), Some(g)) if g.2 >= p.2 => Some((
-                Action::GraspTopDown {
-                    pixel: g.0,
-                    rotation: g.1,
-                },
-                g.2,
-            )),
-            (Some(p), _) => Some((
-                Action::Push {
-                    pixel: p.0,
-                    rotation: p.1,
-                },
-                p.2,
-            )),
-            (None, Some(g)) => Some((
-                Action::GraspTopDown {
-                    pixel: g.0,
-                    rotation: g.1,
-                },
-                g.2,
-            )),
-            (None, None) => None,
-        };
-        return d
-            .map(|(action, s)| Decision {
-                action,
+        // VPG: the better of the two maps' best — its top-down grasps best first down to the
+        // best push (ties go to the grasp: an untrained VPG values everything at 0), then the
+        // push, so that the environment takes the best grasp the arm can execute.
+        let push = q.best_push().map(|(pixel, rotation, s)| Decision {
+            action: Action::Push { pixel, rotation },
+            score: s as f64,
+        });
+        let floor = push.as_ref().map_or(f32::NEG_INFINITY, |p| p.score as f32);
+        let mut out: Vec<Decision> = ranked_topdown(q, TOPDOWN_RANKED)
+            .into_iter()
+            .take_while(|(_, _, s)| *s >= floor)
+            .map(|(pixel, rotation, s)| Decision {
+                action: Action::GraspTopDown { pixel, rotation },
                 score: s as f64,
             })
-            .into_iter()
             .collect();
+        out.extend(push);
+        if out.is_empty() {
+            // Nothing but knocked-out grasps: the best of them, as before.
+            out.extend(q.best_topdown().map(|(pixel, rotation, s)| Decision {
+                action: Action::GraspTopDown { pixel, rotation },
+                score: s as f64,
+            }));
+        }
+        return out;
     }
     let mut grasps: Vec<(usize, f32)> = q.grasp.iter().copied().enumerate().collect();
     grasps.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
@@ -182,4 +198,45 @@ pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     out.extend(push);
     out.extend(grasps[split..].iter().copied().map(grasp));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vpg_ranks_its_grasps_down_to_the_best_push_then_the_push() {
+        // 2 rotations of a 2 × 2 map; pixel 3 is free (no grasp there), pixel 0 may start a push.
+        let q = QValues {
+            push: vec![0.4, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0],
+            push_mask: vec![true, false, false, false],
+            grasp_map: vec![0.3, 0.9, 0.5, 2.0, 0.4, 0.2, 0.7, 0.0],
+            grasp_mask: vec![true, true, true, false],
+            rows: 2,
+            cols: 2,
+            ..QValues::default()
+        };
+        let got: Vec<Action> = greedy_order(&q).into_iter().map(|d| d.action).collect();
+        let g = |pixel, rotation| Action::GraspTopDown { pixel, rotation };
+        assert_eq!(
+            got,
+            vec![
+                g((0, 1), 0),
+                g((1, 0), 1),
+                g((1, 0), 0),
+                g((0, 0), 1),
+                Action::Push {
+                    pixel: (0, 0),
+                    rotation: 0
+                },
+            ]
+        );
+        // A knocked-out map still offers its best entry.
+        let out = QValues {
+            grasp_map: vec![f32::NEG_INFINITY; 8],
+            push_mask: vec![false; 4],
+            ..q
+        };
+        assert_eq!(greedy_order(&out).len(), 1);
+    }
 }

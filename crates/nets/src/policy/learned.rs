@@ -193,7 +193,12 @@ impl QPolicy {
                 Action::Push { pixel, rotation }
             };
             let score = q.of(&action).unwrap_or(0.0) as f64;
-            return vec![Decision { action, score }];
+            // A random grasp the arm cannot reach gives way to the greedy order.
+            let mut order = vec![Decision { action, score }];
+            if grasp {
+                order.extend(greedy);
+            }
+            return order;
         }
         let grasp = !obs.candidates.is_empty() && (band.is_empty() || self.explore.gen_bool(0.5));
         if grasp {
