@@ -261,46 +261,50 @@ pub fn executable_choice(
             && a.rotation.angle_to(&b.rotation) < 15f64.to_radians()
     };
     for d in ranked {
-        if let Action::GraspTopDown { pixel, rotation } = d.action {
-            let h = &obs.heightmap;
-            if checks >= MAX_REACH_CHECKS || pixel.0 >= h.rows || pixel.1 >= h.cols {
-                continue;
-            }
-            let pose = topdown_pose(obs, pixel, rotation, &natural);
-            if failed.iter().any(|f| near(f, &pose)) {
-                continue;
-            }
-            checks += 1;
-            if grasp::sampler::pose_executable(kin, &pose, search) {
-                tracing::debug!(?pixel, rotation, checks, "top-down grasp chosen");
+        if checks >= MAX_REACH_CHECKS && !matches!(d.action, Action::Push { .. }) {
+            continue;
+        }
+        // The hand to check, and its symmetric form (a candidate's executable form may be it).
+        let (pose, other) = match d.action {
+            Action::Push { .. } => {
+                tracing::debug!(candidates = obs.candidates.len(), checks, "push chosen");
                 return d;
             }
-            failed.push(pose);
-            continue;
-        }
-        let Action::Grasp { candidate } = d.action else {
-            tracing::debug!(candidates = obs.candidates.len(), checks, "push chosen");
-            return d;
-        };
-        if checks >= MAX_REACH_CHECKS {
-            continue;
-        }
-        let Some(g) = obs.candidates.get(candidate) else {
-            continue;
+            Action::Grasp { candidate } => match obs.candidates.get(candidate) {
+                Some(g) => (g.pose, Some(g.flipped().pose)),
+                None => continue,
+            },
+            Action::GraspTopDown { pixel, rotation } => {
+                if pixel.0 >= obs.heightmap.rows || pixel.1 >= obs.heightmap.cols {
+                    continue;
+                }
+                (topdown_pose(obs, pixel, rotation, &natural), None)
+            }
         };
         if failed
             .iter()
-            .any(|f| near(f, &g.pose) || near(f, &g.flipped().pose))
+            .any(|f| near(f, &pose) || other.as_ref().is_some_and(|o| near(f, o)))
         {
             continue;
         }
         checks += 1;
-        if let Some(form) = grasp::sampler::executable(kin, g, &natural, search) {
-            tracing::debug!(candidate, checks, antipodal = form.antipodal, quality = form.quality, width = form.width, approach = ?form.approach(), centre = ?form.pose.translation.vector, contacts = ?form.contacts, "grasp chosen");
-            obs.candidates[candidate] = form;
-            return d;
+        match d.action {
+            Action::Grasp { candidate } => {
+                let g = &obs.candidates[candidate];
+                if let Some(form) = grasp::sampler::executable(kin, g, &natural, search) {
+                    tracing::debug!(candidate, checks, antipodal = form.antipodal, quality = form.quality, width = form.width, approach = ?form.approach(), centre = ?form.pose.translation.vector, contacts = ?form.contacts, "grasp chosen");
+                    obs.candidates[candidate] = form;
+                    return d;
+                }
+            }
+            _ => {
+                if grasp::sampler::pose_executable(kin, &pose, search) {
+                    tracing::debug!(action = ?d.action, checks, "top-down grasp chosen");
+                    return d;
+                }
+            }
         }
-        failed.push(g.pose);
+        failed.push(pose);
     }
     tracing::debug!(
         candidates = obs.candidates.len(),
