@@ -101,6 +101,7 @@ impl Perceive<'_> {
         &self,
         items: &[raster::Item],
         index: u64,
+        with_candidates: bool,
         wall: &mut DecisionWall,
     ) -> Result<Observation> {
         let t0 = std::time::Instant::now();
@@ -114,7 +115,7 @@ impl Perceive<'_> {
         let (o, _) = policy_observation(
             obs,
             self.cfg,
-            self.search,
+            with_candidates.then_some(self.search),
             &self.seeds.child("grasp_sampling", index),
         )?;
         wall.observe_ms = ms(t1 - t0);
@@ -126,20 +127,24 @@ impl Perceive<'_> {
 /// The policy's observation of a perception: the heightmaps and every grasp candidate of the
 /// fused cloud that passes the workspace and approach filters (`sampling` seeds the search;
 /// reachability is checked when one is chosen, by [`executable_choice`]); with the search's
-/// report.
+/// report. Without a `search` (a policy that ranks no candidates, VPG) the observation has
+/// none and the report is empty.
 pub fn policy_observation(
     obs: perception::Observation,
     cfg: &Config,
-    search: &GraspSearch,
+    search: Option<&GraspSearch>,
     sampling: &Seeds,
 ) -> Result<(Observation, grasp::SearchReport)> {
-    let (candidates, report) = grasp::observation_candidates(
-        &obs,
-        &cfg.workspace,
-        cfg.perception.table_clearance_m as f32,
-        search,
-        sampling,
-    )?;
+    let (candidates, report) = match search {
+        Some(search) => grasp::observation_candidates(
+            &obs,
+            &cfg.workspace,
+            cfg.perception.table_clearance_m as f32,
+            search,
+            sampling,
+        )?,
+        None => Default::default(),
+    };
     Ok((
         Observation {
             heightmap: obs.heightmap,
@@ -163,7 +168,8 @@ pub fn decide_on_frames(
     let (_, kin) = robot_setup(cfg)?;
     let search = cfg.grasp_search();
     let perceived = perception::observe_images(cameras, images, cfg)?;
-    let (mut obs, _) = policy_observation(perceived, cfg, &search, sampling)?;
+    let wanted = policy.ranks_candidates().then_some(&search);
+    let (mut obs, _) = policy_observation(perceived, cfg, wanted, sampling)?;
     let ranked = policy.ranked(&obs);
     let d = executable_choice(&mut obs, ranked, &kin, &search);
     Ok((obs, d))
@@ -205,9 +211,10 @@ impl DecisionTask<SimPlant> for PolicyTask<'_> {
     }
 
     fn decide(&mut self, items: Self::Frame) -> Result<Self::Decision> {
-        let mut obs = self
-            .perceive
-            .observation(&items, self.index, &mut self.wall)?;
+        let with_candidates = self.policy.ranks_candidates();
+        let mut obs =
+            self.perceive
+                .observation(&items, self.index, with_candidates, &mut self.wall)?;
         let t0 = std::time::Instant::now();
         let ranked = self.policy.ranked(&obs);
         let t1 = std::time::Instant::now();
@@ -451,9 +458,12 @@ impl Env {
     pub fn observe(&mut self) -> Result<Observation> {
         self.observations += 1;
         let items = raster::world_items(&self.lp.ctl.robot.world)?;
-        let obs =
-            self.perceive()
-                .observation(&items, self.observations, &mut DecisionWall::default())?;
+        let obs = self.perceive().observation(
+            &items,
+            self.observations,
+            true,
+            &mut DecisionWall::default(),
+        )?;
         self.last_heights = Some(obs.heightmap.filled(0.0));
         Ok(obs)
     }

@@ -54,6 +54,11 @@ pub trait Policy: Send {
     fn ranked(&mut self, obs: &Observation) -> Vec<Decision> {
         vec![self.decide(obs)]
     }
+    /// Whether it ranks the observation's grasp candidates (default: yes). A policy that grasps
+    /// elsewhere (VPG, top-down at pixels) says no and the decision skips the grasp search.
+    fn ranks_candidates(&self) -> bool {
+        true
+    }
     /// The Q values behind the last decision, for a policy that has them (pictures, traces).
     fn q_values(&self) -> Option<&crate::policy::QValues> {
         None

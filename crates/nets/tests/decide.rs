@@ -44,7 +44,11 @@ fn frames_from_render_give_the_environments_decision() {
     for (a, b) in cams.iter().zip(&cams2) {
         assert!((a.pose.translation.vector - b.pose.translation.vector).norm() < 1e-9);
     }
-    for policy in ["geometric", "model:assets/models/ours.ot"] {
+    for policy in [
+        "geometric",
+        "model:assets/models/ours.ot",
+        "model:assets/models/vpg.ot",
+    ] {
         let model = policy.replace(
             "assets/",
             &format!("{}/../../assets/", env!("CARGO_MANIFEST_DIR")),
@@ -64,8 +68,12 @@ fn frames_from_render_give_the_environments_decision() {
         )
         .unwrap();
         // The simulated cameras deliver 16-bit millimetres as the files do: the same
-        // perception, candidates and choice, exactly.
-        assert_eq!(own.candidates.len(), obs.candidates.len(), "{policy}");
+        // perception, candidates and choice, exactly. VPG ranks no candidates: its decision
+        // skips the search and chooses what it chooses on an observation with them.
+        let vpg = policy.ends_with("vpg.ot");
+        assert_eq!(p2.ranks_candidates(), !vpg, "{policy}");
+        let offered = if vpg { 0 } else { own.candidates.len() };
+        assert_eq!(obs.candidates.len(), offered, "{policy}");
         let bits = |h: &[f32]| h.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
         assert!(
             bits(&own.heightmap.heights) == bits(&obs.heightmap.heights),

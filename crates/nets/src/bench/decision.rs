@@ -88,7 +88,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let (mut obs, rep) = pushgrasp::env::policy_observation(
             seen,
             cfg,
-            &search,
+            ranker.ranks_candidates().then_some(&search),
             &seeds.child("grasp_sampling", 0),
         )?;
         let candidates_ms = ms(t1);

@@ -131,6 +131,10 @@ impl Policy for Fixed {
             score: 0.0,
         }
     }
+    /// Only a candidate grasp needs the candidates.
+    fn ranks_candidates(&self) -> bool {
+        matches!(self.0, Action::Grasp { .. })
+    }
 }
 
 fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -234,6 +234,11 @@ impl Policy for QPolicy {
         self.ranked(obs).remove(0)
     }
 
+    /// VPG's nets grasp top-down at pixels: they rank no candidates.
+    fn ranks_candidates(&self) -> bool {
+        !matches!(self.nets.nets, NetsKind::Vpg(_))
+    }
+
     fn q_values(&self) -> Option<&QValues> {
         self.last.as_ref().map(|(q, _)| q)
     }
