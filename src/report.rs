@@ -303,6 +303,8 @@ pub fn paper(method: &str, suite: &str) -> Option<(f64, f64, f64)> {
 #[derive(Clone, Debug, Serialize)]
 pub struct Row {
     pub label: String,
+    /// The training method from the model's metadata (None for the baselines).
+    pub method: Option<String>,
     pub suite: String,
     pub metrics: Metrics,
     pub picked: usize,
@@ -323,6 +325,7 @@ fn row(c: &Cell, trials: &[TrialResult]) -> Row {
         pooled_gs: ratio(sum(|t| t.grasp_successes), sum(|t| t.grasps)),
         pooled_ae: ratio(sum(|t| t.picked), sum(|t| t.actions)),
         label: c.entry.label.clone(),
+        method: c.entry.method.clone(),
         suite: c.suite.name(),
         metrics: metrics(trials),
         picked: trials.iter().map(|t| t.picked).sum(),
@@ -371,6 +374,66 @@ fn table(rows: &[&Row]) -> String {
         );
     }
     s
+}
+
+/// The paper's ordering, each claim with the figures it compares over every trial (pooled AE
+/// and GS; completion in the adversarial arrangements), where both rows are there; the models
+/// are found by their training method.
+fn ordering(rows: &[&Row]) -> String {
+    let find = |method: &str, suite: &str| {
+        rows.iter()
+            .find(|r| r.method.as_deref() == Some(method) && r.suite == suite)
+    };
+    let mut lines = Vec::new();
+    let mut claim = |text: String, a: Option<f64>, b: Option<f64>| {
+        if let (Some(a), Some(b)) = (a, b) {
+            let verdict = if a > b { "holds" } else { "does not hold" };
+            lines.push(format!(
+                "- {text}: **{verdict}** ({} against {} %)",
+                pct(Some(a)),
+                pct(Some(b))
+            ));
+        }
+    };
+    for suite in ["random:test:10", "random:test:30"] {
+        if let (Some(o), Some(v)) = (find("ours", suite), find("vpg", suite)) {
+            claim(
+                format!("Ours above VPG on GS, {suite}"),
+                o.pooled_gs,
+                v.pooled_gs,
+            );
+            claim(
+                format!("Ours above VPG on AE, {suite}"),
+                o.pooled_ae,
+                v.pooled_ae,
+            );
+        }
+    }
+    if let (Some(o), Some(v)) = (find("ours", "adversarial"), find("vpg", "adversarial")) {
+        let c = |r: &Row| Some(r.metrics.completion);
+        claim(
+            "Ours above VPG on completion, adversarial".into(),
+            c(o),
+            c(v),
+        );
+    }
+    for suite in ["random:test:10", "random:test:30"] {
+        if let (Some(o), Some(p)) = (find("ours", suite), find("ours-push-reward", suite)) {
+            claim(
+                format!("the push reward lowering AE (Ours above Ours w. push reward), {suite}"),
+                o.pooled_ae,
+                p.pooled_ae,
+            );
+        }
+    }
+    if lines.is_empty() {
+        return String::new();
+    }
+    format!(
+        "## The paper's ordering\n\nEach claim over every trial of its cells (pooled AE and GS, completion); \
+         docs/results.md discusses why where one does not hold.\n\n{}\n\n",
+        lines.join("\n")
+    )
 }
 
 /// What the report wrote.
@@ -439,6 +502,7 @@ pub fn write(
         "Table II: adversarial arrangements and YCB (10 objects)",
         Study::Table2,
     );
+    md += &ordering(&rows.iter().map(|(_, r)| r).collect::<Vec<_>>());
     let mut figures = Vec::new();
     if !fewer.is_empty() {
         let (ae, gs, text) = fewer_series(&fewer);
@@ -553,4 +617,59 @@ fn fewer_series(fewer: &[(String, Vec<TrialResult>)]) -> (Vec<Series>, Vec<Serie
         });
     }
     (ae, gs, text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(method: &str, suite: &str, completion: f64, ae: f64, gs: f64) -> Row {
+        let mut metrics = metrics(&[]);
+        metrics.completion = completion;
+        Row {
+            label: method.into(),
+            method: Some(method.into()),
+            suite: suite.into(),
+            metrics,
+            picked: 0,
+            objects: 0,
+            multi_object_grasps: 0,
+            pooled_gs: Some(gs),
+            pooled_ae: Some(ae),
+            paper: None,
+        }
+    }
+
+    #[test]
+    fn the_ordering_names_each_claim_and_whether_it_holds() {
+        let rows = [
+            row("ours", "random:test:10", 1.0, 0.877, 0.886),
+            row("vpg", "random:test:10", 0.9, 0.756, 0.904),
+            row("ours-push-reward", "random:test:10", 0.3, 0.518, 0.86),
+            row("ours", "adversarial", 0.962, 1.0, 0.9),
+            row("vpg", "adversarial", 0.625, 1.0, 0.9),
+        ];
+        let md = ordering(&rows.iter().collect::<Vec<_>>());
+        let line = |start: &str| md.lines().find(|l| l.starts_with(start)).unwrap_or("");
+        assert!(
+            line("- Ours above VPG on GS, random:test:10")
+                .contains("**does not hold** (88.6 against 90.4 %)"),
+            "{md}"
+        );
+        assert!(
+            line("- Ours above VPG on AE, random:test:10").contains("**holds**"),
+            "{md}"
+        );
+        assert!(
+            line("- Ours above VPG on completion, adversarial").contains("(96.2 against 62.5 %)"),
+            "{md}"
+        );
+        assert!(
+            line("- the push reward lowering AE").contains("**holds** (87.7 against 51.8 %)"),
+            "{md}"
+        );
+        // No random-30 rows: no random-30 claims; no rows at all: no section.
+        assert!(!md.contains("random:test:30"), "{md}");
+        assert_eq!(ordering(&[]), "");
+    }
 }
