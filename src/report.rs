@@ -385,8 +385,12 @@ fn ordering(rows: &[&Row]) -> String {
             .find(|r| r.method.as_deref() == Some(method) && r.suite == suite)
     };
     let mut lines = Vec::new();
-    let mut claim = |text: String, a: Option<f64>, b: Option<f64>| {
-        if let (Some(a), Some(b)) = (a, b) {
+    // "Ours above `other` in `suite` on `value`", where both rows and both values are there.
+    let mut claim = |text: String, other: &str, suite: &str, value: fn(&Row) -> Option<f64>| {
+        let (Some(o), Some(x)) = (find("ours", suite), find(other, suite)) else {
+            return;
+        };
+        if let (Some(a), Some(b)) = (value(o), value(x)) {
             let verdict = if a > b { "holds" } else { "does not hold" };
             lines.push(format!(
                 "- {text}: **{verdict}** ({} against {} %)",
@@ -395,36 +399,20 @@ fn ordering(rows: &[&Row]) -> String {
             ));
         }
     };
-    for suite in ["random:test:10", "random:test:30"] {
-        if let (Some(o), Some(v)) = (find("ours", suite), find("vpg", suite)) {
-            claim(
-                format!("Ours above VPG on GS, {suite}"),
-                o.pooled_gs,
-                v.pooled_gs,
-            );
-            claim(
-                format!("Ours above VPG on AE, {suite}"),
-                o.pooled_ae,
-                v.pooled_ae,
-            );
-        }
+    let random = ["random:test:10", "random:test:30"];
+    for suite in random {
+        let gs = format!("Ours above VPG on GS, {suite}");
+        claim(gs, "vpg", suite, |r| r.pooled_gs);
+        let ae = format!("Ours above VPG on AE, {suite}");
+        claim(ae, "vpg", suite, |r| r.pooled_ae);
     }
-    if let (Some(o), Some(v)) = (find("ours", "adversarial"), find("vpg", "adversarial")) {
-        let c = |r: &Row| Some(r.metrics.completion);
-        claim(
-            "Ours above VPG on completion, adversarial".into(),
-            c(o),
-            c(v),
-        );
-    }
-    for suite in ["random:test:10", "random:test:30"] {
-        if let (Some(o), Some(p)) = (find("ours", suite), find("ours-push-reward", suite)) {
-            claim(
-                format!("the push reward lowering AE (Ours above Ours w. push reward), {suite}"),
-                o.pooled_ae,
-                p.pooled_ae,
-            );
-        }
+    let completion = "Ours above VPG on completion, adversarial".to_string();
+    claim(completion, "vpg", "adversarial", |r| {
+        Some(r.metrics.completion)
+    });
+    for suite in random {
+        let text = format!("the push reward lowering AE (Ours above Ours w. push reward), {suite}");
+        claim(text, "ours-push-reward", suite, |r| r.pooled_ae);
     }
     if lines.is_empty() {
         return String::new();
