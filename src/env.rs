@@ -618,6 +618,7 @@ impl Env {
         let out = StepOutcome {
             primitive: program.kind,
             grasped: out.grasped,
+            held_at_bin: out.held_at_bin,
             changed: change.changed,
             changed_pixels: change.changed_pixels,
             kind: out.kind,

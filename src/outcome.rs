@@ -38,6 +38,9 @@ pub struct StepOutcome {
     pub primitive: PrimitiveKind,
     /// For grasps: whether the gripper held something after lifting.
     pub grasped: Option<bool>,
+    /// For grasps carried to the bin: whether the gripper's gap still said held at the end of
+    /// the carry, before the release (the robot's own view of a drop during the carry).
+    pub held_at_bin: Option<bool>,
     /// Whether the depth heightmap changed (DESIGN.md push-change test).
     pub changed: bool,
     pub changed_pixels: u64,

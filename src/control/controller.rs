@@ -37,6 +37,9 @@ pub struct Outcome {
     pub grasped: Option<bool>,
     /// Finger gap at the check, m.
     pub gap_m: Option<f64>,
+    /// For grasps that reached the end of the carry: whether the fingers' gap still said held
+    /// there, before the release.
+    pub held_at_bin: Option<bool>,
     /// Ticks with arm–table contact.
     pub table_contact_ticks: u64,
     pub fault: Option<GuardFault>,
@@ -413,6 +416,7 @@ impl<R: Robot> Controller<R> {
             ticks: 0,
             grasped: None,
             gap_m: None,
+            held_at_bin: None,
             table_contact_ticks: 0,
             fault: None,
             detail: None,
@@ -454,6 +458,10 @@ impl<R: Robot> Controller<R> {
                         steps = program.on_failure.clone();
                         i = 0;
                     }
+                }
+                Step::CheckHeld => {
+                    out.held_at_bin =
+                        Some(self.state.gripper_gap > self.cfg.control.grasp_gap_threshold_m);
                 }
                 _ => match self.plan(&step) {
                     Ok(Some(traj)) => {

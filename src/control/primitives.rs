@@ -41,6 +41,9 @@ pub enum Step {
     Gripper(GripperCommand, u64),
     /// Record whether the gripper holds something; skip to `on_failure` when it does not.
     CheckGrasp,
+    /// Record whether the fingers' gap still says held (at the end of the carry, before the
+    /// release): read at once, no ticks spent and no skip.
+    CheckHeld,
     /// Open fully and hold until the fingers are open (their gap within
     /// [`RELEASED_WITHIN_M`] of the full aperture), at most this many ticks: a grasp that ends
     /// over the bin moves on only once it has let go.
@@ -65,6 +68,7 @@ impl Step {
             Step::RiseTo { .. } => "rise",
             Step::Gripper(..) => "gripper",
             Step::CheckGrasp => "check_grasp",
+            Step::CheckHeld => "check_held",
             Step::Release(_) => "release",
         }
     }
@@ -313,6 +317,7 @@ pub fn grasp(
         })
         .chain([
             Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
+            Step::CheckHeld,
             if c.home_after_grasp {
                 Step::Gripper(GripperCommand::OPEN, c.release_ticks)
             } else {
@@ -342,7 +347,7 @@ mod tests {
     }
 
     #[test]
-    fn the_grasp_check_comes_after_the_lift_or_after_the_rise() {
+    fn the_grasp_check_comes_after_the_lift_or_after_the_rise_the_held_check_after_the_carry() {
         let order = |check_after_rise: bool| {
             let c = ControlConfig {
                 check_after_rise,
@@ -350,6 +355,7 @@ mod tests {
             };
             let names: Vec<&str> = grasp_steps(&c).iter().map(Step::name).collect();
             let at = |n: &str| names.iter().position(|s| *s == n).unwrap();
+            assert_eq!(at("check_held"), at("carry") + 1);
             (
                 at("line_to_first"),
                 at("check_grasp"),
@@ -365,23 +371,25 @@ mod tests {
 
     #[test]
     fn a_grasp_ends_home_after_a_fixed_release_or_over_the_bin_once_let_go() {
-        let tail = |home_after_grasp: bool| {
-            let steps = grasp_steps(&ControlConfig {
+        let steps = |home_after_grasp: bool| {
+            grasp_steps(&ControlConfig {
                 home_after_grasp,
                 release_ticks: 700,
                 ..ControlConfig::default()
-            });
-            steps[steps.len() - 2..].to_vec()
+            })
         };
+        let home = steps(true);
         assert_eq!(
-            tail(true),
+            home[home.len() - 2..],
             [
                 Step::Gripper(GripperCommand::OPEN, 700),
                 Step::JointTo(vec![0.0; 7])
             ]
         );
-        let last = tail(false);
+        let bin = steps(false);
+        let last = &bin[bin.len() - 3..];
         assert_eq!(last[0].name(), "carry");
-        assert_eq!(last[1], Step::Release(700));
+        assert_eq!(last[1], Step::CheckHeld);
+        assert_eq!(last[2], Step::Release(700));
     }
 }

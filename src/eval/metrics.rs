@@ -77,6 +77,10 @@ pub struct StepRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub grasp: Option<ChosenGrasp>,
     pub grasped: Option<bool>,
+    /// For a grasp that was carried to the bin: whether the gripper's gap still said held at
+    /// the end of the carry.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub held_at_bin: Option<bool>,
     pub changed: bool,
     pub outcome: OutcomeKind,
     /// Why the controller cut the primitive short (an unreachable step, a guard fault).

@@ -353,6 +353,7 @@ fn play(
             primitive: out.primitive,
             grasp,
             grasped: out.grasped,
+            held_at_bin: out.held_at_bin,
             changed: out.changed,
             outcome: out.kind,
             detail: out.detail,

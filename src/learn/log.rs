@@ -57,6 +57,14 @@ pub struct LogLine {
     pub replay_loss: Option<f32>,
     pub epsilon: f64,
     pub grasped: Option<bool>,
+    /// For a grasp carried to the bin: whether the gripper still held at the end of the carry
+    /// (lines written before it: none).
+    #[serde(default)]
+    pub held_at_bin: Option<bool>,
+    /// Objects that reached the bin during the action (the simulator's count, for analysis;
+    /// lines written before it: 0).
+    #[serde(default)]
+    pub binned: usize,
     pub changed: bool,
     /// The previous action was a push (for the push-then-grasp rate).
     pub after_push: bool,

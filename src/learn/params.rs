@@ -34,6 +34,38 @@ pub struct TrainConfig {
     /// Keep a copy of the nets every this many actions (`RUN/snapshots/`, for validation).
     /// Default 250.
     pub snapshot_every: u64,
+    /// What a grasp's label is: "lift" (the paper's: the gripper's gap held after the lift)
+    /// or "bin" (held after the lift and still held at the end of the carry, by the same gap
+    /// test). Default "lift" (not written when default, so the hash of a configuration
+    /// without it is unchanged).
+    #[serde(skip_serializing_if = "GraspLabel::is_lift")]
+    pub grasp_label: GraspLabel,
+}
+
+/// The gripper signal a grasp is labelled by (`train.grasp_label`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GraspLabel {
+    /// Held after the lift (the paper's).
+    #[default]
+    Lift,
+    /// Held after the lift and still held at the end of the carry.
+    Bin,
+}
+
+impl GraspLabel {
+    /// Whether a grasp with these gripper readings counts as held.
+    pub fn held(self, grasped: Option<bool>, held_at_bin: Option<bool>) -> bool {
+        grasped == Some(true)
+            && match self {
+                GraspLabel::Lift => true,
+                GraspLabel::Bin => held_at_bin == Some(true),
+            }
+    }
+
+    fn is_lift(&self) -> bool {
+        *self == GraspLabel::Lift
+    }
 }
 
 impl Default for TrainConfig {
@@ -50,6 +82,7 @@ impl Default for TrainConfig {
             replay: true,
             replay_cap_mb: 4096.0,
             snapshot_every: 250,
+            grasp_label: GraspLabel::Lift,
         }
     }
 }
@@ -88,5 +121,46 @@ impl TrainConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_bin_label_needs_the_grip_held_after_the_lift_and_at_the_end_of_the_carry() {
+        let cases = [
+            (Some(true), Some(true), true, true),
+            (Some(true), Some(false), true, false),
+            (Some(true), None, true, false),
+            (Some(false), None, false, false),
+            (None, None, false, false),
+        ];
+        for (grasped, at_bin, lift, bin) in cases {
+            assert_eq!(
+                GraspLabel::Lift.held(grasped, at_bin),
+                lift,
+                "{grasped:?} {at_bin:?}"
+            );
+            assert_eq!(
+                GraspLabel::Bin.held(grasped, at_bin),
+                bin,
+                "{grasped:?} {at_bin:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_grasp_label_is_read_from_the_config_and_left_out_when_default() {
+        let t: TrainConfig = toml::from_str("grasp_label = \"bin\"").unwrap();
+        assert_eq!(t.grasp_label, GraspLabel::Bin);
+        assert!(toml::to_string(&t)
+            .unwrap()
+            .contains("grasp_label = \"bin\""));
+        let d = toml::to_string(&TrainConfig::default()).unwrap();
+        assert!(!d.contains("grasp_label"), "{d}");
+        let e = toml::from_str::<TrainConfig>("grasp_label = \"carry\"").unwrap_err();
+        assert!(e.to_string().contains("grasp_label"), "{e}");
     }
 }

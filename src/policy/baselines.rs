@@ -379,6 +379,7 @@ mod tests {
         StepOutcome {
             primitive: crate::outcome::PrimitiveKind::Grasp,
             grasped,
+            held_at_bin: grasped,
             changed,
             changed_pixels: 0,
             kind: OutcomeKind::Executed,

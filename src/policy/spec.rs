@@ -163,6 +163,9 @@ pub struct TrainingMeta {
     pub method: String,
     /// Reward of a push that changed the scene.
     pub push_reward: f64,
+    /// What a grasp's label was (`train.grasp_label`); models saved before it: "lift".
+    #[serde(default)]
+    pub grasp_label: crate::learn::GraspLabel,
     pub gamma: f64,
     /// Actions trained on.
     pub actions: u64,

@@ -503,6 +503,7 @@ fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() 
     let futile = StepOutcome {
         primitive: PrimitiveKind::Push,
         grasped: None,
+        held_at_bin: None,
         changed: false,
         changed_pixels: 0,
         kind: OutcomeKind::Executed,

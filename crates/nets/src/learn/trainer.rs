@@ -619,6 +619,8 @@ impl Trainer {
             replay_loss: None,
             epsilon: self.policy.epsilon,
             grasped: out.grasped,
+            held_at_bin: out.held_at_bin,
+            binned: out.binned.len(),
             changed: out.changed,
             after_push,
             objects_left: out.objects_left,
@@ -681,7 +683,7 @@ impl Trainer {
         let (label, reward, success) = label_for(
             self.opts.method,
             line.primitive,
-            line.grasped == Some(true),
+            self.tc.grasp_label.held(line.grasped, line.held_at_bin),
             line.changed,
             self.tc.gamma as f32,
             v,
@@ -789,6 +791,7 @@ impl Trainer {
         TrainingMeta {
             method: self.opts.method.name().into(),
             push_reward: self.opts.method.push_reward() as f64,
+            grasp_label: self.tc.grasp_label,
             gamma: self.tc.gamma,
             actions: self.state.actions,
             seed: self.cfg.seed,
