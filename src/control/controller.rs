@@ -460,8 +460,9 @@ impl<R: Robot> Controller<R> {
                     }
                 }
                 Step::CheckHeld => {
-                    out.held_at_bin =
-                        Some(self.state.gripper_gap > self.cfg.control.grasp_gap_threshold_m);
+                    let gap = self.state.gripper_gap;
+                    tracing::debug!(tick = self.tick, gap_m = gap, fingers = ?self.state.fingers, "held check at the end of the carry");
+                    out.held_at_bin = Some(gap > self.cfg.control.grasp_gap_threshold_m);
                 }
                 _ => match self.plan(&step) {
                     Ok(Some(traj)) => {
