@@ -316,9 +316,7 @@ fn a_lone_object_of_every_catalogue_shape_reaches_the_bin() {
     // The gripper's own reading at the end of the carry agrees: still held wherever the grasp
     // binned its object.
     for t in &r.trials {
-        let path = tmp
-            .path()
-            .join(format!("out/trials/trial_{:05}.json", t.index));
+        let path = pushgrasp::eval::run::trial_path(&tmp.path().join("out"), t.index);
         let record: pushgrasp::eval::metrics::TrialResult =
             serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
         for s in record.steps.iter().filter(|s| !s.binned.is_empty()) {

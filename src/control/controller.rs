@@ -451,7 +451,7 @@ impl<R: Robot> Controller<R> {
                         break;
                     }
                     let gap = self.state.gripper_gap;
-                    let held = gap > self.cfg.control.grasp_gap_threshold_m;
+                    let held = self.gap_says_held(gap);
                     out.grasped = Some(held);
                     out.gap_m = Some(gap);
                     if !held {
@@ -462,7 +462,7 @@ impl<R: Robot> Controller<R> {
                 Step::CheckHeld => {
                     let gap = self.state.gripper_gap;
                     tracing::debug!(tick = self.tick, gap_m = gap, fingers = ?self.state.fingers, "held check at the end of the carry");
-                    out.held_at_bin = Some(gap > self.cfg.control.grasp_gap_threshold_m);
+                    out.held_at_bin = Some(self.gap_says_held(gap));
                 }
                 _ => match self.plan(&step) {
                     Ok(Some(traj)) => {
@@ -499,6 +499,11 @@ impl<R: Robot> Controller<R> {
         }
         tracing::debug!(primitive = ?out.primitive, kind = ?out.kind, ticks = out.ticks, grasped = ?out.grasped, gap_m = ?out.gap_m, fingers = ?self.state.fingers, "primitive done");
         Ok(out)
+    }
+
+    /// The gripper's own test of a hold: the fingers stopped wider apart than the threshold.
+    fn gap_says_held(&self, gap: f64) -> bool {
+        gap > self.cfg.control.grasp_gap_threshold_m
     }
 
     /// After an unreachable or blocked step: open the gripper where the arm is (whatever it

@@ -365,7 +365,8 @@ fn play(
     }
 }
 
-fn trial_path(out: &Path, index: usize) -> PathBuf {
+/// Where a run writes trial `index`'s record under its `--out`.
+pub fn trial_path(out: &Path, index: usize) -> PathBuf {
     out.join("trials").join(format!("trial_{index:05}.json"))
 }
 
