@@ -434,6 +434,7 @@ pub fn bench(mut cfg: Config, c: BenchCommand) -> Result<()> {
                 rotations: cfg.policy.rotations,
                 rotate: a.rotate.unwrap_or(cfg.policy.rotate),
                 grasp_input: cfg.policy.grasp_input,
+                head_kernel: cfg.policy.head_kernel,
             };
             let threads = a.threads.unwrap_or(cfg.threads);
             pushgrasp_nets::bench::nets::latency(&cfg, spec, threads, a.candidates, a.repeat)?

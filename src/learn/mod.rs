@@ -8,4 +8,4 @@ pub mod params;
 pub mod replay;
 
 pub use log::{read_log, rolling_grasp_success, LogLine, Method, WINDOW};
-pub use params::{GraspLabel, TrainConfig};
+pub use params::{GraspLabel, PushExplore, TrainConfig};

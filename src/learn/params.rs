@@ -40,6 +40,29 @@ pub struct TrainConfig {
     /// without it is unchanged).
     #[serde(skip_serializing_if = "GraspLabel::is_lift")]
     pub grasp_label: GraspLabel,
+    /// Where an exploring push goes: "uniform" (an allowed pixel and a rotation drawn
+    /// uniformly) or "best" (VPG's: the push net's own best push, ties drawn at random).
+    /// Default "uniform" (not written when default, so existing configuration hashes and
+    /// resumed runs are unchanged).
+    #[serde(skip_serializing_if = "PushExplore::is_uniform")]
+    pub push_explore: PushExplore,
+}
+
+/// Where an exploring push goes (`train.push_explore`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PushExplore {
+    /// An allowed start pixel and a rotation, uniformly.
+    #[default]
+    Uniform,
+    /// The push net's best allowed push; equal maxima drawn uniformly.
+    Best,
+}
+
+impl PushExplore {
+    fn is_uniform(&self) -> bool {
+        *self == PushExplore::Uniform
+    }
 }
 
 /// The gripper signal a grasp is labelled by (`train.grasp_label`).
@@ -83,6 +106,7 @@ impl Default for TrainConfig {
             replay_cap_mb: 4096.0,
             snapshot_every: 250,
             grasp_label: GraspLabel::Lift,
+            push_explore: PushExplore::Uniform,
         }
     }
 }
@@ -162,5 +186,18 @@ mod tests {
         assert!(!d.contains("grasp_label"), "{d}");
         let e = toml::from_str::<TrainConfig>("grasp_label = \"carry\"").unwrap_err();
         assert!(e.to_string().contains("grasp_label"), "{e}");
+    }
+
+    #[test]
+    fn the_push_exploration_is_read_from_the_config_and_left_out_when_default() {
+        let t: TrainConfig = toml::from_str("push_explore = \"best\"").unwrap();
+        assert_eq!(t.push_explore, PushExplore::Best);
+        assert!(toml::to_string(&t)
+            .unwrap()
+            .contains("push_explore = \"best\""));
+        let d = toml::to_string(&TrainConfig::default()).unwrap();
+        assert!(!d.contains("push_explore"), "{d}");
+        let e = toml::from_str::<TrainConfig>("push_explore = \"greedy\"").unwrap_err();
+        assert!(e.to_string().contains("push_explore"), "{e}");
     }
 }

@@ -18,6 +18,10 @@ pub struct PolicyConfig {
     /// Rotate the trunk "features" (default: one trunk pass, 3–5× faster, trained as such at
     /// least as well; docs/decisions.md) or the "inputs" (the paper's, exact equivariance).
     pub rotate: crate::policy::spec::RotateMode,
+    /// Kernel of the rotated maps' first head conv (push, and VPG's grasp). Default 3: with
+    /// rotated features a 1×1 head scores every push direction alike (docs/decisions.md
+    /// "Q-networks"); models saved before the setting load with their 1×1 head.
+    pub head_kernel: i64,
     /// Optional torchvision DenseNet-121 ImageNet weights (`.ot` or `.npz`, `features.*` names).
     pub imagenet_weights: Option<std::path::PathBuf>,
     /// How the paper's grasp scorer reads a candidate's features: "standardised" (default;
@@ -43,6 +47,7 @@ impl Default for PolicyConfig {
             light_width: 32,
             rotations: 16,
             rotate: crate::policy::spec::RotateMode::Features,
+            head_kernel: 3,
             imagenet_weights: None,
             grasp_input: crate::policy::spec::GraspInput::Standardised,
             learning_rate: 1e-4,
@@ -57,6 +62,9 @@ impl PolicyConfig {
     pub(crate) fn validate(&self, o: &str) -> Result<()> {
         if !(1..=64).contains(&self.rotations) {
             return Err(bad(o, "policy.rotations", "must be in 1..=64"));
+        }
+        if !(1..=7).contains(&self.head_kernel) || self.head_kernel % 2 == 0 {
+            return Err(bad(o, "policy.head_kernel", "must be odd and in 1..=7"));
         }
         if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {
             return Err(bad(o, "policy.light_width", "must be even and in 4..=512"));

@@ -74,6 +74,14 @@ pub struct NetSpec {
     /// The paper's grasp scorer's feature input (absent in older metadata: raw).
     #[serde(default)]
     pub grasp_input: GraspInput,
+    /// Kernel of the rotated map's first head conv (absent in older metadata: 1, the
+    /// pointwise head, blind to the rotation in "features" mode; docs/decisions.md).
+    #[serde(default = "pointwise")]
+    pub head_kernel: i64,
+}
+
+fn pointwise() -> i64 {
+    1
 }
 
 /// The metadata written next to a weights file (`<file>.meta.json`).
@@ -166,6 +174,9 @@ pub struct TrainingMeta {
     /// What a grasp's label was (`train.grasp_label`); models saved before it: "lift".
     #[serde(default)]
     pub grasp_label: crate::learn::GraspLabel,
+    /// Where exploring pushes went (`train.push_explore`); models saved before it: "uniform".
+    #[serde(default)]
+    pub push_explore: crate::learn::PushExplore,
     pub gamma: f64,
     /// Actions trained on.
     pub actions: u64,
@@ -187,6 +198,12 @@ impl NetSpec {
             return Err(Error::invalid(
                 "light_width",
                 format!("must be even and in 4..=512, got {}", self.light_width),
+            ));
+        }
+        if !(1..=7).contains(&self.head_kernel) || self.head_kernel % 2 == 0 {
+            return Err(Error::invalid(
+                "head_kernel",
+                format!("must be odd and in 1..=7, got {}", self.head_kernel),
             ));
         }
         Ok(())

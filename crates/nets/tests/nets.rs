@@ -29,6 +29,7 @@ fn spec(
         rotations,
         rotate,
         grasp_input: pushgrasp::policy::GraspInput::Standardised,
+        head_kernel: 3,
     }
 }
 
@@ -212,6 +213,89 @@ fn a_90_degree_input_rotation_permutes_the_rotation_channels() {
     // And the channels really differ (the check above is not trivially true).
     let spread = (q.get(0) - q.get(4)).abs().max().double_value(&[]);
     assert!(spread > 1e-3 * scale);
+}
+
+#[test]
+fn with_rotated_features_only_a_head_wider_than_a_pixel_tells_the_push_directions_apart() {
+    // Rotate, score pointwise, rotate back: a 1×1 head gives every direction the same map
+    // (exactly at multiples of 90°), so its push net cannot learn where to push from.
+    let _serial = serial();
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
+    let (c, d) = inputs(224, 2);
+    let spread = |head_kernel: i64| {
+        let nets = Nets::new(
+            NetSpec {
+                head_kernel,
+                ..spec(
+                    Architecture::Paper,
+                    TrunkKind::Light,
+                    16,
+                    RotateMode::Features,
+                )
+            },
+            3,
+        )
+        .unwrap();
+        randomise_push_head(&nets);
+        let q = paper(&nets).0.forward_t(&c, &d, false).unwrap();
+        let scale = q.abs().max().double_value(&[]);
+        assert!(scale > 0.0);
+        let diff = |a: i64, b: i64| (q.get(a) - q.get(b)).abs().max().double_value(&[]) / scale;
+        (diff(0, 4), diff(1, 5))
+    };
+    let (right_angle, other) = spread(1);
+    assert!(
+        right_angle < 1e-6,
+        "1×1 head, rotations 0 and 4 differ by {right_angle}"
+    );
+    assert!(
+        other < 1e-4,
+        "1×1 head, rotations 1 and 5 differ by {other}"
+    );
+    let (right_angle, other) = spread(3);
+    assert!(
+        right_angle > 1e-2,
+        "3×3 head, rotations 0 and 4 differ by {right_angle}"
+    );
+    assert!(
+        other > 1e-2,
+        "3×3 head, rotations 1 and 5 differ by {other}"
+    );
+}
+
+#[test]
+fn a_model_saved_before_the_head_kernel_loads_with_its_pointwise_head() {
+    let _g = serial();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/ours.ot");
+    let text = std::fs::read_to_string(pushgrasp::policy::spec::meta_path(&path)).unwrap();
+    let (nets, meta) = Nets::load_model(&path, &pushgrasp::config::Config::default()).unwrap();
+    if !text.contains("head_kernel") {
+        assert_eq!(meta.spec.head_kernel, 1);
+        assert_eq!(meta.variables["push.head.conv0.weight"][2..], [1, 1]);
+    }
+    assert_eq!(nets.spec, meta.spec);
+    let e = Nets::load(
+        &path,
+        NetSpec {
+            head_kernel: 5,
+            ..meta.spec
+        },
+    )
+    .err()
+    .expect("mismatch")
+    .to_string();
+    assert!(e.contains("ours.ot") && e.contains("head_kernel"), "{e}");
+    let e = Nets::new(
+        NetSpec {
+            head_kernel: 2,
+            ..meta.spec
+        },
+        0,
+    )
+    .err()
+    .expect("an even kernel")
+    .to_string();
+    assert!(e.contains("head_kernel"), "{e}");
 }
 
 #[test]

@@ -571,3 +571,59 @@ fn the_grasp_scorers_layers_step_at_their_own_rate() {
     assert_eq!(at(&push), 0.0);
     assert!(p.grasp_head_learning_rate > p.learning_rate, "the default");
 }
+
+#[test]
+fn an_exploring_push_goes_to_the_push_nets_best_when_asked() {
+    use pushgrasp::learn::PushExplore;
+    use pushgrasp::policy::{Action, Policy};
+    use pushgrasp_nets::policy::learned::QPolicy;
+    let cfg = Config {
+        threads: 1,
+        ..Default::default()
+    };
+    let mut env = Env::new(&cfg, Seeds::new(8)).unwrap();
+    env.reset(&pushgrasp::env::SceneSpec::Random {
+        set: ShapeSet::Train,
+        n: 3,
+    })
+    .unwrap();
+    let mut obs = env.observe().unwrap();
+    obs.candidates.clear(); // pushes only
+    let policy = |nets: Nets, epsilon: f64| {
+        let mut p = QPolicy::new(
+            nets,
+            cfg.workspace.centre(),
+            epsilon,
+            Seeds::new(1).stream("x"),
+            "m",
+        );
+        p.push_explore = PushExplore::Best;
+        p
+    };
+    let greedy = policy(with_random_push_head(4), 0.0).decide(&obs).action;
+    let mut explorer = policy(with_random_push_head(4), 1.0);
+    for _ in 0..3 {
+        assert_eq!(explorer.decide(&obs).action, greedy);
+        assert!(
+            explorer.last.as_ref().unwrap().1,
+            "the decision did not explore"
+        );
+    }
+    // A fresh push head is zero everywhere: every allowed push ties, and one is drawn.
+    let mut fresh = policy(Nets::new(spec_of(&cfg), 5).unwrap(), 1.0);
+    let mut picks = Vec::new();
+    for _ in 0..4 {
+        let action = fresh.decide(&obs).action;
+        let Action::Push { pixel, .. } = action else {
+            panic!("expected a push, got {action:?}")
+        };
+        let q = &fresh.last.as_ref().unwrap().0;
+        assert!(
+            q.push_mask[pixel.0 * q.cols + pixel.1],
+            "{action:?} outside the band"
+        );
+        picks.push(format!("{action:?}"));
+    }
+    picks.dedup();
+    assert!(picks.len() > 1, "the same tied push every time: {picks:?}");
+}

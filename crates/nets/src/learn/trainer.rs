@@ -195,6 +195,7 @@ pub fn spec_of(cfg: &Config) -> NetSpec {
         rotations: cfg.policy.rotations,
         rotate: cfg.policy.rotate,
         grasp_input: cfg.policy.grasp_input,
+        head_kernel: cfg.policy.head_kernel,
     }
 }
 
@@ -336,13 +337,14 @@ impl Trainer {
             crate::policy::Architecture::Paper => ("push.", "grasp."),
             crate::policy::Architecture::Vpg => ("vpg.push.", "vpg.grasp."),
         };
-        let policy = QPolicy::new(
+        let mut policy = QPolicy::new(
             nets,
             cfg.workspace.centre(),
             cfg.train.epsilon(state.actions),
             state.explore_rng.clone(),
             opts.method.name(),
         );
+        policy.push_explore = cfg.train.push_explore;
         Ok(Self {
             cfg: cfg.clone(),
             tc: cfg.train.clone(),
@@ -792,6 +794,7 @@ impl Trainer {
             method: self.opts.method.name().into(),
             push_reward: self.opts.method.push_reward() as f64,
             grasp_label: self.tc.grasp_label,
+            push_explore: self.tc.push_explore,
             gamma: self.tc.gamma,
             actions: self.state.actions,
             seed: self.cfg.seed,

@@ -18,6 +18,7 @@ use crate::policy::observation::{Action, Decision, Observation, Policy};
 use crate::policy::q::OCCUPIED;
 pub use crate::policy::q::{clamp_pixel, greedy_order, push_mask, QValues};
 use pushgrasp::error::{Error, Result};
+use pushgrasp::learn::PushExplore;
 use pushgrasp::rng::Stream;
 
 /// The candidates' features [N, F] and heightmap pixels [N, 2] as the grasp net takes them.
@@ -106,6 +107,8 @@ pub struct QPolicy {
     pub error: Option<Error>,
     /// In evaluation: skip actions that just failed on an unchanged scene (see `outcome`).
     pub avoid_repeats: bool,
+    /// Where an exploring push goes (`train.push_explore`).
+    pub push_explore: PushExplore,
     futile_pushes: Vec<((usize, usize), usize)>,
     failed_grasps: Vec<nalgebra::Isometry3<f64>>,
     failed_topdown: Vec<((usize, usize), usize)>,
@@ -161,6 +164,7 @@ impl QPolicy {
             last: None,
             error: None,
             avoid_repeats: false,
+            push_explore: PushExplore::Uniform,
             futile_pushes: Vec::new(),
             failed_grasps: Vec::new(),
             failed_topdown: Vec::new(),
@@ -181,16 +185,20 @@ impl QPolicy {
                 .filter(|&i| q.grasp_mask[i])
                 .collect();
             let grasp = !occupied.is_empty() && (band.is_empty() || self.explore.gen_bool(0.5));
-            let pool = if grasp { &occupied } else { &band };
-            let Some(&p) = pool.choose(&mut self.explore) else {
-                return greedy;
-            };
-            let rotation = self.explore.gen_range(0..obs.rotations.max(1));
-            let pixel = (p / q.cols, p % q.cols);
             let action = if grasp {
-                Action::GraspTopDown { pixel, rotation }
+                let Some(&p) = occupied.choose(&mut self.explore) else {
+                    return greedy;
+                };
+                let rotation = self.explore.gen_range(0..obs.rotations.max(1));
+                Action::GraspTopDown {
+                    pixel: (p / q.cols, p % q.cols),
+                    rotation,
+                }
             } else {
-                Action::Push { pixel, rotation }
+                let Some(push) = self.explore_push(obs, q, &band) else {
+                    return greedy;
+                };
+                push
             };
             let score = q.of(&action).unwrap_or(0.0) as f64;
             // A random grasp the arm cannot reach gives way to the greedy order.
@@ -212,16 +220,37 @@ impl QPolicy {
                 })
                 .collect();
         }
-        let Some(&p) = band.choose(&mut self.explore) else {
+        let Some(action) = self.explore_push(obs, q, &band) else {
             return greedy;
-        };
-        let rotation = self.explore.gen_range(0..obs.rotations.max(1));
-        let action = Action::Push {
-            pixel: (p / q.cols, p % q.cols),
-            rotation,
         };
         let score = q.of(&action).unwrap_or(0.0) as f64;
         vec![Decision { action, score }]
+    }
+
+    /// An exploring push among the allowed start pixels `band`: uniform, or the push net's
+    /// best (`push_explore`), equal maxima drawn at random (an untrained push head is zero
+    /// everywhere).
+    fn explore_push(&mut self, obs: &Observation, q: &QValues, band: &[usize]) -> Option<Action> {
+        let n = q.rows * q.cols;
+        let (p, rotation) = match self.push_explore {
+            PushExplore::Uniform => {
+                let &p = band.choose(&mut self.explore)?;
+                (p, self.explore.gen_range(0..obs.rotations.max(1)))
+            }
+            PushExplore::Best => {
+                let (_, _, best) = q.best_push()?;
+                let ties: Vec<usize> = (0..q.push.len())
+                    .filter(|&i| q.push_mask[i % n] && q.push[i] == best)
+                    .collect();
+
+                let &i = ties.choose(&mut self.explore)?;
+                (i % n, i / n)
+            }
+        };
+        Some(Action::Push {
+            pixel: (p / q.cols, p % q.cols),
+            rotation,
+        })
     }
 }
 

@@ -1,12 +1,13 @@
 //! The push Q-network (paper III-B; VPG's FCN): colour and depth heightmaps rotated to R
-//! orientations, trunk features of both concatenated, a 1×1 conv head, bilinear upsampling,
-//! rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
+//! orientations, trunk features of both concatenated, a conv head (k×k then 1×1), bilinear
+//! upsampling, rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
 //! counter-clockwise about +z from +x (DESIGN.md "Conventions").
 
 use tch::nn::{self, ModuleT};
 use tch::Tensor;
 
-use super::trunk::{Trunk, TrunkKind};
+use super::trunk::Trunk;
+use crate::policy::spec::NetSpec;
 pub use crate::policy::spec::RotateMode;
 use pushgrasp::error::{Error, Result};
 
@@ -60,16 +61,15 @@ pub fn padded_side(side: i64) -> i64 {
 }
 
 impl RotatedFcn {
-    /// Builds the net under `p`.
-    pub fn new(
-        p: &nn::Path,
-        trunk: TrunkKind,
-        light_width: i64,
-        rotations: i64,
-        rotate: RotateMode,
-    ) -> Self {
-        let color = Trunk::new(&(p / "color"), trunk, light_width);
-        let depth = Trunk::new(&(p / "depth"), trunk, light_width);
+    /// Builds the net of `spec` (trunk, width, rotations, rotation mode, head kernel) under `p`.
+    ///
+    /// With rotated features a 1×1 head is pointwise, and rotating, scoring pointwise and
+    /// rotating back scores every rotation alike (exactly so at multiples of 90°): only a
+    /// head that sees a neighbourhood (`head_kernel` > 1) can tell the directions apart.
+    pub fn new(p: &nn::Path, spec: &NetSpec) -> Self {
+        let (rotations, rotate) = (spec.rotations, spec.rotate);
+        let color = Trunk::new(&(p / "color"), spec.trunk, spec.light_width);
+        let depth = Trunk::new(&(p / "depth"), spec.trunk, spec.light_width);
         let c = color.channels + depth.channels;
         let hp = p / "head";
         let head = nn::seq_t()
@@ -79,9 +79,10 @@ impl RotatedFcn {
                 &hp / "conv0",
                 c,
                 64,
-                1,
+                spec.head_kernel,
                 nn::ConvConfig {
                     bias: false,
+                    padding: spec.head_kernel / 2,
                     ..Default::default()
                 },
             ))

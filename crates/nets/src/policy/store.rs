@@ -40,13 +40,7 @@ impl Nets {
         let root = vs.root();
         let nets = match spec.architecture {
             Architecture::Paper => NetsKind::Paper {
-                push: RotatedFcn::new(
-                    &(&root / "push"),
-                    spec.trunk,
-                    spec.light_width,
-                    spec.rotations,
-                    spec.rotate,
-                ),
+                push: RotatedFcn::new(&(&root / "push"), &spec),
                 grasp: GraspNet::new(
                     &(&root / "grasp"),
                     spec.trunk,
@@ -54,13 +48,7 @@ impl Nets {
                     spec.grasp_input,
                 ),
             },
-            Architecture::Vpg => NetsKind::Vpg(VpgNets::new(
-                &(&root / "vpg"),
-                spec.trunk,
-                spec.light_width,
-                spec.rotations,
-                spec.rotate,
-            )),
+            Architecture::Vpg => NetsKind::Vpg(VpgNets::new(&(&root / "vpg"), &spec)),
         };
         Ok(Self { vs, spec, nets })
     }
@@ -265,14 +253,7 @@ impl TargetNet {
             ));
         }
         let mut vs = nn::VarStore::new(Device::Cpu);
-        let s = nets.spec;
-        let push = RotatedFcn::new(
-            &(&vs.root() / "push"),
-            s.trunk,
-            s.light_width,
-            s.rotations,
-            s.rotate,
-        );
+        let push = RotatedFcn::new(&(&vs.root() / "push"), &nets.spec);
         vs.copy(&nets.vs).map_err(crate::torch_error)?;
         vs.freeze();
         Ok(Self { vs, push })

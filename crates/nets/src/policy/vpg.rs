@@ -3,8 +3,8 @@
 
 use tch::nn;
 
-use super::push_net::{RotateMode, RotatedFcn};
-use super::trunk::TrunkKind;
+use super::push_net::RotatedFcn;
+use crate::policy::spec::NetSpec;
 
 /// VPG's two FCNs, each with its own colour and depth trunks.
 #[derive(Debug)]
@@ -15,16 +15,10 @@ pub struct VpgNets {
 
 impl VpgNets {
     /// Builds both under `p` ("push", "grasp").
-    pub fn new(
-        p: &nn::Path,
-        trunk: TrunkKind,
-        light_width: i64,
-        rotations: i64,
-        rotate: RotateMode,
-    ) -> Self {
+    pub fn new(p: &nn::Path, spec: &NetSpec) -> Self {
         Self {
-            push: RotatedFcn::new(&(p / "push"), trunk, light_width, rotations, rotate),
-            grasp: RotatedFcn::new(&(p / "grasp"), trunk, light_width, rotations, rotate),
+            push: RotatedFcn::new(&(p / "push"), spec),
+            grasp: RotatedFcn::new(&(p / "grasp"), spec),
         }
     }
 }
