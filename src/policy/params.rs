@@ -18,7 +18,7 @@ pub struct PolicyConfig {
     /// Rotate the trunk "features" (default: one trunk pass, 3–5× faster, trained as such at
     /// least as well; docs/decisions.md) or the "inputs" (the paper's, exact equivariance).
     pub rotate: crate::policy::spec::RotateMode,
-    /// Kernel of the rotated maps' first head conv (push, and VPG's grasp). Default 3: with
+    /// Kernel of the rotated maps' readout conv (push, and VPG's grasp). Default 3: with
     /// rotated features a 1×1 head scores every push direction alike (docs/decisions.md
     /// "Q-networks"); models saved before the setting load with their 1×1 head.
     pub head_kernel: i64,

@@ -74,8 +74,9 @@ pub struct NetSpec {
     /// The paper's grasp scorer's feature input (absent in older metadata: raw).
     #[serde(default)]
     pub grasp_input: GraspInput,
-    /// Kernel of the rotated map's first head conv (absent in older metadata: 1, the
-    /// pointwise head, blind to the rotation in "features" mode; docs/decisions.md).
+    /// Kernel of the rotated map's readout conv, the head's last (absent in older metadata:
+    /// 1, the pointwise head, blind to the push direction in "features" mode;
+    /// docs/decisions.md "Q-networks").
     #[serde(default = "pointwise")]
     pub head_kernel: i64,
 }

@@ -271,7 +271,7 @@ fn a_model_saved_before_the_head_kernel_loads_with_its_pointwise_head() {
     let (nets, meta) = Nets::load_model(&path, &pushgrasp::config::Config::default()).unwrap();
     if !text.contains("head_kernel") {
         assert_eq!(meta.spec.head_kernel, 1);
-        assert_eq!(meta.variables["push.head.conv0.weight"][2..], [1, 1]);
+        assert_eq!(meta.variables["push.head.conv1.weight"][2..], [1, 1]);
     }
     assert_eq!(nets.spec, meta.spec);
     let e = Nets::load(

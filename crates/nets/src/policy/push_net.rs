@@ -1,6 +1,6 @@
 //! The push Q-network (paper III-B; VPG's FCN): colour and depth heightmaps rotated to R
-//! orientations, trunk features of both concatenated, a conv head (k×k then 1×1), bilinear
-//! upsampling, rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
+//! orientations, trunk features of both concatenated, a conv head (1×1, then a k×k readout),
+//! bilinear upsampling, rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
 //! counter-clockwise about +z from +x (DESIGN.md "Conventions").
 
 use tch::nn::{self, ModuleT};
@@ -65,7 +65,9 @@ impl RotatedFcn {
     ///
     /// With rotated features a 1×1 head is pointwise, and rotating, scoring pointwise and
     /// rotating back scores every rotation alike (exactly so at multiples of 90°): only a
-    /// head that sees a neighbourhood (`head_kernel` > 1) can tell the directions apart.
+    /// head that sees a neighbourhood can tell the directions apart. The readout conv is
+    /// `head_kernel` wide (3: a neighbourhood of 3 × 3 feature cells, 9.6 cm at stride 16),
+    /// where it costs a 64-channel dot product per cell rather than a layer.
     pub fn new(p: &nn::Path, spec: &NetSpec) -> Self {
         let (rotations, rotate) = (spec.rotations, spec.rotate);
         let color = Trunk::new(&(p / "color"), spec.trunk, spec.light_width);
@@ -79,10 +81,9 @@ impl RotatedFcn {
                 &hp / "conv0",
                 c,
                 64,
-                spec.head_kernel,
+                1,
                 nn::ConvConfig {
                     bias: false,
-                    padding: spec.head_kernel / 2,
                     ..Default::default()
                 },
             ))
@@ -92,9 +93,10 @@ impl RotatedFcn {
                 &hp / "conv1",
                 64,
                 1,
-                1,
+                spec.head_kernel,
                 nn::ConvConfig {
                     bias: false,
+                    padding: spec.head_kernel / 2,
                     // Zero: an untrained push net values every push at 0 (docs/decisions.md),
                     // rather than at the extremes of a random map, which the argmax over
                     // R·H·W pushes would pick and the TD target would bootstrap from.
