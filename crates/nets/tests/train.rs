@@ -470,11 +470,9 @@ fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
     assert_same_weights(&a.join("final.ot"), &b.join("final.ot"));
 }
 
-#[test]
-fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() {
-    use pushgrasp::outcome::{OutcomeKind, PrimitiveKind, StepOutcome};
-    use pushgrasp::policy::{Action, Policy};
-    use pushgrasp_nets::policy::learned::QPolicy;
+/// One thread, and the observation of a seeded 3-block scene with its grasp candidates removed
+/// (a policy on it can only push).
+fn pushes_only() -> (Config, pushgrasp::policy::Observation) {
     let cfg = Config {
         threads: 1,
         ..Default::default()
@@ -486,7 +484,16 @@ fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() 
     })
     .unwrap();
     let mut obs = env.observe().unwrap();
-    obs.candidates.clear(); // pushes only
+    obs.candidates.clear();
+    (cfg, obs)
+}
+
+#[test]
+fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() {
+    use pushgrasp::outcome::{OutcomeKind, PrimitiveKind, StepOutcome};
+    use pushgrasp::policy::{Action, Policy};
+    use pushgrasp_nets::policy::learned::QPolicy;
+    let (cfg, obs) = pushes_only();
     let nets = with_random_push_head(4);
     let mut p = QPolicy::new(
         nets,
@@ -577,18 +584,7 @@ fn an_exploring_push_goes_to_the_push_nets_best_when_asked() {
     use pushgrasp::learn::PushExplore;
     use pushgrasp::policy::{Action, Policy};
     use pushgrasp_nets::policy::learned::QPolicy;
-    let cfg = Config {
-        threads: 1,
-        ..Default::default()
-    };
-    let mut env = Env::new(&cfg, Seeds::new(8)).unwrap();
-    env.reset(&pushgrasp::env::SceneSpec::Random {
-        set: ShapeSet::Train,
-        n: 3,
-    })
-    .unwrap();
-    let mut obs = env.observe().unwrap();
-    obs.candidates.clear(); // pushes only
+    let (cfg, obs) = pushes_only();
     let policy = |nets: Nets, epsilon: f64| {
         let mut p = QPolicy::new(
             nets,
