@@ -242,7 +242,6 @@ impl QPolicy {
                 let ties: Vec<usize> = (0..q.push.len())
                     .filter(|&i| q.push_mask[i % n] && q.push[i] == best)
                     .collect();
-
                 let &i = ties.choose(&mut self.explore)?;
                 (i % n, i / n)
             }

@@ -1,7 +1,7 @@
 //! The push Q-network (paper III-B; VPG's FCN): colour and depth heightmaps rotated to R
 //! orientations, trunk features of both concatenated, a conv head (1×1, then a k×k readout),
-//! bilinear upsampling, rotated back → Q of shape [R, H, W]. Channel k scores pushing along θ_k = k·360°/R,
-//! counter-clockwise about +z from +x (DESIGN.md "Conventions").
+//! bilinear upsampling, rotated back → Q of shape [R, H, W]. Channel k scores pushing along
+//! θ_k = k·360°/R, counter-clockwise about +z from +x (DESIGN.md "Conventions").
 
 use tch::nn::{self, ModuleT};
 use tch::Tensor;
@@ -66,8 +66,9 @@ impl RotatedFcn {
     /// With rotated features a 1×1 head is pointwise, and rotating, scoring pointwise and
     /// rotating back scores every rotation alike (exactly so at multiples of 90°): only a
     /// head that sees a neighbourhood can tell the directions apart. The readout conv is
-    /// `head_kernel` wide (3: a neighbourhood of 3 × 3 feature cells, 9.6 cm at stride 16),
-    /// where it costs a 64-channel dot product per cell rather than a layer.
+    /// `head_kernel` wide (3: a neighbourhood of 3 × 3 feature cells, 9.6 cm at stride 16);
+    /// there it costs one 3 × 3 × 64 dot product per cell, where a wide first conv would
+    /// cost a 128 → 64-channel layer.
     pub fn new(p: &nn::Path, spec: &NetSpec) -> Self {
         let (rotations, rotate) = (spec.rotations, spec.rotate);
         let color = Trunk::new(&(p / "color"), spec.trunk, spec.light_width);
