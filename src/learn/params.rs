@@ -175,29 +175,29 @@ mod tests {
         }
     }
 
-    #[test]
-    fn the_grasp_label_is_read_from_the_config_and_left_out_when_default() {
-        let t: TrainConfig = toml::from_str("grasp_label = \"bin\"").unwrap();
-        assert_eq!(t.grasp_label, GraspLabel::Bin);
+    /// `key = "set"` parses (returned), is written back, is left out of a default config's
+    /// text, and `key = "bad"` is an error naming the key.
+    fn optional_setting(key: &str, set: &str, bad: &str) -> TrainConfig {
+        let t: TrainConfig = toml::from_str(&format!("{key} = \"{set}\"")).unwrap();
         assert!(toml::to_string(&t)
             .unwrap()
-            .contains("grasp_label = \"bin\""));
+            .contains(&format!("{key} = \"{set}\"")));
         let d = toml::to_string(&TrainConfig::default()).unwrap();
-        assert!(!d.contains("grasp_label"), "{d}");
-        let e = toml::from_str::<TrainConfig>("grasp_label = \"carry\"").unwrap_err();
-        assert!(e.to_string().contains("grasp_label"), "{e}");
+        assert!(!d.contains(key), "{d}");
+        let e = toml::from_str::<TrainConfig>(&format!("{key} = \"{bad}\"")).unwrap_err();
+        assert!(e.to_string().contains(key), "{e}");
+        t
+    }
+
+    #[test]
+    fn the_grasp_label_is_read_from_the_config_and_left_out_when_default() {
+        let t = optional_setting("grasp_label", "bin", "carry");
+        assert_eq!(t.grasp_label, GraspLabel::Bin);
     }
 
     #[test]
     fn the_push_exploration_is_read_from_the_config_and_left_out_when_default() {
-        let t: TrainConfig = toml::from_str("push_explore = \"best\"").unwrap();
+        let t = optional_setting("push_explore", "best", "greedy");
         assert_eq!(t.push_explore, PushExplore::Best);
-        assert!(toml::to_string(&t)
-            .unwrap()
-            .contains("push_explore = \"best\""));
-        let d = toml::to_string(&TrainConfig::default()).unwrap();
-        assert!(!d.contains("push_explore"), "{d}");
-        let e = toml::from_str::<TrainConfig>("push_explore = \"greedy\"").unwrap_err();
-        assert!(e.to_string().contains("push_explore"), "{e}");
     }
 }

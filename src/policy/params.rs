@@ -63,7 +63,7 @@ impl PolicyConfig {
         if !(1..=64).contains(&self.rotations) {
             return Err(bad(o, "policy.rotations", "must be in 1..=64"));
         }
-        if !(1..=7).contains(&self.head_kernel) || self.head_kernel % 2 == 0 {
+        if !crate::policy::spec::head_kernel_ok(self.head_kernel) {
             return Err(bad(o, "policy.head_kernel", "must be odd and in 1..=7"));
         }
         if !(4..=512).contains(&self.light_width) || self.light_width % 2 != 0 {

@@ -85,6 +85,11 @@ fn pointwise() -> i64 {
     1
 }
 
+/// Whether `k` is a head kernel the nets build: odd, 1..=7.
+pub fn head_kernel_ok(k: i64) -> bool {
+    (1..=7).contains(&k) && k % 2 == 1
+}
+
 /// The metadata written next to a weights file (`<file>.meta.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -201,7 +206,7 @@ impl NetSpec {
                 format!("must be even and in 4..=512, got {}", self.light_width),
             ));
         }
-        if !(1..=7).contains(&self.head_kernel) || self.head_kernel % 2 == 0 {
+        if !head_kernel_ok(self.head_kernel) {
             return Err(Error::invalid(
                 "head_kernel",
                 format!("must be odd and in 1..=7, got {}", self.head_kernel),
