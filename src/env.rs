@@ -621,6 +621,7 @@ impl Env {
             held_at_bin: out.held_at_bin,
             changed: change.changed,
             changed_pixels: change.changed_pixels,
+            vanished_pixels: change.vanished_pixels,
             kind: out.kind,
             detail: out.detail.or_else(|| out.fault.map(|f| format!("{f:?}"))),
             ticks: out.ticks,

@@ -44,6 +44,8 @@ pub struct StepOutcome {
     /// Whether the depth heightmap changed (DESIGN.md push-change test).
     pub changed: bool,
     pub changed_pixels: u64,
+    /// How much of the scene's footprint left the heightmap (`Change::vanished_pixels`).
+    pub vanished_pixels: u64,
     /// How the controller ended the primitive.
     pub kind: OutcomeKind,
     /// Why the controller cut it short, if it did.

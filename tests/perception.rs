@@ -204,7 +204,7 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     world
         .remove(block, pushgrasp::sim::world::RemovalReason::TakenOut)
         .unwrap();
-    world
+    let moved = world
         .add(
             scene::model("cuboid", &cfg).unwrap(),
             &(Isometry3::translation(0.1, 0.0, 0.0) * pose),
@@ -236,6 +236,35 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     let path = dir.path().join("change.png");
     images::write_mask(&mask, before.cols, before.rows, &path).unwrap();
     assert!(std::fs::metadata(&path).unwrap().len() > 0);
+    // The block's footprint moved and did not vanish; taking the block away takes all of it.
+    let footprint = |h: &Heightmap| {
+        h.filled(0.0)
+            .iter()
+            .filter(|&&v| v > test.min_delta_m)
+            .count() as u64
+    };
+    assert!(footprint(&before) > 100, "{}", footprint(&before));
+    assert!(
+        pushed.vanished_pixels * 10 < footprint(&before),
+        "{pushed:?}, footprint {}",
+        footprint(&before)
+    );
+    world
+        .remove(moved, pushgrasp::sim::world::RemovalReason::TakenOut)
+        .unwrap();
+    let empty = perception::observe(&world, &[cam], &cfg, &seeds)
+        .unwrap()
+        .heightmap;
+    let gone = test
+        .compare(
+            &after.filled(0.0),
+            &empty.filled(0.0),
+            after.rows,
+            after.cols,
+        )
+        .unwrap();
+    assert_eq!(gone.vanished_pixels, footprint(&after));
+    assert_eq!(footprint(&empty), 0);
 }
 
 #[test]

@@ -66,6 +66,10 @@ pub struct LogLine {
     #[serde(default)]
     pub binned: usize,
     pub changed: bool,
+    /// Pixels of the scene's footprint the action took out of view (lines written before it:
+    /// 0).
+    #[serde(default)]
+    pub vanished_pixels: u64,
     /// The previous action was a push (for the push-then-grasp rate).
     pub after_push: bool,
     pub objects_left: usize,

@@ -46,6 +46,17 @@ pub struct TrainConfig {
     /// resumed runs are unchanged).
     #[serde(skip_serializing_if = "PushExplore::is_uniform")]
     pub push_explore: PushExplore,
+    /// A push after which the heightmap's footprint (pixels higher than `change.min_delta_m`)
+    /// shrank by more than this many pixels is labelled as one that changed nothing (0, no
+    /// future value): it pushed an object out of the workspace or over its edge, which the
+    /// camera sees. 0: off (the paper's rule, a change is a change). Default 0 (not written
+    /// when 0, so existing configuration hashes and resumed runs are unchanged).
+    #[serde(skip_serializing_if = "is_zero")]
+    pub lost_push_pixels: u64,
+}
+
+fn is_zero(v: &u64) -> bool {
+    *v == 0
 }
 
 /// Where an exploring push goes (`train.push_explore`).
@@ -107,6 +118,7 @@ impl Default for TrainConfig {
             snapshot_every: 250,
             grasp_label: GraspLabel::Lift,
             push_explore: PushExplore::Uniform,
+            lost_push_pixels: 0,
         }
     }
 }
@@ -115,6 +127,12 @@ impl TrainConfig {
     /// ε after `actions` actions.
     pub fn epsilon(&self, actions: u64) -> f64 {
         (self.epsilon_start * self.epsilon_decay.powf(actions as f64)).max(self.epsilon_floor)
+    }
+
+    /// Whether a push that `changed` the scene and took `vanished_pixels` of its footprint
+    /// out of view earns a changed push's label (`lost_push_pixels`).
+    pub fn push_counts(&self, changed: bool, vanished_pixels: u64) -> bool {
+        changed && (self.lost_push_pixels == 0 || vanished_pixels <= self.lost_push_pixels)
     }
 
     pub(crate) fn validate(&self, o: &str) -> Result<()> {
@@ -193,6 +211,22 @@ mod tests {
     fn the_grasp_label_is_read_from_the_config_and_left_out_when_default() {
         let t = optional_setting("grasp_label", "bin", "carry");
         assert_eq!(t.grasp_label, GraspLabel::Bin);
+    }
+
+    #[test]
+    fn a_push_that_took_footprint_out_of_view_counts_as_no_change_only_when_asked() {
+        let d = TrainConfig::default();
+        assert!(!toml::to_string(&d).unwrap().contains("lost_push_pixels"));
+        assert!(d.push_counts(true, 10_000) && !d.push_counts(false, 0));
+        let t: TrainConfig = toml::from_str("lost_push_pixels = 150").unwrap();
+        assert!(toml::to_string(&t)
+            .unwrap()
+            .contains("lost_push_pixels = 150"));
+        assert!(t.push_counts(true, 150));
+        assert!(!t.push_counts(true, 151));
+        assert!(!t.push_counts(false, 0));
+        let e = toml::from_str::<TrainConfig>("lost_push_pixels = -1").unwrap_err();
+        assert!(e.to_string().contains("lost_push_pixels"), "{e}");
     }
 
     #[test]

@@ -32,6 +32,10 @@ pub struct Change {
     pub changed_pixels: u64,
     /// Whether more than `min_pixels` changed.
     pub changed: bool,
+    /// How many fewer pixels stand higher than `min_delta_m` after than before: the
+    /// footprint the step took out of view (an object binned, or pushed out of the workspace
+    /// or over its edge); 0 when the footprint grew.
+    pub vanished_pixels: u64,
 }
 
 impl ChangeTest {
@@ -68,9 +72,11 @@ impl ChangeTest {
             self.max_delta_m,
         )
         .map_err(Error::opencv)?;
+        let occupied = |d: &[f32]| d.iter().filter(|&&v| v > self.min_delta_m).count() as u64;
         Ok(Change {
             changed_pixels: n,
             changed: n > self.min_pixels,
+            vanished_pixels: occupied(before).saturating_sub(occupied(after)),
         })
     }
 

@@ -382,6 +382,7 @@ mod tests {
             held_at_bin: grasped,
             changed,
             changed_pixels: 0,
+            vanished_pixels: 0,
             kind: OutcomeKind::Executed,
             detail: None,
             ticks: 1,

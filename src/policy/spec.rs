@@ -183,6 +183,9 @@ pub struct TrainingMeta {
     /// Where exploring pushes went (`train.push_explore`); models saved before it: "uniform".
     #[serde(default)]
     pub push_explore: crate::learn::PushExplore,
+    /// `train.lost_push_pixels` (0: off); models saved before it: 0.
+    #[serde(default)]
+    pub lost_push_pixels: u64,
     pub gamma: f64,
     /// Actions trained on.
     pub actions: u64,

@@ -263,17 +263,40 @@ fn with_rotated_features_only_a_head_wider_than_a_pixel_tells_the_push_direction
     );
 }
 
+/// A model as saved before `field` was recorded: nets of `spec` written to `dir`, the field
+/// taken out of its metadata's spec.
+fn saved_before(dir: &std::path::Path, spec: NetSpec, field: &str) -> std::path::PathBuf {
+    let path = dir.join("older.ot");
+    Nets::new(spec, 0).unwrap().save(&path, "cfg").unwrap();
+    let mp = pushgrasp::policy::spec::meta_path(&path);
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&mp).unwrap()).unwrap();
+    let recorded = meta["spec"].as_object_mut().unwrap().remove(field);
+    assert!(recorded.is_some(), "the metadata records no {field}");
+    std::fs::write(&mp, meta.to_string()).unwrap();
+    path
+}
+
 #[test]
 fn a_model_saved_before_the_head_kernel_loads_with_its_pointwise_head() {
     let _g = serial();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/ours.ot");
-    let text = std::fs::read_to_string(pushgrasp::policy::spec::meta_path(&path)).unwrap();
-    let (nets, meta) = Nets::load_model(&path, &pushgrasp::config::Config::default()).unwrap();
-    if !text.contains("head_kernel") {
-        assert_eq!(meta.spec.head_kernel, 1);
-        assert_eq!(meta.variables["push.head.conv1.weight"][2..], [1, 1]);
-    }
-    assert_eq!(nets.spec, meta.spec);
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let pointwise = NetSpec {
+        head_kernel: 1,
+        ..spec(
+            Architecture::Paper,
+            TrunkKind::Light,
+            4,
+            RotateMode::Features,
+        )
+    };
+    let path = saved_before(dir.path(), pointwise, "head_kernel");
+    let meta = pushgrasp::policy::spec::read_meta(&path).unwrap();
+    assert_eq!(meta.spec, pointwise);
+    assert_eq!(meta.variables["push.head.conv1.weight"][2..], [1, 1]);
+    let nets = Nets::load(&path, meta.spec).unwrap();
+    assert_eq!(nets.spec, pointwise);
     let e = Nets::load(
         &path,
         NetSpec {
@@ -284,7 +307,7 @@ fn a_model_saved_before_the_head_kernel_loads_with_its_pointwise_head() {
     .err()
     .expect("mismatch")
     .to_string();
-    assert!(e.contains("ours.ot") && e.contains("head_kernel"), "{e}");
+    assert!(e.contains("older.ot") && e.contains("head_kernel"), "{e}");
     let e = Nets::new(
         NetSpec {
             head_kernel: 2,
@@ -543,27 +566,33 @@ fn a_standardised_grasp_net_feeds_its_layers_the_centred_scaled_features() {
 
 #[test]
 fn a_model_saved_before_standardised_grasp_input_loads_reading_raw_features() {
-    // The shipped models' metadata predates the choice: they load as trained, on the raw
-    // features; asking for the other input is a clear error naming the file.
+    // Metadata older than the choice loads as trained, on the raw features; asking for the
+    // other input is a clear error naming the file.
     let _g = serial();
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/models/ours.ot");
-    let text = std::fs::read_to_string(pushgrasp::policy::spec::meta_path(&path)).unwrap();
-    let shipped_raw = !text.contains("grasp_input");
-    let (nets, meta) = Nets::load_model(&path, &pushgrasp::config::Config::default()).unwrap();
-    if shipped_raw {
-        assert_eq!(nets.spec.grasp_input, pushgrasp::policy::GraspInput::Raw);
-    }
-    assert_eq!(nets.spec, meta.spec);
-    let other = NetSpec {
-        grasp_input: match meta.spec.grasp_input {
-            pushgrasp::policy::GraspInput::Raw => pushgrasp::policy::GraspInput::Standardised,
-            pushgrasp::policy::GraspInput::Standardised => pushgrasp::policy::GraspInput::Raw,
-        },
-        ..meta.spec
+    pushgrasp_nets::policy::torch::init(2, 0).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let raw = NetSpec {
+        grasp_input: pushgrasp::policy::GraspInput::Raw,
+        ..spec(
+            Architecture::Paper,
+            TrunkKind::Light,
+            4,
+            RotateMode::Features,
+        )
     };
-    let e = Nets::load(&path, other)
-        .err()
-        .expect("mismatch")
-        .to_string();
-    assert!(e.contains("ours.ot") && e.contains("grasp_input"), "{e}");
+    let path = saved_before(dir.path(), raw, "grasp_input");
+    let meta = pushgrasp::policy::spec::read_meta(&path).unwrap();
+    assert_eq!(meta.spec.grasp_input, pushgrasp::policy::GraspInput::Raw);
+    assert_eq!(Nets::load(&path, meta.spec).unwrap().spec, raw);
+    let e = Nets::load(
+        &path,
+        NetSpec {
+            grasp_input: pushgrasp::policy::GraspInput::Standardised,
+            ..raw
+        },
+    )
+    .err()
+    .expect("mismatch")
+    .to_string();
+    assert!(e.contains("older.ot") && e.contains("grasp_input"), "{e}");
 }

@@ -132,6 +132,12 @@ fn a_short_run_writes_its_records_and_a_resumed_run_equals_an_uninterrupted_one(
     assert_eq!(sb["actions"], 8);
     let (la, lb) = (read_log(&a).unwrap(), read_log(&b).unwrap());
     assert_eq!(timeless(&la), timeless(&lb));
+    // What the camera saw leave: a grasp that binned an object took its footprint with it.
+    let binned: Vec<&LogLine> = la.iter().filter(|l| l.binned > 0).collect();
+    assert!(!binned.is_empty(), "no grasp binned an object in 8 actions");
+    for l in binned {
+        assert!(l.vanished_pixels > 100, "{l:?}");
+    }
     assert_same_weights(&a.join("final.ot"), &b.join("final.ot"));
     // Resuming a finished run with the same total does nothing and says so.
     let again = train(&cfg, &b, 8, true);
@@ -513,6 +519,7 @@ fn a_trained_policy_in_evaluation_does_not_repeat_a_push_that_changed_nothing() 
         held_at_bin: None,
         changed: false,
         changed_pixels: 0,
+        vanished_pixels: 0,
         kind: OutcomeKind::Executed,
         detail: None,
         ticks: 1,

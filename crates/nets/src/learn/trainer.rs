@@ -624,6 +624,7 @@ impl Trainer {
             held_at_bin: out.held_at_bin,
             binned: out.binned.len(),
             changed: out.changed,
+            vanished_pixels: out.vanished_pixels,
             after_push,
             objects_left: out.objects_left,
             scene_end: scene_end.map(Into::into),
@@ -676,8 +677,13 @@ impl Trainer {
         let t0 = Instant::now();
         let mut line = p.line;
         let h = self.replay.staged(line.action)?;
+        // A push that lost what it moved counts as one that changed nothing (when asked).
+        let changed = match line.primitive {
+            PrimitiveKind::Push => self.tc.push_counts(line.changed, line.vanished_pixels),
+            PrimitiveKind::Grasp => line.changed,
+        };
         // The future value is needed only where the rule bootstraps.
-        let needs_future = line.changed || self.opts.method == Method::Vpg;
+        let needs_future = changed || self.opts.method == Method::Vpg;
         let v = match next {
             Some((q, nh)) if needs_future => Some(self.future_value(q, nh)?),
             _ => None,
@@ -686,7 +692,7 @@ impl Trainer {
             self.opts.method,
             line.primitive,
             self.tc.grasp_label.held(line.grasped, line.held_at_bin),
-            line.changed,
+            changed,
             self.tc.gamma as f32,
             v,
         );
@@ -795,6 +801,7 @@ impl Trainer {
             push_reward: self.opts.method.push_reward() as f64,
             grasp_label: self.tc.grasp_label,
             push_explore: self.tc.push_explore,
+            lost_push_pixels: self.tc.lost_push_pixels,
             gamma: self.tc.gamma,
             actions: self.state.actions,
             seed: self.cfg.seed,
