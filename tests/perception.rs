@@ -182,21 +182,18 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
         .unwrap();
     world.settle().unwrap();
     let seeds = Seeds::new(0);
-    let before = perception::observe(&world, &[cam], &cfg, &seeds)
-        .unwrap()
-        .heightmap;
-    let same = perception::observe(&world, &[cam], &cfg, &seeds)
-        .unwrap()
-        .heightmap;
+    let look = |world: &World| {
+        perception::observe(world, &[cam], &cfg, &seeds)
+            .unwrap()
+            .heightmap
+    };
     let test = ChangeTest::default();
-    let unchanged = test
-        .compare(
-            &before.filled(0.0),
-            &same.filled(0.0),
-            before.rows,
-            before.cols,
-        )
-        .unwrap();
+    let compare = |a: &Heightmap, b: &Heightmap| {
+        test.compare(&a.filled(0.0), &b.filled(0.0), a.rows, a.cols)
+            .unwrap()
+    };
+    let before = look(&world);
+    let unchanged = compare(&before, &look(&world));
     assert_eq!(unchanged.changed_pixels, 0);
     assert!(!unchanged.changed);
     // Move the block 10 cm along +x, as a push would.
@@ -212,17 +209,8 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
         )
         .unwrap();
     world.settle().unwrap();
-    let after = perception::observe(&world, &[cam], &cfg, &seeds)
-        .unwrap()
-        .heightmap;
-    let pushed = test
-        .compare(
-            &before.filled(0.0),
-            &after.filled(0.0),
-            before.rows,
-            before.cols,
-        )
-        .unwrap();
+    let after = look(&world);
+    let pushed = compare(&before, &after);
     assert!(pushed.changed, "{pushed:?}");
     let dir = tempfile::tempdir().unwrap();
     let mask = test
@@ -252,17 +240,8 @@ fn a_10cm_push_is_a_change_and_an_unchanged_scene_is_not() {
     world
         .remove(moved, pushgrasp::sim::world::RemovalReason::TakenOut)
         .unwrap();
-    let empty = perception::observe(&world, &[cam], &cfg, &seeds)
-        .unwrap()
-        .heightmap;
-    let gone = test
-        .compare(
-            &after.filled(0.0),
-            &empty.filled(0.0),
-            after.rows,
-            after.cols,
-        )
-        .unwrap();
+    let empty = look(&world);
+    let gone = compare(&after, &empty);
     assert_eq!(gone.vanished_pixels, footprint(&after));
     assert_eq!(footprint(&empty), 0);
 }
