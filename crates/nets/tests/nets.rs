@@ -263,6 +263,16 @@ fn with_rotated_features_only_a_head_wider_than_a_pixel_tells_the_push_direction
     );
 }
 
+/// A light paper net with 4 rotations of its features.
+fn rotated_features() -> NetSpec {
+    spec(
+        Architecture::Paper,
+        TrunkKind::Light,
+        4,
+        RotateMode::Features,
+    )
+}
+
 /// A model as saved before `field` was recorded: nets of `spec` written to `dir`, the field
 /// taken out of its metadata's spec.
 fn saved_before(dir: &std::path::Path, spec: NetSpec, field: &str) -> std::path::PathBuf {
@@ -284,12 +294,7 @@ fn a_model_saved_before_the_head_kernel_loads_with_its_pointwise_head() {
     let dir = tempfile::tempdir().unwrap();
     let pointwise = NetSpec {
         head_kernel: 1,
-        ..spec(
-            Architecture::Paper,
-            TrunkKind::Light,
-            4,
-            RotateMode::Features,
-        )
+        ..rotated_features()
     };
     let path = saved_before(dir.path(), pointwise, "head_kernel");
     let meta = pushgrasp::policy::spec::read_meta(&path).unwrap();
@@ -573,12 +578,7 @@ fn a_model_saved_before_standardised_grasp_input_loads_reading_raw_features() {
     let dir = tempfile::tempdir().unwrap();
     let raw = NetSpec {
         grasp_input: pushgrasp::policy::GraspInput::Raw,
-        ..spec(
-            Architecture::Paper,
-            TrunkKind::Light,
-            4,
-            RotateMode::Features,
-        )
+        ..rotated_features()
     };
     let path = saved_before(dir.path(), raw, "grasp_input");
     let meta = pushgrasp::policy::spec::read_meta(&path).unwrap();
