@@ -69,3 +69,47 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
         );
     }
 }
+
+/// A push that ends beside the arm's base, where a tool pointing down cannot rise, goes home
+/// over the clutter: the joint move home from that posture swept the tool 35 cm across the
+/// workspace at 7–18 cm height and carried four YCB objects off the table
+/// (docs/decisions.md "Robot", "Home over the clutter"). Two tall blocks stand on that path.
+#[test]
+fn a_push_beside_the_base_goes_home_over_the_clutter() {
+    let cfg = Config::default();
+    let mut world = World::new(&cfg.sim).unwrap();
+    let block = Arc::new(ObjectModel::cuboid("block", 0.04, 0.04, 0.12, 0.1));
+    let ids: Vec<_> = [[-0.56, -0.06], [-0.61, 0.06]]
+        .iter()
+        .map(|[x, y]| {
+            world
+                .add(
+                    block.clone(),
+                    &Isometry3::translation(*x, *y, 0.06),
+                    [0.2, 0.6, 0.2],
+                )
+                .unwrap()
+        })
+        .collect();
+    world.settle().unwrap();
+    let before: Vec<_> = ids.iter().map(|id| world.pose(*id).unwrap()).collect();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let push = primitives::PushStart {
+        x: -0.613,
+        y: -0.177,
+        theta: 0.0,
+        surface: 0.0,
+    };
+    let tip = cfg.grasp.hand.centre_from_tip;
+    let program = primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(out.kind, OutcomeKind::Executed, "{out:?}");
+    ctl.robot.world.settle().unwrap();
+    for (id, was) in ids.iter().zip(&before) {
+        let moved =
+            (ctl.robot.world.pose(*id).unwrap().translation.vector - was.translation.vector).norm();
+        assert!(moved < 0.005, "a block moved {moved:.3} m");
+    }
+}

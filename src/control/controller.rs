@@ -4,7 +4,7 @@
 //! starts. An optional real-time pacer sleeps/spins to each tick's deadline and records jitter
 //! and deadline misses — the only wall-clock use, and it never changes what is commanded.
 
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde::Serialize;
 use std::time::{Duration, Instant};
 
@@ -372,6 +372,7 @@ impl<R: Robot> Controller<R> {
                 Some(self.joint_move(&q, scale * f))
             }
             Step::JointTo(q) => Some(self.joint_move(q, scale)),
+            Step::Home(q) => Some(self.home_move(q)),
             Step::JointToFirst(poses) => Some(first_of(poses, |p| {
                 let q = self.kin.ik(p, &opts)?;
                 Ok(self.joint_move(&q, scale))
@@ -426,7 +427,7 @@ impl<R: Robot> Controller<R> {
         while i < steps.len() {
             let step = steps[i].clone();
             i += 1;
-            tracing::trace!(tick = self.tick, fingers = ?self.state.fingers, step = ?step, "step");
+            tracing::trace!(tick = self.tick, fingers = ?self.state.fingers, q = ?self.q_target, step = ?step, "step");
             self.robot.step_started(step.name());
             match &step {
                 Step::Gripper(cmd, ticks) => {
@@ -514,26 +515,128 @@ impl<R: Robot> Controller<R> {
         self.gripper
             .set(super::GripperCommand::OPEN, self.state.gripper_gap);
         self.hold(200)?;
+        let home = self.home_move(&self.home.clone());
+        self.follow(&home)?;
+        Ok(())
+    }
+
+    /// Home from wherever the arm is, over the clutter: a line straight up as far as the arm
+    /// can ([`Self::rise_clear`]); then, if the joint move home would sweep the tool sideways
+    /// low over the table (from a posture near the joint limits the arm unfolds across the
+    /// workspace: YCB objects were swept 20–30 cm off it), a joint move first to a posture
+    /// straight above at the transfer height from which the move home is clear; then home.
+    fn home_move(&self, home: &[f64]) -> Trajectory {
+        let scale = self.cfg.robot.speed_scale;
+        let mut traj = self.rise_clear();
+        let from = traj
+            .as_ref()
+            .and_then(Trajectory::last)
+            .map_or_else(|| self.q_target.clone(), <[f64]>::to_vec);
+        let mut legs = Vec::new();
+        if !self.clear_move(&from, home) {
+            if let Some(via) = self.clear_waypoint(&from, home) {
+                legs.push(self.joint_move_from(&from, &via, scale));
+                legs.push(self.joint_move_from(&via, home, scale));
+            }
+        }
+        if legs.is_empty() {
+            legs.push(self.joint_move_from(&from, home, scale));
+        }
+        for leg in legs {
+            match &mut traj {
+                Some(t) => t.samples.extend_from_slice(&leg.samples),
+                None => traj = Some(leg),
+            }
+        }
+        traj.expect("a joint move was added")
+    }
+
+    /// Whether the joint move `from` → `to` keeps the tool near its start while it is low:
+    /// at 40 points of the joint interpolation, wherever the tool is more than 5 cm below the
+    /// transfer height it is within 5 cm (horizontally) of where it started.
+    fn clear_move(&self, from: &[f64], to: &[f64]) -> bool {
+        let low = self.cfg.control.transfer_height_m - 0.05;
+        let start = self.kin.fk(from).translation.vector;
+        let mut q = from.to_vec();
+        (1..=40).all(|k| {
+            let s = f64::from(k) / 40.0;
+            for (j, v) in q.iter_mut().enumerate() {
+                *v = from[j] + (to[j] - from[j]) * s;
+            }
+            let p = self.kin.fk(&q).translation.vector;
+            p.z >= low || (p.xy() - start.xy()).norm() <= 0.05
+        })
+    }
+
+    /// A posture with the tool straight above `from`'s, at the transfer height (or halfway
+    /// up), reached clear of the table from `from` and from which the move to `to` is clear.
+    /// Tried in turn: the tool as it points, pointing down, then leaning 30, 45 and 60° toward
+    /// the arm's base (close to the base a tool pointing down cannot be high: its wrist would
+    /// be in the shoulder), each solved from `from`, the rest posture and `to`.
+    fn clear_waypoint(&self, from: &[f64], to: &[f64]) -> Option<Vec<f64>> {
+        let here = self.kin.fk(from);
+        let z = here.translation.vector.z;
+        let top = self.cfg.control.transfer_height_m;
+        let down = super::primitives::turned_down(&here, 1.0);
+        let out = here.translation.vector - self.kin.base.translation.vector;
+        let lean =
+            nalgebra::Unit::try_new(Vector3::z().cross(&Vector3::new(out.x, out.y, 0.0)), 1e-6);
+        let orientations: Vec<UnitQuaternion<f64>> = [here.rotation, down.rotation]
+            .into_iter()
+            .chain(lean.into_iter().flat_map(|axis| {
+                [30.0_f64, 45.0, 60.0].map(|deg| {
+                    UnitQuaternion::from_axis_angle(&axis, deg.to_radians()) * down.rotation
+                })
+            }))
+            .collect();
+        let opts = self.kin.ik;
+        let seeds = [from, self.kin.rest.as_slice(), to];
+        [top, (top + z) / 2.0]
+            .into_iter()
+            .filter(|h| *h > z)
+            .flat_map(|h| {
+                orientations.iter().map(move |r| {
+                    Isometry3::from_parts(
+                        nalgebra::Translation3::new(
+                            here.translation.vector.x,
+                            here.translation.vector.y,
+                            h,
+                        ),
+                        *r,
+                    )
+                })
+            })
+            .flat_map(|p| seeds.map(move |seed| (p, seed)))
+            .find_map(|(p, seed)| {
+                let q = self.kin.ik_from(&p, seed, &opts).ok()?;
+                (self.clear_move(from, &q) && self.clear_move(&q, to)).then_some(q)
+            })
+    }
+
+    /// A line straight up from the current target as far as the arm can: to the transfer
+    /// height, else 0.15, 0.08 or 0.04 m up (near the base); none when it is already as high
+    /// or no line reaches.
+    fn rise_clear(&self) -> Option<Trajectory> {
         let here = self.kin.fk(&self.q_target);
         let z = here.translation.vector.z;
         let ups: Vec<Isometry3<f64>> = [self.cfg.control.transfer_height_m - z, 0.15, 0.08, 0.04]
             .into_iter()
-            .filter(|dz| *dz > 0.0)
+            .filter(|dz| *dz > 1e-3)
             .map(|dz| nalgebra::Translation3::new(0.0, 0.0, dz) * here)
             .collect();
-        if let Some(rise) = self.first_line(&ups) {
-            self.follow(&rise)?;
-        }
-        let home = self.joint_move(&self.home, self.cfg.robot.speed_scale);
-        self.follow(&home)?;
-        Ok(())
+        self.first_line(&ups)
     }
 
     /// A joint move from the current target to `to` at `scale` of the speed limits, timed by
     /// `control.profile`.
     fn joint_move(&self, to: &[f64], scale: f64) -> Trajectory {
+        self.joint_move_from(&self.q_target, to, scale)
+    }
+
+    /// [`Self::joint_move`] from the joints `from` instead of the current target.
+    fn joint_move_from(&self, from: &[f64], to: &[f64], scale: f64) -> Trajectory {
         Trajectory::joint_move(
-            &self.q_target,
+            from,
             to,
             (&self.speed, &self.accel),
             scale,

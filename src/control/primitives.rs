@@ -15,6 +15,10 @@ pub enum Step {
     JointToPoseScaled(Isometry3<f64>, f64),
     /// Joint move to joint values.
     JointTo(Vec<f64>),
+    /// Home from over the clutter: a line straight up as far as the arm can (to the transfer
+    /// height, or less near the base), then the joint move to these joint values, so the arm
+    /// sweeps over what is on the table instead of through it.
+    Home(Vec<f64>),
     /// Straight line of the tool.
     LineTo(Isometry3<f64>),
     /// A push's stroke: a straight line in contact with what it pushes, timed by
@@ -60,6 +64,7 @@ impl Step {
             Step::JointToPose(_) => "joint_to_pose",
             Step::JointToPoseScaled(..) => "carry",
             Step::JointTo(_) => "joint_to",
+            Step::Home(_) => "home",
             Step::LineTo(_) => "line_to",
             Step::Stroke(_) => "stroke",
             Step::JointToFirst(_) => "joint_to_first",
@@ -106,7 +111,7 @@ const DESCENT_STEP_M: f64 = 0.025;
 
 /// `pose` turned by `fraction` of the least rotation that points its approach (x) straight
 /// down, about its own position.
-fn turned_down(pose: &Isometry3<f64>, fraction: f64) -> Isometry3<f64> {
+pub(crate) fn turned_down(pose: &Isometry3<f64>, fraction: f64) -> Isometry3<f64> {
     // Untouched, not turned by a rounding error's worth through the slerp.
     if fraction == 0.0 {
         return *pose;
@@ -189,7 +194,7 @@ pub fn push(
                     .map(|h| push_pose(x + dx, y + dy, h, theta, natural))
                     .collect(),
             ),
-            Step::JointTo(home.to_vec()),
+            Step::Home(home.to_vec()),
         ],
         on_failure: vec![],
     }
@@ -329,7 +334,7 @@ pub fn grasp(
         on_failure: vec![
             Step::Gripper(GripperCommand::OPEN, 200),
             Step::LineToFirst(transfer),
-            Step::JointTo(home.to_vec()),
+            Step::Home(home.to_vec()),
         ],
     }
 }
