@@ -527,36 +527,51 @@ impl<R: Robot> Controller<R> {
     /// straight above at the transfer height from which the move home is clear; then home.
     fn home_move(&self, home: &[f64]) -> Trajectory {
         let scale = self.cfg.robot.speed_scale;
-        let mut traj = self.rise_clear();
+        let traj = self.rise_clear();
         let from = traj
             .as_ref()
             .and_then(Trajectory::last)
             .map_or_else(|| self.q_target.clone(), <[f64]>::to_vec);
-        let mut legs = Vec::new();
-        if !self.clear_move(&from, home) {
-            if let Some(via) = self.clear_waypoint(&from, home) {
-                legs.push(self.joint_move_from(&from, &via, scale));
-                legs.push(self.joint_move_from(&via, home, scale));
+        let leg = self.clear_joint_move(&from, home, scale);
+        match traj {
+            Some(mut t) => {
+                t.samples.extend_from_slice(&leg.samples);
+                t
             }
+            None => leg,
         }
-        if legs.is_empty() {
-            legs.push(self.joint_move_from(&from, home, scale));
-        }
-        for leg in legs {
-            match &mut traj {
-                Some(t) => t.samples.extend_from_slice(&leg.samples),
-                None => traj = Some(leg),
-            }
-        }
-        traj.expect("a joint move was added")
     }
 
-    /// Whether the joint move `from` → `to` keeps the tool near its start while it is low:
-    /// at 40 points of the joint interpolation, wherever the tool is more than 5 cm below the
-    /// transfer height it is within 5 cm (horizontally) of where it started.
+    /// The joint move `from` → `to` at `scale` of the speed limits, by way of a
+    /// [`Self::clear_waypoint`] where the direct move is not [`Self::clear_move`] and one
+    /// exists (else the direct move).
+    fn clear_joint_move(&self, from: &[f64], to: &[f64], scale: f64) -> Trajectory {
+        if !self.clear_move(from, to) {
+            if let Some(via) = self.clear_waypoint(from, to) {
+                tracing::debug!(
+                    tick = self.tick,
+                    "a joint move goes by a waypoint over the clutter"
+                );
+                let mut t = self.joint_move_from(from, &via, scale);
+                t.samples
+                    .extend_from_slice(&self.joint_move_from(&via, to, scale).samples);
+                return t;
+            }
+            tracing::debug!(
+                tick = self.tick,
+                "a joint move sweeps low: no clear waypoint"
+            );
+        }
+        self.joint_move_from(from, to, scale)
+    }
+
+    /// Whether the joint move `from` → `to` keeps the tool near its ends while it is low: at
+    /// 40 points of the joint interpolation, wherever the tool is more than 5 cm below the
+    /// transfer height it is within 5 cm (horizontally) of where it starts or ends.
     fn clear_move(&self, from: &[f64], to: &[f64]) -> bool {
         let low = self.cfg.control.transfer_height_m - 0.05;
-        let start = self.kin.fk(from).translation.vector;
+        let start = self.kin.fk(from).translation.vector.xy();
+        let end = self.kin.fk(to).translation.vector.xy();
         let mut q = from.to_vec();
         (1..=40).all(|k| {
             let s = f64::from(k) / 40.0;
@@ -564,7 +579,7 @@ impl<R: Robot> Controller<R> {
                 *v = from[j] + (to[j] - from[j]) * s;
             }
             let p = self.kin.fk(&q).translation.vector;
-            p.z >= low || (p.xy() - start.xy()).norm() <= 0.05
+            p.z >= low || (p.xy() - start).norm() <= 0.05 || (p.xy() - end).norm() <= 0.05
         })
     }
 
