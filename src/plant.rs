@@ -241,6 +241,7 @@ impl Robot for SimPlant {
                         tick,
                         during = during.as_str(),
                         object = object.as_str(),
+                        id = id.0,
                         moved_mm = (p - was).norm() * 1e3,
                         x = p.x,
                         y = p.y,
@@ -251,6 +252,7 @@ impl Robot for SimPlant {
                         tick,
                         during = during.as_str(),
                         object = object.as_str(),
+                        id = id.0,
                         reason = self
                             .world
                             .removals()

@@ -629,14 +629,15 @@ impl<R: Robot> Controller<R> {
     }
 
     /// A line straight up from the current target as far as the arm can: to the transfer
-    /// height, else 0.15, 0.08 or 0.04 m up (near the base); none when it is already as high
-    /// or no line reaches.
+    /// height, else 0.15, 0.08 or 0.04 m up (near the base), never above the transfer height;
+    /// none when it is already as high or no line reaches.
     fn rise_clear(&self) -> Option<Trajectory> {
         let here = self.kin.fk(&self.q_target);
         let z = here.translation.vector.z;
-        let ups: Vec<Isometry3<f64>> = [self.cfg.control.transfer_height_m - z, 0.15, 0.08, 0.04]
+        let room = self.cfg.control.transfer_height_m - z;
+        let ups: Vec<Isometry3<f64>> = [room, 0.15, 0.08, 0.04]
             .into_iter()
-            .filter(|dz| *dz > 1e-3)
+            .filter(|dz| *dz > 1e-3 && *dz <= room)
             .map(|dz| nalgebra::Translation3::new(0.0, 0.0, dz) * here)
             .collect();
         self.first_line(&ups)
