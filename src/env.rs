@@ -61,7 +61,19 @@ fn remove_outside(
         .collect();
     for id in outside {
         let c = world.centre_of_mass(id)?;
-        tracing::debug!(x = c.x, y = c.y, z = c.z, %reason, "outside the workspace");
+        let object = world
+            .objects()
+            .find(|(i, _)| *i == id)
+            .map_or_else(String::new, |(_, o)| o.model.name.clone());
+        tracing::debug!(
+            object,
+            id = id.0,
+            x = c.x,
+            y = c.y,
+            z = c.z,
+            reason = reason.to_string(),
+            "outside the workspace"
+        );
         world.remove(id, reason)?;
     }
     Ok(())
