@@ -16,8 +16,10 @@ pub enum Step {
     /// Joint move to joint values.
     JointTo(Vec<f64>),
     /// Home from over the clutter: a line straight up as far as the arm can (to the transfer
-    /// height, or less near the base), then the joint move to these joint values, so the arm
-    /// sweeps over what is on the table instead of through it.
+    /// height, or less near the base), then the joint move to these joint values — by a
+    /// posture straight above at the transfer height where the direct move would sweep the
+    /// tool low across the table — so the arm passes over what is on the table, not through
+    /// it.
     Home(Vec<f64>),
     /// Straight line of the tool.
     LineTo(Isometry3<f64>),
