@@ -52,19 +52,15 @@ fn remove_outside(
 ) -> Result<()> {
     let outside: Vec<_> = world
         .objects()
-        .map(|(id, _)| id)
-        .filter(|&id| {
+        .filter(|&(id, _)| {
             world
                 .centre_of_mass(id)
                 .is_ok_and(|c| !ws.contains_xy(c.into()))
         })
+        .map(|(id, o)| (id, o.model.name.clone()))
         .collect();
-    for id in outside {
+    for (id, object) in outside {
         let c = world.centre_of_mass(id)?;
-        let object = world
-            .objects()
-            .find(|(i, _)| *i == id)
-            .map_or_else(String::new, |(_, o)| o.model.name.clone());
         tracing::debug!(
             object,
             id = id.0,

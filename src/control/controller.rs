@@ -572,15 +572,8 @@ impl<R: Robot> Controller<R> {
         let low = self.cfg.control.transfer_height_m - 0.05;
         let start = self.kin.fk(from).translation.vector.xy();
         let end = self.kin.fk(to).translation.vector.xy();
-        let mut q = from.to_vec();
-        (1..=40).all(|k| {
-            let s = f64::from(k) / 40.0;
-            for (j, v) in q.iter_mut().enumerate() {
-                *v = from[j] + (to[j] - from[j]) * s;
-            }
-            let p = self.kin.fk(&q).translation.vector;
-            p.z >= low || (p.xy() - start).norm() <= 0.05 || (p.xy() - end).norm() <= 0.05
-        })
+        self.tool_along(from, to, 40)
+            .all(|p| p.z >= low || (p.xy() - start).norm() <= 0.05 || (p.xy() - end).norm() <= 0.05)
     }
 
     /// A posture with the tool straight above `from`'s, at the transfer height (or halfway
@@ -709,13 +702,25 @@ impl<R: Robot> Controller<R> {
     /// starting height (checked at 20 points of the joint interpolation).
     fn rises(&self, q: &[f64]) -> bool {
         let z0 = self.kin.fk(&self.q_target).translation.vector.z;
-        let mut qi = q.to_vec();
-        (1..=20).all(|k| {
-            let s = k as f64 / 20.0;
-            for (j, v) in qi.iter_mut().enumerate() {
-                *v = self.q_target[j] + (q[j] - self.q_target[j]) * s;
+        self.tool_along(&self.q_target, q, 20)
+            .all(|p| p.z >= z0 - 0.01)
+    }
+
+    /// The tool's position at `n` evenly spaced points of the joint interpolation `from` →
+    /// `to` (the start itself excluded, the end included).
+    fn tool_along<'a>(
+        &'a self,
+        from: &'a [f64],
+        to: &'a [f64],
+        n: u32,
+    ) -> impl Iterator<Item = Vector3<f64>> + 'a {
+        let mut q = from.to_vec();
+        (1..=n).map(move |k| {
+            let s = f64::from(k) / f64::from(n);
+            for (j, v) in q.iter_mut().enumerate() {
+                *v = from[j] + (to[j] - from[j]) * s;
             }
-            self.kin.fk(&qi).translation.vector.z >= z0 - 0.01
+            self.kin.fk(&q).translation.vector
         })
     }
 
