@@ -339,3 +339,37 @@ fn convex_meshes_get_one_hull_and_concave_ones_hacd() {
         assert_eq!(m.decomposition, want, "{name}");
     }
 }
+
+#[test]
+fn every_drop_starts_with_its_whole_footprint_inside_the_workspace() {
+    let cfg = Config::default();
+    let ws = cfg.workspace;
+    // The blocks of the random suites reach less than the configured inset, so their scenes
+    // are the ones the inset alone makes; the YCB plate (26 cm across) reaches farther.
+    for set in [ShapeSet::Train, ShapeSet::Test] {
+        for name in set.names() {
+            let m = scene::model(name, &cfg).unwrap();
+            assert_eq!(
+                scene::drop_reach(&m, &cfg),
+                cfg.scene.drop_inset_m,
+                "{name}"
+            );
+        }
+    }
+    let plate = scene::model("029_plate", &cfg).unwrap();
+    assert!(scene::drop_reach(&plate, &cfg) > 0.12);
+    for seed in 0..20 {
+        for d in scene::plan_drops(ShapeSet::Ycb, 10, &Seeds::new(seed), &cfg).unwrap() {
+            let r = Rotation3::from(d.rotation);
+            for v in &d.model.mesh.vertices {
+                let p = r * Vector3::from(*v);
+                let (x, y) = (d.xy[0] + p.x, d.xy[1] + p.y);
+                assert!(
+                    ws.contains_xy([x, y, 0.0]),
+                    "seed {seed}: {} reaches ({x:.3}, {y:.3}), outside the workspace",
+                    d.model.name
+                );
+            }
+        }
+    }
+}

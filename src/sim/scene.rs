@@ -221,10 +221,11 @@ pub fn plan_drops(set: ShapeSet, n: usize, seeds: &Seeds, cfg: &Config) -> Resul
     };
     let mut drops = Vec::with_capacity(n);
     for name in chosen {
-        let (xy, rotation) = drop_pose(name, &mut rng, cfg);
+        let model = model(name, cfg)?;
+        let (xy, rotation) = drop_pose(&model, &mut rng, cfg);
         let color = PALETTE[rng.gen_range(0..PALETTE.len())];
         drops.push(Drop {
-            model: model(name, cfg)?,
+            model,
             xy,
             rotation,
             color,
@@ -318,13 +319,20 @@ pub fn random_clutter_with(
     Ok(r)
 }
 
-/// A random drop position (inside the workspace by `scene.drop_inset_m`) and orientation for
-/// object `name` (the cracker box only stands, turned about z).
-fn drop_pose(name: &str, rng: &mut impl Rng, cfg: &Config) -> ([f64; 2], UnitQuaternion<f64>) {
-    let (ws, inset) = (cfg.workspace, cfg.scene.drop_inset_m);
+/// A random drop position and orientation for `model` (the cracker box only stands, turned
+/// about z). The position keeps [`drop_reach`] inside the workspace edge.
+fn drop_pose(
+    model: &ObjectModel,
+    rng: &mut impl Rng,
+    cfg: &Config,
+) -> ([f64; 2], UnitQuaternion<f64>) {
+    let ws = cfg.workspace;
+    let half_w = (ws.x[1] - ws.x[0]).min(ws.y[1] - ws.y[0]) / 2.0;
+    // An object wider than the workspace keeps a sliver of range rather than an empty one.
+    let inset = drop_reach(model, cfg).min(half_w - 1e-3);
     let x = rng.gen_range(ws.x[0] + inset..ws.x[1] - inset);
     let y = rng.gen_range(ws.y[0] + inset..ws.y[1] - inset);
-    let rotation = if name == "003_cracker_box" {
+    let rotation = if stands_only(&model.name) {
         UnitQuaternion::from_axis_angle(
             &Vector3::z_axis(),
             rng.gen_range(0.0..std::f64::consts::TAU),
@@ -335,9 +343,32 @@ fn drop_pose(name: &str, rng: &mut impl Rng, cfg: &Config) -> ([f64; 2], UnitQua
     ([x, y], rotation)
 }
 
+/// Objects dropped standing, turned only about z.
+fn stands_only(name: &str) -> bool {
+    name == "003_cracker_box"
+}
+
+/// How far inside the workspace edge `model`'s drop position keeps: `scene.drop_inset_m`, or
+/// farther where the object reaches farther from its origin in any orientation it can be
+/// dropped in (its radius; for an object that only stands, its horizontal radius), so that
+/// no object starts over the edge (the YCB plate is 26 cm across).
+pub fn drop_reach(model: &ObjectModel, cfg: &Config) -> f64 {
+    let reach = if stands_only(&model.name) {
+        model
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| v[0].hypot(v[1]))
+            .fold(0.0, f64::max)
+    } else {
+        model.mesh.radius()
+    };
+    cfg.scene.drop_inset_m.max(reach)
+}
+
 /// The same object and colour at a new random pose.
 fn redraw(drop: &Drop, rng: &mut impl Rng, cfg: &Config) -> Drop {
-    let (xy, rotation) = drop_pose(&drop.model.name, rng, cfg);
+    let (xy, rotation) = drop_pose(&drop.model, rng, cfg);
     Drop {
         model: drop.model.clone(),
         xy,
