@@ -1,5 +1,7 @@
-//! A plate lying on top of another object is grasped from the side by its rim (the paper's
-//! Fig. 1(b)): the approach is horizontal, the fingers close vertically across the rim.
+//! Tilted hands: a plate lying on top of another object is grasped from the side by its rim
+//! (the paper's Fig. 1(b)): the approach is horizontal, the fingers close vertically across
+//! the rim; a standing box held at its top by a tilted hand is carried over the workspace
+//! without coming down onto what stands there.
 
 use nalgebra::{Isometry3, Vector3};
 use pushgrasp::config::Config;
@@ -64,4 +66,100 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
         "the plate ends in the bin: {out:?}"
     );
     assert_eq!(ctl.robot.world.len(), 1, "the block stays");
+}
+
+/// The lowest point of `model`'s mesh at `pose`, m.
+fn lowest(model: &ObjectModel, pose: &Isometry3<f64>) -> f64 {
+    model
+        .mesh
+        .vertices
+        .iter()
+        .map(|v| (pose * nalgebra::Point3::from(Vector3::from(*v))).z)
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[test]
+fn a_box_held_at_its_top_by_a_tilted_hand_is_carried_level_over_the_workspace() {
+    let cfg = Config::default();
+    // Lifted clear before the carry (`control.carry_clearance_m` above the grasp: its bottom
+    // 20 cm up), the box does not come down over the workspace until it is beyond its edge:
+    // whatever stands there (YCB's cans and boxes) is not swept. Turned toward pointing down
+    // on the way, it came down 5 cm from 15 cm.
+    let (peak, low) = carried_box(&cfg);
+    assert!(peak > 0.18, "the box's bottom rose to {peak:.3} m only");
+    assert!(
+        low > peak - 0.02,
+        "the box came down to {low:.3} m from {peak:.3} m"
+    );
+    // Level without the extra rise too: the carry itself keeps the hand turned as it is.
+    let mut low_rise = cfg.clone();
+    low_rise.control.carry_clearance_m = 0.0;
+    let (peak, low) = carried_box(&low_rise);
+    assert!(
+        low > peak - 0.02,
+        "the box came down to {low:.3} m from {peak:.3} m"
+    );
+}
+
+/// A standing cracker box grasped at its top by a tilted hand and carried to the bin: the
+/// highest its bottom rose over the workspace, and the lowest it came afterwards while still
+/// over the workspace, m.
+fn carried_box(cfg: &Config) -> (f64, f64) {
+    let mut world = World::new(&cfg.sim).unwrap();
+    let boxm = catalogue("003_cracker_box", &cfg.sim.hacd)
+        .unwrap()
+        .unwrap();
+    let (bx, by) = (-0.40, 0.02);
+    let id = world
+        .add(
+            boxm.clone(),
+            &Isometry3::new(
+                Vector3::new(bx, by, 0.105),
+                Vector3::z() * std::f64::consts::FRAC_PI_2,
+            ),
+            [0.8, 0.3, 0.2],
+        )
+        .unwrap();
+    world.settle().unwrap();
+    let (model, kin) = robot_setup(cfg).unwrap();
+    // Turned so its 6 cm run along y; from the base's side (+x), 50° from pointing down,
+    // across the 6 cm, 3 cm below its top: the box hangs 18 cm below the pads, and the hand
+    // is far from the bin's pointing down.
+    let tilt = 50f64.to_radians();
+    let approach = Vector3::new(-tilt.sin(), 0.0, -tilt.cos());
+    let pose = grasp_frame([bx + 0.04, by, 0.18], approach, Vector3::y());
+    let plant = SimPlant::new(world, &model, cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
+    ctl.robot.record_every = Some(10);
+    let program = primitives::grasp(
+        &primitives::prefer_closing(&pose, &ctl.natural_closing()),
+        0.06,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(out.grasped, Some(true), "{out:?}");
+    assert_eq!(
+        ctl.robot.binned,
+        vec!["003_cracker_box".to_string()],
+        "{out:?}"
+    );
+    let ws = cfg.workspace;
+    let over: Vec<f64> = ctl
+        .robot
+        .frames
+        .iter()
+        .filter_map(|f| f.objects.iter().find(|(o, _)| *o == id))
+        .take_while(|(_, p)| {
+            let c = p.translation.vector;
+            ws.contains_xy([c.x, c.y, c.z])
+        })
+        .map(|(_, p)| lowest(&boxm, p))
+        .collect();
+    let peak = over.iter().copied().fold(0.0, f64::max);
+    let at = over.iter().position(|l| *l == peak).unwrap();
+    let low = over[at..].iter().copied().fold(f64::INFINITY, f64::min);
+    (peak, low)
 }

@@ -361,16 +361,12 @@ impl<R: Robot> Controller<R> {
         let scale = self.cfg.robot.speed_scale;
         let opts = self.kin.ik;
         Ok(match step {
-            Step::JointToPose(p) | Step::JointToPoseScaled(p, _) => {
+            Step::JointToPose(p) => {
                 // From the rest posture: a well-conditioned configuration for the lines that follow.
                 let q = self.kin.ik(p, &opts)?;
-                let f = if let Step::JointToPoseScaled(_, f) = step {
-                    f.clamp(0.05, 1.0)
-                } else {
-                    1.0
-                };
-                Some(self.joint_move(&q, scale * f))
+                Some(self.joint_move(&q, scale))
             }
+            Step::Carry(bin, f) => Some(self.carry(bin, scale * f.clamp(0.05, 1.0))?),
             Step::JointTo(q) => Some(self.joint_move(q, scale)),
             Step::Home(q) => Some(self.home_move(q)),
             Step::JointToFirst(poses) => Some(first_of(poses, |p| {
@@ -390,11 +386,14 @@ impl<R: Robot> Controller<R> {
                 Ok(traj)
             })?),
             Step::LineToFirst(poses) => self.first_line(poses),
-            Step::RiseTo { lines, joints } => self.first_line(lines).or_else(|| {
-                joints.iter().find_map(|p| {
-                    let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
-                    self.rises(&q)
-                        .then(|| self.joint_move(&q, scale * self.cfg.control.carry_speed_scale))
+            Step::RiseTo { lines, joints } => lines.iter().zip(joints).find_map(|(line, at)| {
+                self.first_line(std::slice::from_ref(line)).or_else(|| {
+                    at.iter().find_map(|p| {
+                        let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
+                        self.rises(&q).then(|| {
+                            self.joint_move(&q, scale * self.cfg.control.carry_speed_scale)
+                        })
+                    })
                 })
             }),
             Step::LineTo(p) => Some(self.line_to(p, self.cfg.control.line_speed_m_s)?),
@@ -699,11 +698,67 @@ impl<R: Robot> Controller<R> {
     }
 
     /// Whether a joint move from the current target to `q` keeps the tool at or above its
-    /// starting height (checked at 20 points of the joint interpolation).
+    /// starting height and, until it is within 5 cm of its end's height, within 5 cm
+    /// (horizontally) of where it starts (checked at 20 points of the joint interpolation).
     fn rises(&self, q: &[f64]) -> bool {
-        let z0 = self.kin.fk(&self.q_target).translation.vector.z;
+        let start = self.kin.fk(&self.q_target).translation.vector;
+        let top = self.kin.fk(q).translation.vector.z - 0.05;
         self.tool_along(&self.q_target, q, 20)
-            .all(|p| p.z >= z0 - 0.01)
+            .all(|p| p.z >= start.z - 0.01 && (p.z >= top || (p.xy() - start.xy()).norm() <= 0.05))
+    }
+
+    /// The carry to the bin: a joint move to the tool over the bin at the height it has now and
+    /// turned as it is now, when the move keeps it level and turned so while it is over the
+    /// workspace (what the hand holds then only translates over the clutter: a box held at
+    /// its top, turned on the way, swept its lower corner through the objects below); else,
+    /// as before, to `bin` (pointing down), solved from the rest posture.
+    fn carry(&self, bin: &Isometry3<f64>, scale: f64) -> Result<Trajectory> {
+        let opts = self.kin.ik;
+        let here = self.kin.fk(&self.q_target);
+        let over = Isometry3::from_parts(
+            nalgebra::Translation3::new(
+                bin.translation.vector.x,
+                bin.translation.vector.y,
+                here.translation.vector.z,
+            ),
+            here.rotation,
+        );
+        if let Ok(q) = self.kin.ik_from(&over, &self.q_target, &opts) {
+            if self.level_over_workspace(&self.q_target, &q, &here) {
+                return Ok(self.joint_move(&q, scale));
+            }
+        }
+        tracing::debug!(
+            tick = self.tick,
+            "the carry turns the hand over the workspace"
+        );
+        let q = self.kin.ik(bin, &opts)?;
+        Ok(self.joint_move(&q, scale))
+    }
+
+    /// Whether the joint move `from` → `to` keeps the tool, wherever it is over the workspace
+    /// (grown by 5 cm), no more than 2 cm below `start` and turned less than 10° from it
+    /// (checked at 40 points of the joint interpolation).
+    fn level_over_workspace(&self, from: &[f64], to: &[f64], start: &Isometry3<f64>) -> bool {
+        let ws = self.cfg.workspace;
+        let over = |p: &Vector3<f64>| {
+            p.x >= ws.x[0] - 0.05
+                && p.x <= ws.x[1] + 0.05
+                && p.y >= ws.y[0] - 0.05
+                && p.y <= ws.y[1] + 0.05
+        };
+        let mut q = from.to_vec();
+        (1..=40).all(|k| {
+            let s = f64::from(k) / 40.0;
+            for (j, v) in q.iter_mut().enumerate() {
+                *v = from[j] + (to[j] - from[j]) * s;
+            }
+            let pose = self.kin.fk(&q);
+            let p = pose.translation.vector;
+            !over(&p)
+                || (p.z >= start.translation.vector.z - 0.02
+                    && pose.rotation.angle_to(&start.rotation) < 10f64.to_radians())
+        })
     }
 
     /// The tool's position at `n` evenly spaced points of the joint interpolation `from` →

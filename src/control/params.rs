@@ -31,6 +31,10 @@ pub struct ControlConfig {
     /// Tool height the arm rises to before moving across the table (to the bin, or onto a
     /// pre-grasp), m. Default 0.30.
     pub transfer_height_m: f64,
+    /// A grasp rises at least this far above its own height before the carry (to the transfer
+    /// height, or higher): what hangs below the pads of an object grasped high — a standing
+    /// box held at its top — then clears the clutter it is carried over. Default 0.20.
+    pub carry_clearance_m: f64,
     /// Whether the gripper's check of a grasp (the finger gap) comes after the rise to the
     /// transfer height instead of right after the lift: an object slipping out of the pads
     /// has then fallen out, and the grasp counts as failed. Default false.
@@ -101,6 +105,7 @@ impl Default for ControlConfig {
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
+            carry_clearance_m: 0.20,
             check_after_rise: false,
             carry_speed_scale: 1.0,
             profile: super::trajectory::Profile::Smooth,
@@ -135,6 +140,7 @@ impl ControlConfig {
                 ("pregrasp_m", c.pregrasp_m),
                 ("lift_m", c.lift_m),
                 ("transfer_height_m", c.transfer_height_m),
+                ("carry_clearance_m", c.carry_clearance_m),
                 ("grasp_gap_threshold_m", c.grasp_gap_threshold_m),
                 ("topdown_grasp_width_m", c.topdown_grasp_width_m),
             ],

@@ -11,8 +11,10 @@ use crate::robot::reach::grasp_frame;
 pub enum Step {
     /// Joint move to the IK solution of a tool pose.
     JointToPose(Isometry3<f64>),
-    /// As `JointToPose`, at this fraction of the planned speed (carrying an object).
-    JointToPoseScaled(Isometry3<f64>, f64),
+    /// Carry what the hand holds to the bin pose at this fraction of the planned speed: level
+    /// and turned as the hand is, where the arm can (see `Controller`'s carry), else by a joint
+    /// move to the bin pose.
+    Carry(Isometry3<f64>, f64),
     /// Joint move to joint values.
     JointTo(Vec<f64>),
     /// Home from over the clutter: a line straight up as far as the arm can (to the transfer
@@ -36,12 +38,14 @@ pub enum Step {
     },
     /// Straight line to the first reachable of these poses; none reachable = stay.
     LineToFirst(Vec<Isometry3<f64>>),
-    /// A line to the first reachable of `lines`; when none is, a joint move to the first of
-    /// `joints` whose IK solution the arm reaches without lowering the tool on the way (rising
-    /// from a posture near its joint limits, where lines fail); else stay.
+    /// Up to the first height the arm reaches, highest first: at height `k`, a line to
+    /// `lines[k]`, else a joint move to the first of `joints[k]` whose IK solution the arm
+    /// reaches rising and without swinging sideways while low (from a posture near its joint
+    /// limits, where lines fail); none at any height = stay. A joint move to the top is
+    /// preferred to a line halfway: a held object carried low sweeps the clutter.
     RiseTo {
         lines: Vec<Isometry3<f64>>,
-        joints: Vec<Isometry3<f64>>,
+        joints: Vec<Vec<Isometry3<f64>>>,
     },
     /// Set the gripper registers and hold for this many ticks.
     Gripper(GripperCommand, u64),
@@ -64,7 +68,7 @@ impl Step {
     pub fn name(&self) -> &'static str {
         match self {
             Step::JointToPose(_) => "joint_to_pose",
-            Step::JointToPoseScaled(..) => "carry",
+            Step::Carry(..) => "carry",
             Step::JointTo(_) => "joint_to",
             Step::Home(_) => "home",
             Step::LineTo(_) => "line_to",
@@ -278,20 +282,28 @@ pub fn grasp(
         .map(|h| Translation3::new(0.0, 0.0, *h) * pose)
         .collect();
     let lift = lifts[0];
-    // Rise to the transfer height before carrying: straight up holding the grasp's
-    // orientation, else turning toward the bin pose's on the way up (a tilted grasp often
-    // cannot rise far as it is), else by a joint move, else stay.
-    let up: Vec<f64> = heights(c.transfer_height_m, lift.translation.vector.z)
-        .filter(|h| *h > lift.translation.vector.z + 1e-6)
-        .collect();
+    // Rise to the transfer height (or `carry_clearance_m` above the grasp, if higher) before
+    // carrying: straight up holding the grasp's orientation, else turning toward the bin
+    // pose's on the way up (a tilted grasp often cannot rise far as it is), else by a joint
+    // move, else stay. A grasp that held nothing rises to the transfer height only.
+    let z = lift.translation.vector.z;
+    let rise_to = |top: f64| -> Vec<f64> { heights(top, z).filter(|h| *h > z + 1e-6).collect() };
+    let up = rise_to(
+        c.transfer_height_m
+            .max(pose.translation.vector.z + c.carry_clearance_m),
+    );
     let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
+    let empty_rise: Vec<Isometry3<f64>> = rise_to(c.transfer_height_m)
+        .iter()
+        .map(|h| raise(&lift, *h))
+        .collect();
     let turned = Isometry3::from_parts(lift.translation, bin_pose.rotation);
     let rise = Step::RiseTo {
         lines: transfer.clone(),
         joints: transfer
             .iter()
-            .cloned()
-            .chain(up.iter().map(|h| raise(&turned, *h)))
+            .zip(&up)
+            .map(|(t, h)| vec![*t, raise(&turned, *h)])
             .collect(),
     };
     let open = GripperCommand {
@@ -323,7 +335,7 @@ pub fn grasp(
             vec![Step::CheckGrasp, rise]
         })
         .chain([
-            Step::JointToPoseScaled(*bin_pose, c.carry_speed_scale),
+            Step::Carry(*bin_pose, c.carry_speed_scale),
             Step::CheckHeld,
             if c.home_after_grasp {
                 Step::Gripper(GripperCommand::OPEN, c.release_ticks)
@@ -335,7 +347,7 @@ pub fn grasp(
         .collect(),
         on_failure: vec![
             Step::Gripper(GripperCommand::OPEN, 200),
-            Step::LineToFirst(transfer),
+            Step::LineToFirst(empty_rise),
             Step::Home(home.to_vec()),
         ],
     }

@@ -119,7 +119,8 @@ impl Default for HacdConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SceneConfig {
-    /// Drop positions keep this far inside the workspace edge, m. Default 0.08.
+    /// Drop positions keep this far inside the workspace edge, m (an object reaching farther
+    /// from its origin keeps its reach: `scene::drop_reach`). Default 0.08.
     pub drop_inset_m: f64,
     /// Gap between a dropped object and the highest body below it, m. Default 0.01.
     pub drop_gap_m: f64,
