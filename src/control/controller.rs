@@ -386,16 +386,7 @@ impl<R: Robot> Controller<R> {
                 Ok(traj)
             })?),
             Step::LineToFirst(poses) => self.first_line(poses),
-            Step::RiseTo { lines, joints } => lines.iter().zip(joints).find_map(|(line, at)| {
-                self.first_line(std::slice::from_ref(line)).or_else(|| {
-                    at.iter().find_map(|p| {
-                        let q = self.kin.ik_from(p, &self.q_target, &opts).ok()?;
-                        self.rises(&q).then(|| {
-                            self.joint_move(&q, scale * self.cfg.control.carry_speed_scale)
-                        })
-                    })
-                })
-            }),
+            Step::RiseTo { lines, joints } => self.rise(lines, joints),
             Step::LineTo(p) => Some(self.line_to(p, self.cfg.control.line_speed_m_s)?),
             Step::Stroke(p) => Some(self.line_timed(
                 p,
@@ -584,18 +575,7 @@ impl<R: Robot> Controller<R> {
         let here = self.kin.fk(from);
         let z = here.translation.vector.z;
         let top = self.cfg.control.transfer_height_m;
-        let down = super::primitives::turned_down(&here, 1.0);
-        let out = here.translation.vector - self.kin.base.translation.vector;
-        let lean =
-            nalgebra::Unit::try_new(Vector3::z().cross(&Vector3::new(out.x, out.y, 0.0)), 1e-6);
-        let orientations: Vec<UnitQuaternion<f64>> = [here.rotation, down.rotation]
-            .into_iter()
-            .chain(lean.into_iter().flat_map(|axis| {
-                [30.0_f64, 45.0, 60.0].map(|deg| {
-                    UnitQuaternion::from_axis_angle(&axis, deg.to_radians()) * down.rotation
-                })
-            }))
-            .collect();
+        let orientations = self.upright(&here);
         let opts = self.kin.ik;
         let seeds = [from, self.kin.rest.as_slice(), to];
         [top, (top + z) / 2.0]
@@ -618,6 +598,24 @@ impl<R: Robot> Controller<R> {
                 let q = self.kin.ik_from(&p, seed, &opts).ok()?;
                 (self.clear_move(from, &q) && self.clear_move(&q, to)).then_some(q)
             })
+    }
+
+    /// The orientations a posture straight above `here` may take, in turn: as `here` points,
+    /// pointing down, then leaning 30, 45 and 60° toward the arm's base (close to the base a
+    /// tool pointing down cannot be high: its wrist would be in the shoulder).
+    fn upright(&self, here: &Isometry3<f64>) -> Vec<UnitQuaternion<f64>> {
+        let down = super::primitives::turned_down(here, 1.0);
+        let out = here.translation.vector - self.kin.base.translation.vector;
+        let lean =
+            nalgebra::Unit::try_new(Vector3::z().cross(&Vector3::new(out.x, out.y, 0.0)), 1e-6);
+        [here.rotation, down.rotation]
+            .into_iter()
+            .chain(lean.into_iter().flat_map(|axis| {
+                [30.0_f64, 45.0, 60.0].map(|deg| {
+                    UnitQuaternion::from_axis_angle(&axis, deg.to_radians()) * down.rotation
+                })
+            }))
+            .collect()
     }
 
     /// A line straight up from the current target as far as the arm can: to the transfer
@@ -705,6 +703,49 @@ impl<R: Robot> Controller<R> {
         let top = self.kin.fk(q).translation.vector.z - 0.05;
         self.tool_along(&self.q_target, q, 20)
             .all(|p| p.z >= start.z - 0.01 && (p.z >= top || (p.xy() - start.xy()).norm() <= 0.05))
+    }
+
+    /// [`Step::RiseTo`]: the first height reached, highest first: by the line, else by a joint
+    /// move that [`Self::rises`] to one of the step's poses at that height or to a posture
+    /// straight above the tool there ([`Self::upright`]: near the arm's base a tool pointing
+    /// down cannot rise far, and a held object carried from low drags what it passes), each
+    /// solved from the current posture and the rest posture; none when no height is reached.
+    fn rise(&self, lines: &[Isometry3<f64>], joints: &[Vec<Isometry3<f64>>]) -> Option<Trajectory> {
+        let scale = self.cfg.robot.speed_scale * self.cfg.control.carry_speed_scale;
+        let here = self.kin.fk(&self.q_target);
+        let upright = self.upright(&here);
+        let up = lines.iter().zip(joints).find_map(|(line, at)| {
+            self.first_line(std::slice::from_ref(line)).or_else(|| {
+                let above = upright.iter().map(|r| {
+                    Isometry3::from_parts(
+                        nalgebra::Translation3::new(
+                            here.translation.vector.x,
+                            here.translation.vector.y,
+                            line.translation.vector.z,
+                        ),
+                        *r,
+                    )
+                });
+                at.iter()
+                    .copied()
+                    .chain(above)
+                    .flat_map(|p| {
+                        [self.q_target.as_slice(), self.kin.rest.as_slice()].map(|seed| (p, seed))
+                    })
+                    .find_map(|(p, seed)| {
+                        let q = self.kin.ik_from(&p, seed, &self.kin.ik).ok()?;
+                        self.rises(&q).then(|| self.joint_move(&q, scale))
+                    })
+            })
+        });
+        if up.is_none() {
+            tracing::debug!(
+                tick = self.tick,
+                z = here.translation.vector.z,
+                "no rise reaches: the carry starts here"
+            );
+        }
+        up
     }
 
     /// The carry to the bin: a joint move to the tool over the bin at the height it has now and
