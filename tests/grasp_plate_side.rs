@@ -49,15 +49,7 @@ fn a_plate_on_top_of_another_object_is_grasped_from_the_side() {
     assert!(kin.ik(&pose, &opts).is_ok(), "side grasp pose unreachable");
     let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
     let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
-    let program = primitives::grasp(
-        &primitives::prefer_closing(&pose, &ctl.natural_closing()),
-        0.012,
-        ctl.home(),
-        &ctl.bin_pose(),
-        &ctl.gripper_model(),
-        &cfg.control,
-    );
-    let out = ctl.run(&program).unwrap();
+    let out = grasp(&mut ctl, &pose, 0.012, &cfg);
     eprintln!("{out:?}");
     assert_eq!(out.grasped, Some(true), "{out:?}");
     assert_eq!(
@@ -131,15 +123,7 @@ fn carried_box(cfg: &Config) -> (f64, f64) {
     let plant = SimPlant::new(world, &model, cfg, &cfg.robot.home).unwrap();
     let mut ctl = Controller::new(plant, kin, cfg, &cfg.robot.home);
     ctl.robot.record_every = Some(10);
-    let program = primitives::grasp(
-        &primitives::prefer_closing(&pose, &ctl.natural_closing()),
-        0.06,
-        ctl.home(),
-        &ctl.bin_pose(),
-        &ctl.gripper_model(),
-        &cfg.control,
-    );
-    let out = ctl.run(&program).unwrap();
+    let out = grasp(&mut ctl, &pose, 0.06, cfg);
     assert_eq!(out.grasped, Some(true), "{out:?}");
     assert_eq!(
         ctl.robot.binned,
@@ -162,4 +146,22 @@ fn carried_box(cfg: &Config) -> (f64, f64) {
     let at = over.iter().position(|l| *l == peak).unwrap();
     let low = over[at..].iter().copied().fold(f64::INFINITY, f64::min);
     (peak, low)
+}
+
+/// Runs the grasp primitive at `pose` (its preferred closing sign) for an object `width` wide.
+fn grasp(
+    ctl: &mut Controller<SimPlant>,
+    pose: &Isometry3<f64>,
+    width: f64,
+    cfg: &Config,
+) -> pushgrasp::control::Outcome {
+    let program = primitives::grasp(
+        &primitives::prefer_closing(pose, &ctl.natural_closing()),
+        width,
+        ctl.home(),
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    ctl.run(&program).unwrap()
 }
