@@ -293,10 +293,15 @@ pub fn grasp(
             .max(pose.translation.vector.z + c.carry_clearance_m),
     );
     let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
-    let empty_rise: Vec<Isometry3<f64>> = rise_to(c.transfer_height_m)
-        .iter()
-        .map(|h| raise(&lift, *h))
-        .collect();
+    // Checked after the rise (`check_after_rise`), a failed grasp is already up there.
+    let empty_rise: Vec<Isometry3<f64>> = if c.check_after_rise {
+        transfer.clone()
+    } else {
+        rise_to(c.transfer_height_m)
+            .iter()
+            .map(|h| raise(&lift, *h))
+            .collect()
+    };
     let turned = Isometry3::from_parts(lift.translation, bin_pose.rotation);
     let rise = Step::RiseTo {
         lines: transfer.clone(),
