@@ -366,7 +366,11 @@ impl<R: Robot> Controller<R> {
                 let q = self.kin.ik(p, &opts)?;
                 Some(self.joint_move(&q, scale))
             }
-            Step::Carry(bin, f) => Some(self.carry(bin, scale * f.clamp(0.05, 1.0))?),
+            Step::Carry {
+                bin,
+                scale: f,
+                level,
+            } => Some(self.carry(bin, scale * f.clamp(0.05, 1.0), *level)?),
             Step::JointTo(q) => Some(self.joint_move(q, scale)),
             Step::Home(q) => Some(self.home_move(q)),
             Step::JointToFirst(poses) => Some(first_of(poses, |p| {
@@ -748,13 +752,17 @@ impl<R: Robot> Controller<R> {
         up
     }
 
-    /// The carry to the bin: a joint move to the tool over the bin at the height it has now and
-    /// turned as it is now, when the move keeps it level and turned so while it is over the
-    /// workspace (what the hand holds then only translates over the clutter: a box held at
-    /// its top, turned on the way, swept its lower corner through the objects below); else,
-    /// as before, to `bin` (pointing down), solved from the rest posture.
-    fn carry(&self, bin: &Isometry3<f64>, scale: f64) -> Result<Trajectory> {
+    /// The carry to the bin: with `level`, a joint move to the tool over the bin at the height
+    /// it has now and turned as it is now, when the move keeps it level and turned so while it
+    /// is over the workspace (what the hand holds then only translates over the clutter: a box
+    /// held at its top, turned on the way, swept its lower corner through the objects below);
+    /// else a joint move to `bin` (pointing down), solved from the rest posture.
+    fn carry(&self, bin: &Isometry3<f64>, scale: f64, level: bool) -> Result<Trajectory> {
         let opts = self.kin.ik;
+        if !level {
+            let q = self.kin.ik(bin, &opts)?;
+            return Ok(self.joint_move(&q, scale));
+        }
         let here = self.kin.fk(&self.q_target);
         let over = Isometry3::from_parts(
             nalgebra::Translation3::new(

@@ -33,7 +33,8 @@ pub struct ControlConfig {
     pub transfer_height_m: f64,
     /// A grasp rises at least this far above its own height before the carry (to the transfer
     /// height, or higher): what hangs below the pads of an object grasped high — a standing
-    /// box held at its top — then clears the clutter it is carried over. Default 0.20.
+    /// box held at its top — then clears the clutter it is carried over; such a grasp (its
+    /// height plus this above the transfer height) is also carried level. Default 0.20.
     pub carry_clearance_m: f64,
     /// Whether the gripper's check of a grasp (the finger gap) comes after the rise to the
     /// transfer height instead of right after the lift: an object slipping out of the pads

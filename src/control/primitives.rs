@@ -11,10 +11,14 @@ use crate::robot::reach::grasp_frame;
 pub enum Step {
     /// Joint move to the IK solution of a tool pose.
     JointToPose(Isometry3<f64>),
-    /// Carry what the hand holds to the bin pose at this fraction of the planned speed: level
-    /// and turned as the hand is, where the arm can (see `Controller`'s carry), else by a joint
-    /// move to the bin pose.
-    Carry(Isometry3<f64>, f64),
+    /// Carry what the hand holds to the bin pose at this fraction of the planned speed, by a
+    /// joint move to it; with `level`, first tried level and turned as the hand is (see
+    /// `Controller`'s carry).
+    Carry {
+        bin: Isometry3<f64>,
+        scale: f64,
+        level: bool,
+    },
     /// Joint move to joint values.
     JointTo(Vec<f64>),
     /// Home from over the clutter: a line straight up as far as the arm can (to the transfer
@@ -68,7 +72,7 @@ impl Step {
     pub fn name(&self) -> &'static str {
         match self {
             Step::JointToPose(_) => "joint_to_pose",
-            Step::Carry(..) => "carry",
+            Step::Carry { .. } => "carry",
             Step::JointTo(_) => "joint_to",
             Step::Home(_) => "home",
             Step::LineTo(_) => "line_to",
@@ -286,6 +290,11 @@ pub fn grasp(
     // carrying: straight up holding the grasp's orientation, else turning toward the bin
     // pose's on the way up (a tilted grasp often cannot rise far as it is), else by a joint
     // move, else stay. A grasp that held nothing rises to the transfer height only.
+    // A grasp high above the table may hold an object that hangs as far below the pads: one
+    // more than `transfer_height_m - carry_clearance_m` up rises higher and is carried level
+    // (a lower one keeps the joint move to the bin pose: carried level, small slippery blocks
+    // fell out more often — docs/decisions.md "A held object is carried level").
+    let tall = pose.translation.vector.z + c.carry_clearance_m > c.transfer_height_m;
     let z = lift.translation.vector.z;
     let rise_to = |top: f64| -> Vec<f64> { heights(top, z).filter(|h| *h > z + 1e-6).collect() };
     let up = rise_to(
@@ -340,7 +349,11 @@ pub fn grasp(
             vec![Step::CheckGrasp, rise]
         })
         .chain([
-            Step::Carry(*bin_pose, c.carry_speed_scale),
+            Step::Carry {
+                bin: *bin_pose,
+                scale: c.carry_speed_scale,
+                level: tall,
+            },
             Step::CheckHeld,
             if c.home_after_grasp {
                 Step::Gripper(GripperCommand::OPEN, c.release_ticks)
