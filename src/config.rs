@@ -100,6 +100,14 @@ impl Workspace {
     pub fn contains_placement(&self, p: [f64; 3]) -> bool {
         self.contains_xy(p) && p[2] >= self.z[0] && p[2] <= self.z[1]
     }
+    /// The bounds grown by `m` on every side of x and y (z unchanged), m.
+    pub fn grown(&self, m: f64) -> Workspace {
+        Workspace {
+            x: [self.x[0] - m, self.x[1] + m],
+            y: [self.y[0] - m, self.y[1] + m],
+            z: self.z,
+        }
+    }
     /// Whether a point's x/y lies inside the bounds (DESIGN.md "Conventions": by centre of mass).
     pub fn contains_xy(&self, p: [f64; 3]) -> bool {
         p[0] >= self.x[0] && p[0] <= self.x[1] && p[1] >= self.y[0] && p[1] <= self.y[1]

@@ -789,22 +789,10 @@ impl<R: Robot> Controller<R> {
     /// (grown by 5 cm), no more than 2 cm below `start` and turned less than 10° from it
     /// (checked at 40 points of the joint interpolation).
     fn level_over_workspace(&self, from: &[f64], to: &[f64], start: &Isometry3<f64>) -> bool {
-        let ws = self.cfg.workspace;
-        let over = |p: &Vector3<f64>| {
-            p.x >= ws.x[0] - 0.05
-                && p.x <= ws.x[1] + 0.05
-                && p.y >= ws.y[0] - 0.05
-                && p.y <= ws.y[1] + 0.05
-        };
-        let mut q = from.to_vec();
-        (1..=40).all(|k| {
-            let s = f64::from(k) / 40.0;
-            for (j, v) in q.iter_mut().enumerate() {
-                *v = from[j] + (to[j] - from[j]) * s;
-            }
-            let pose = self.kin.fk(&q);
+        let over = self.cfg.workspace.grown(0.05);
+        self.tool_poses_along(from, to, 40).all(|pose| {
             let p = pose.translation.vector;
-            !over(&p)
+            !over.contains_xy(p.into())
                 || (p.z >= start.translation.vector.z - 0.02
                     && pose.rotation.angle_to(&start.rotation) < 10f64.to_radians())
         })
@@ -818,13 +806,24 @@ impl<R: Robot> Controller<R> {
         to: &'a [f64],
         n: u32,
     ) -> impl Iterator<Item = Vector3<f64>> + 'a {
+        self.tool_poses_along(from, to, n)
+            .map(|pose| pose.translation.vector)
+    }
+
+    /// [`Self::tool_along`] with the tool's orientation.
+    fn tool_poses_along<'a>(
+        &'a self,
+        from: &'a [f64],
+        to: &'a [f64],
+        n: u32,
+    ) -> impl Iterator<Item = Isometry3<f64>> + 'a {
         let mut q = from.to_vec();
         (1..=n).map(move |k| {
             let s = f64::from(k) / f64::from(n);
             for (j, v) in q.iter_mut().enumerate() {
                 *v = from[j] + (to[j] - from[j]) * s;
             }
-            self.kin.fk(&q).translation.vector
+            self.kin.fk(&q)
         })
     }
 

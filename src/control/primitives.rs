@@ -289,18 +289,16 @@ pub fn grasp(
     // Rise to the transfer height (or `carry_clearance_m` above the grasp, if higher) before
     // carrying: straight up holding the grasp's orientation, else turning toward the bin
     // pose's on the way up (a tilted grasp often cannot rise far as it is), else by a joint
-    // move, else stay. A grasp that held nothing rises to the transfer height only.
-    // A grasp high above the table may hold an object that hangs as far below the pads: one
-    // more than `transfer_height_m - carry_clearance_m` up rises higher and is carried level
-    // (a lower one keeps the joint move to the bin pose: carried level, small slippery blocks
-    // fell out more often — docs/decisions.md "A held object is carried level").
-    let tall = pose.translation.vector.z + c.carry_clearance_m > c.transfer_height_m;
+    // move, else stay. A grasp that held nothing rises to the transfer height only. A grasp
+    // so high that the clearance takes it above the transfer height may hold an object
+    // hanging as far below the pads: it is also carried level (a lower one keeps the joint
+    // move to the bin pose: carried level, small slippery blocks fell out more often —
+    // docs/decisions.md "A held object is carried level").
+    let clear = pose.translation.vector.z + c.carry_clearance_m;
+    let tall = clear > c.transfer_height_m;
     let z = lift.translation.vector.z;
     let rise_to = |top: f64| -> Vec<f64> { heights(top, z).filter(|h| *h > z + 1e-6).collect() };
-    let up = rise_to(
-        c.transfer_height_m
-            .max(pose.translation.vector.z + c.carry_clearance_m),
-    );
+    let up = rise_to(c.transfer_height_m.max(clear));
     let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
     // Checked after the rise (`check_after_rise`), a failed grasp is already up there.
     let empty_rise: Vec<Isometry3<f64>> = if c.check_after_rise {
