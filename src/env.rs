@@ -144,13 +144,7 @@ pub fn policy_observation(
     sampling: &Seeds,
 ) -> Result<(Observation, grasp::SearchReport)> {
     let (candidates, report) = match search {
-        Some(search) => grasp::observation_candidates(
-            &obs,
-            &cfg.workspace,
-            cfg.perception.table_clearance_m as f32,
-            search,
-            sampling,
-        )?,
+        Some(search) => grasp::observation_candidates(&obs, &cfg.workspace, search, sampling)?,
         None => Default::default(),
     };
     Ok((

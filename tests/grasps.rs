@@ -16,14 +16,11 @@ use std::sync::Arc;
 fn observe(world: &World, cfg: &Config) -> (Vec<(Cloud, [f32; 3])>, Cloud) {
     let cams = perception::cameras(&cfg.perception).unwrap();
     let obs = perception::observe(world, &cams, cfg, &Seeds::new(0)).unwrap();
-    (
-        pushgrasp::grasp::observation_views(
-            &obs,
-            &cfg.workspace,
-            cfg.perception.table_clearance_m as f32,
-        ),
-        obs.cloud,
-    )
+    let views = pushgrasp::grasp::observation_views(&obs)
+        .into_iter()
+        .map(|(c, vp)| (c.clone(), vp))
+        .collect();
+    (views, obs.cloud)
 }
 
 fn views(v: &[(Cloud, [f32; 3])]) -> Vec<View<'_>> {
@@ -67,13 +64,7 @@ fn dense_clutter_cloud(s: &GraspSearch) -> (Config, Cloud, Vec<[f32; 3]>) {
     let world = clutter(30, 2);
     let cams = perception::cameras(&cfg.perception).unwrap();
     let obs = perception::observe(&world, &cams, &cfg, &Seeds::new(0)).unwrap();
-    let (cloud, normals) = pushgrasp::grasp::observation_cloud(
-        &obs,
-        &cfg.workspace,
-        cfg.perception.table_clearance_m as f32,
-        s,
-    )
-    .unwrap();
+    let (cloud, normals) = pushgrasp::grasp::observation_cloud(&obs, s).unwrap();
     (cfg, cloud, normals.normals)
 }
 

@@ -365,3 +365,64 @@ fn the_shared_bench_cloud_loads() {
     assert_eq!(cloud.len(), 14917);
     assert!(cloud.colors.is_empty() && cloud.organised.is_none());
 }
+
+#[test]
+fn an_observation_does_not_depend_on_the_threads_and_fuses_the_cropped_views() {
+    let cfg = Config::default();
+    let mut world = World::new(&cfg.sim).unwrap();
+    scene::random_clutter(&mut world, ShapeSet::Test, 10, &Seeds::new(3), &cfg).unwrap();
+    // Three cameras, each with depth noise (drawn in camera order from one stream).
+    let mut three = cfg.perception.clone();
+    let mut side = three.cameras[0];
+    side.eye = [-0.5, -0.6, 0.4];
+    three.cameras.push(side);
+    side.eye = [-0.9, 0.3, 0.5];
+    three.cameras.push(side);
+    for c in &mut three.cameras {
+        c.noise_sigma0_m = 0.001;
+    }
+    let cams = perception::cameras(&three).unwrap();
+    let observe = |threads| {
+        let cfg = Config {
+            threads,
+            ..cfg.clone()
+        };
+        perception::observe(&world, &cams, &cfg, &Seeds::new(6)).unwrap()
+    };
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let points = |c: &Cloud| {
+        c.points
+            .iter()
+            .flatten()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    let one = observe(1);
+    for threads in [2, 3] {
+        let other = observe(threads);
+        for (a, b) in one.images.iter().zip(&other.images) {
+            assert_eq!(bits(&a.depth), bits(&b.depth), "{threads} threads");
+            assert_eq!(a.rgb, b.rgb);
+        }
+        for (a, b) in one.camera_clouds.iter().zip(&other.camera_clouds) {
+            assert_eq!(points(a), points(b));
+        }
+        assert_eq!(points(&one.cloud), points(&other.cloud));
+        assert_eq!(bits(&one.heightmap.heights), bits(&other.heightmap.heights));
+    }
+    // Each view is its camera's cloud cropped and without the table; the fused cloud is all
+    // cameras fused, then cropped and the table removed.
+    let clearance = cfg.perception.table_clearance_m as f32;
+    for (view, cloud) in one.views.iter().zip(&one.camera_clouds) {
+        let cropped = cloud.crop(&cfg.workspace).remove_table(clearance);
+        assert_eq!(points(view), points(&cropped));
+        assert_eq!(view.colors, cropped.colors);
+        assert!(!view.is_empty());
+    }
+    let refs: Vec<&Cloud> = one.camera_clouds.iter().collect();
+    let fused = Cloud::fuse(&refs)
+        .crop(&cfg.workspace)
+        .remove_table(clearance);
+    assert_eq!(points(&one.cloud), points(&fused));
+    assert_eq!(one.cloud.colors, fused.colors);
+}

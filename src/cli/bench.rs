@@ -225,6 +225,8 @@ impl Report for pushgrasp_nets::bench::decision::DecisionReport {
             ("heightmap", self.heightmap_ms),
             ("grasp candidates", self.candidates_ms),
             ("  of which voxel + normals", self.normals_ms),
+            ("  of which hand search", self.search_ms),
+            ("  of which filters", self.filter_ms),
             ("ranking", self.rank_ms),
             ("  of which Q-networks", self.nets_ms),
             ("reachability (IK)", self.executable_ms),

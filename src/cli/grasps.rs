@@ -152,8 +152,10 @@ fn views(cfg: &mut Config, a: &GraspsArgs) -> Result<Views> {
     let cams = perception::cameras(&cfg.perception)?;
     let seeds = Seeds::new(cfg.seed).child("observation", 0);
     let obs = perception::observe(&world, &cams, cfg, &seeds)?;
-    let clearance = cfg.perception.table_clearance_m as f32;
-    let views = grasp::observation_views(&obs, &cfg.workspace, clearance);
+    let views = grasp::observation_views(&obs)
+        .into_iter()
+        .map(|(c, vp)| (c.clone(), vp))
+        .collect();
     Ok((source, views, None, obs.heightmap, a.ik.unwrap_or(true)))
 }
 

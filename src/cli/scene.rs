@@ -243,12 +243,7 @@ pub fn render(mut cfg: Config, a: RenderArgs) -> Result<()> {
         &Seeds::new(cfg.seed).child("observation", 0),
     )?;
     let t = Instant::now();
-    let (grasp_cloud, normals) = pushgrasp::grasp::observation_cloud(
-        &obs,
-        &cfg.workspace,
-        cfg.perception.table_clearance_m as f32,
-        &cfg.grasp_search(),
-    )?;
+    let (grasp_cloud, normals) = pushgrasp::grasp::observation_cloud(&obs, &cfg.grasp_search())?;
     let normals_ms = t.elapsed().as_secs_f64() * 1e3;
     tracing::debug!(points = grasp_cloud.len(), "grasp cloud");
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;

@@ -10,22 +10,15 @@ use serde::{Deserialize, Serialize};
 
 pub use sampler::{generate, generate_views, GraspSearch, SearchReport, View};
 
-/// Each camera's workspace cloud (table removed) with its viewpoint, ready for
-/// [`generate_views`].
+/// Each camera's workspace cloud (table removed: [`crate::perception::Observation::views`])
+/// with its viewpoint, ready for [`generate_views`].
 pub fn observation_views(
     obs: &crate::perception::Observation,
-    ws: &crate::config::Workspace,
-    table_clearance: f32,
-) -> Vec<(crate::perception::cloud::Cloud, [f32; 3])> {
-    obs.camera_clouds
+) -> Vec<(&crate::perception::cloud::Cloud, [f32; 3])> {
+    obs.views
         .iter()
         .zip(&obs.cameras)
-        .map(|(c, cam)| {
-            (
-                c.crop(ws).remove_table(table_clearance),
-                cam.eye().map(|v| v as f32),
-            )
-        })
+        .map(|(c, cam)| (c, cam.eye().map(|v| v as f32)))
         .collect()
 }
 
@@ -34,8 +27,6 @@ pub fn observation_views(
 /// `cloud.pcd`; `grasps --cloud` on it searches the same points with the same normals).
 pub fn observation_cloud(
     obs: &crate::perception::Observation,
-    ws: &crate::config::Workspace,
-    table_clearance: f32,
     search: &GraspSearch,
 ) -> crate::error::Result<(
     crate::perception::cloud::Cloud,
@@ -43,7 +34,7 @@ pub fn observation_cloud(
 )> {
     let mut points = Vec::new();
     let mut normals = crate::perception::cloud::Normals::default();
-    for (c, vp) in observation_views(obs, ws, table_clearance) {
+    for (c, vp) in observation_views(obs) {
         let dense = c.filter(|_| true);
         let (c, n, _, _) = sampler::searched_points(dense, vp, search)?;
         points.extend(c.points);
@@ -56,24 +47,22 @@ pub fn observation_cloud(
     ))
 }
 
-/// Every candidate an observation offers: each camera's cloud (cropped, table removed) searched
-/// with `search`, without the reachability filter (checked when a candidate is chosen); with
-/// the search's report (its stage times).
+/// Every candidate an observation offers: each camera's workspace cloud searched with
+/// `search`, the hands filtered to `ws`, without the reachability filter (checked when a
+/// candidate is chosen); with the search's report (its stage times).
 pub fn observation_candidates(
     obs: &crate::perception::Observation,
     ws: &crate::config::Workspace,
-    table_clearance: f32,
     search: &GraspSearch,
     seeds: &crate::rng::Seeds,
 ) -> crate::error::Result<(Vec<GraspCandidate>, SearchReport)> {
-    let views = observation_views(obs, ws, table_clearance);
-    let vs: Vec<View> = views
-        .iter()
-        .map(|(c, vp)| View {
-            cloud: c,
+    let vs: Vec<View> = observation_views(obs)
+        .into_iter()
+        .map(|(cloud, viewpoint)| View {
+            cloud,
             normals: None,
             curvature: None,
-            viewpoint: *vp,
+            viewpoint,
         })
         .collect();
     let (_, kept, report) = generate_views(&vs, ws, None, search, seeds)?;

@@ -749,6 +749,8 @@ pub fn generate_views(
             && z <= ws.z[1]
     };
     let (mut points, mut pnormals, mut curvature) = (Vec::new(), Vec::new(), Vec::new());
+    // Each view cropped; the ones without normals voxel-filtered and given PCL's afterwards.
+    let mut cropped = Vec::with_capacity(views.len());
     for view in views {
         rep.points_in += view.cloud.len();
         if let Some(n) = view.normals {
@@ -779,6 +781,27 @@ pub fn generate_views(
         }
         rep.points_cropped += pts.len();
         rep.crop_ms += ms(tc);
+        cropped.push((view, pts, given));
+    }
+    // The views' voxel grids and normals side by side, the threads shared among them (the
+    // normals do not depend on the threads: tests/native.rs). The stage times are wall
+    // times: the voxel grid's the longest view's, the normals' the rest of the phase.
+    let estimate: Vec<_> = cropped
+        .iter()
+        .filter(|(v, _, _)| v.normals.is_none())
+        .collect();
+    let side_by_side = search.threads.clamp(1, estimate.len().max(1));
+    let each = GraspSearch {
+        threads: (search.threads / side_by_side).max(1),
+        ..search.clone()
+    };
+    let tn = Instant::now();
+    let mut estimated = crate::perception::on_threads(side_by_side, &estimate, |(v, pts, _)| {
+        searched_points(Cloud::from_points(pts.clone()), v.viewpoint, &each)
+    })
+    .into_iter();
+    let mut voxel_ms: f64 = 0.0;
+    for (view, pts, given) in &cropped {
         if view.normals.is_some() {
             // Given normals: no voxel grid (it would average points but not normals).
             match view.curvature {
@@ -792,17 +815,19 @@ pub fn generate_views(
                 ),
                 _ => curvature.extend(std::iter::repeat_n(0.0, pts.len())),
             }
-            points.extend(pts);
-            pnormals.extend(given);
+            points.extend_from_slice(pts);
+            pnormals.extend_from_slice(given);
         } else {
-            let (c, nr, voxel_ms, normals_ms) =
-                searched_points(Cloud::from_points(pts), view.viewpoint, search)?;
-            rep.voxel_ms += voxel_ms;
-            rep.normals_ms += normals_ms;
+            let (c, nr, v_ms, _) = estimated.next().expect("one estimate per view")?;
+            voxel_ms = voxel_ms.max(v_ms);
             points.extend(c.points);
             pnormals.extend(nr.normals);
             curvature.extend(nr.curvature);
         }
+    }
+    if !estimate.is_empty() {
+        rep.voxel_ms = voxel_ms;
+        rep.normals_ms = ms(tn) - voxel_ms;
     }
     rep.points_voxel = points.len();
     if points.len() < 4 || search.samples == 0 {

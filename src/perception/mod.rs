@@ -56,10 +56,35 @@ pub struct Observation {
     pub images: Vec<RgbdImage>,
     /// Organised world-frame clouds, one per camera.
     pub camera_clouds: Vec<Cloud>,
-    /// All cameras fused, cropped to the workspace, table removed.
+    /// Each camera's cloud cropped to the workspace, table removed (what the grasp search
+    /// reads), unorganised.
+    pub views: Vec<Cloud>,
+    /// All cameras' `views` fused.
     pub cloud: Cloud,
     pub heightmap: Heightmap,
     pub timings: Timings,
+}
+
+/// `f` of every input, in order, on up to `threads` threads at once (for the cameras' images
+/// and clouds, each a pure function of its inputs: the result does not depend on `threads`).
+pub(crate) fn on_threads<I: Sync, T: Send>(
+    threads: usize,
+    inputs: &[I],
+    f: impl Fn(&I) -> T + Sync,
+) -> Vec<T> {
+    let mut out = Vec::with_capacity(inputs.len());
+    for group in inputs.chunks(threads.max(1)) {
+        std::thread::scope(|s| {
+            let f = &f;
+            let rest: Vec<_> = group[1..].iter().map(|x| s.spawn(move || f(x))).collect();
+            out.push(f(&group[0]));
+            out.extend(
+                rest.into_iter()
+                    .map(|h| h.join().expect("a perception thread panicked")),
+            );
+        });
+    }
+    out
 }
 
 /// Renders every camera, back-projects, fuses and builds the heightmap. Depth noise (when
@@ -82,15 +107,14 @@ pub fn observe_items(
     seeds: &Seeds,
 ) -> Result<Observation> {
     let t0 = Instant::now();
-    let mut images = Vec::with_capacity(cameras.len());
+    let mut images = on_threads(cfg.threads, cameras, |cam| raster::render(cam, items));
+    // The noise in camera order from one stream, so the images do not depend on the threads.
     let mut noise_rng = seeds.stream("depth_noise");
-    for cam in cameras {
-        let mut img = raster::render(cam, items);
+    for (cam, img) in cameras.iter().zip(&mut images) {
         if let Some(n) = cam.noise {
             n.apply(&mut img.depth, &mut noise_rng);
         }
         images::quantize_depth(&mut img.depth, cfg.perception.depth_unit_m);
-        images.push(img);
     }
     let render_ms = t0.elapsed().as_secs_f64() * 1e3;
     let mut obs = observe_images(cameras, images, cfg)?;
@@ -127,19 +151,20 @@ pub fn observe_images(
         }
     }
     let t1 = Instant::now();
-    let camera_clouds: Vec<Cloud> = cameras
-        .iter()
-        .zip(&images)
-        .map(|(c, i)| Cloud::from_rgbd(c, i))
-        .collect();
-    let refs: Vec<&Cloud> = camera_clouds.iter().collect();
-    let mut cloud = Cloud::fuse(&refs)
-        .crop(&cfg.workspace)
-        .remove_table(cfg.perception.table_clearance_m as f32);
+    let (ws, clearance) = (&cfg.workspace, cfg.perception.table_clearance_m as f32);
+    let pairs: Vec<(&Camera, &RgbdImage)> = cameras.iter().zip(&images).collect();
+    let clouds = on_threads(cfg.threads, &pairs, |&(c, i)| {
+        let cloud = Cloud::from_rgbd(c, i);
+        let view = cloud.workspace_part(ws, clearance);
+        (cloud, view)
+    });
+    let (camera_clouds, views): (Vec<Cloud>, Vec<Cloud>) = clouds.into_iter().unzip();
+    let mut cloud = Cloud::fuse(&views.iter().collect::<Vec<_>>());
     if cfg.perception.outlier_k > 0 {
         cloud =
             cloud.remove_outliers(cfg.perception.outlier_k, cfg.perception.outlier_std as f32)?;
     }
+    let refs: Vec<&Cloud> = camera_clouds.iter().collect();
     let t2 = Instant::now();
     let heightmap =
         Heightmap::from_clouds(&refs, &cfg.workspace, cfg.perception.heightmap_resolution_m)?;
@@ -154,6 +179,7 @@ pub fn observe_images(
         cameras: cameras.to_vec(),
         images,
         camera_clouds,
+        views,
         cloud,
         heightmap,
         timings,

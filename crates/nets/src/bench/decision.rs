@@ -38,6 +38,10 @@ pub struct DecisionReport {
     pub heightmap_ms: f64,
     /// The grasp cloud's voxel grid and PCL normals (part of `candidates_ms`).
     pub normals_ms: f64,
+    /// The hand search over the sampled points (part of `candidates_ms`).
+    pub search_ms: f64,
+    /// The workspace, approach, table and body filters of the hands (part of `candidates_ms`).
+    pub filter_ms: f64,
     /// The whole candidate search.
     pub candidates_ms: f64,
     /// The push map over every rotation and the grasp scorer over every candidate (0 for the
@@ -75,8 +79,8 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
     };
     let search = cfg.grasp_search();
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
-    // render, cloud, heightmap, normals, candidates, nets, rank, executable, total
-    let mut st: [Vec<f64>; 9] = Default::default();
+    // render, cloud, heightmap, normals, candidates, nets, rank, executable, total, search, filter
+    let mut st: [Vec<f64>; 11] = Default::default();
     let mut offered = 0;
     for r in 0..repeat.max(1) {
         let t0 = Instant::now();
@@ -110,6 +114,8 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
             rank_ms,
             executable_ms,
             ms(t0),
+            rep.search_ms,
+            rep.filter_ms,
         ]
         .into_iter()
         .enumerate()
@@ -133,6 +139,8 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         cloud_ms: med(1),
         heightmap_ms: med(2),
         normals_ms: med(3),
+        search_ms: med(9),
+        filter_ms: med(10),
         candidates_ms: med(4),
         nets_ms: med(5),
         rank_ms: med(6),
