@@ -48,7 +48,8 @@ pub struct RobotConfig {
     /// Whether the pads' contacts keep friction anchors: Bullet keeps a sticking contact's
     /// point from step to step and corrects the tangential drift between its two sides, so a
     /// held object does not creep out of the pads under a constant load (docs/decisions.md
-    /// "Robot"). Default false.
+    /// "Robot": a one-sided pinch held through the rise and the carry 97 % of the time with
+    /// them, 87 % without). Default true.
     pub finger_friction_anchor: bool,
     /// Finger-pad spinning friction: Bullet multiplies it with the object's
     /// (`sim.spinning_friction`), and a pad's contact resists turning about its normal up to
@@ -83,7 +84,7 @@ impl Default for RobotConfig {
             finger_friction: 3.0,
             finger_contact_stiffness: 0.0,
             finger_contact_damping: 0.0,
-            finger_friction_anchor: false,
+            finger_friction_anchor: true,
             finger_spinning_friction: 0.0,
             finger_kp: 0.5,
             finger_kd: 0.5,
