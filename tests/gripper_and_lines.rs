@@ -409,10 +409,12 @@ fn the_plant_logs_which_step_moved_an_object_and_where_it_went() {
             && l.contains("cube4")),
         "{lines:#?}"
     );
+    // Removed while the fingers open over the bin: the release (the grasp ending there, the
+    // default) or the timed opening before the move home.
     assert!(
-        lines
-            .iter()
-            .any(|l| l.contains("object removed") && l.contains("during=\"gripper\"")),
+        lines.iter().any(|l| l.contains("object removed")
+            && (l.contains("during=\"release\"") || l.contains("during=\"gripper\""))
+            && l.contains("released over the bin")),
         "{lines:#?}"
     );
     // Nothing moved before the fingers closed on it (the approach touches nothing).

@@ -14,7 +14,7 @@ pub struct ControlConfig {
     /// Tool speed on straight lines, m/s. Default 0.25.
     pub line_speed_m_s: f64,
     /// Tool speed on the lines in free space above the clutter (the descent onto a pre-grasp),
-    /// m/s. Default 0.25.
+    /// m/s. Default 0.5.
     pub free_line_speed_m_s: f64,
     /// Tool acceleration on straight lines, m/s². Default 1.5.
     pub line_accel_m_s2: f64,
@@ -56,7 +56,9 @@ pub struct ControlConfig {
     /// a smooth stroke's quicker stop (`tests/push_moves_cube.rs`).
     pub push_profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
-    /// cameras' view of the workspace, and the next primitive starts from there). Default true.
+    /// cameras' view of the workspace, and the next primitive starts from there). Default
+    /// false (docs/decisions.md "The grasp ending over the bin, with the pads' friction
+    /// anchors": 7.3–8.4 s per grasp against 11, the hold kept).
     pub home_after_grasp: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
@@ -64,8 +66,8 @@ pub struct ControlConfig {
     /// `gripper.min_speed` … `max_speed` (0.022–0.22 m/s). Default 255.
     pub close_speed: u8,
     /// Ticks the arm stays over the bin with the fingers opening, so the released object falls
-    /// clear before the arm moves on. Default 300. With `home_after_grasp = false` the most it
-    /// waits there: it moves on as soon as the fingers are open.
+    /// clear before the arm moves on. Default 1000. With `home_after_grasp = false` (the
+    /// default) the most it waits there: it moves on as soon as the fingers are open.
     pub release_ticks: u64,
     /// A grasp holds when the finger gap after lifting exceeds this, m. Default 0.003 (a plate
     /// rim pinched across its 4 mm wall leaves ≈ 4.5 mm).
@@ -98,7 +100,7 @@ impl Default for ControlConfig {
         Self {
             latency_ticks: 250,
             line_speed_m_s: 0.25,
-            free_line_speed_m_s: 0.25,
+            free_line_speed_m_s: 0.5,
             line_accel_m_s2: 1.5,
             push_length_m: 0.10,
             push_approach_m: 0.10,
@@ -112,10 +114,10 @@ impl Default for ControlConfig {
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,
             push_profile: super::trajectory::Profile::Quintic,
-            home_after_grasp: true,
+            home_after_grasp: false,
             close_ticks: 500,
             close_speed: 255,
-            release_ticks: 300,
+            release_ticks: 1000,
             grasp_gap_threshold_m: 0.003,
             bin: [-0.12, -0.25, 0.25],
             bin_half: [0.14, 0.14],
