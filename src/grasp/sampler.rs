@@ -190,6 +190,8 @@ pub struct SearchReport {
     pub removed_body: usize,
     /// Kept after all filters.
     pub after_filters: usize,
+    /// Wall times of the stages, ms. The views' voxel grids and normals run side by side:
+    /// `voxel_ms` is the longest view's voxel grid, `normals_ms` the rest of that phase.
     pub crop_ms: f64,
     pub voxel_ms: f64,
     pub normals_ms: f64,
