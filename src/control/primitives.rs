@@ -298,16 +298,15 @@ pub fn grasp(
     let tall = clear > c.transfer_height_m;
     let z = lift.translation.vector.z;
     let rise_to = |top: f64| -> Vec<f64> { heights(top, z).filter(|h| *h > z + 1e-6).collect() };
+    let raised =
+        |hs: &[f64]| -> Vec<Isometry3<f64>> { hs.iter().map(|h| raise(&lift, *h)).collect() };
     let up = rise_to(c.transfer_height_m.max(clear));
-    let transfer: Vec<Isometry3<f64>> = up.iter().map(|h| raise(&lift, *h)).collect();
+    let transfer = raised(&up);
     // Checked after the rise (`check_after_rise`), a failed grasp is already up there.
-    let empty_rise: Vec<Isometry3<f64>> = if c.check_after_rise {
+    let empty_rise = if c.check_after_rise {
         transfer.clone()
     } else {
-        rise_to(c.transfer_height_m)
-            .iter()
-            .map(|h| raise(&lift, *h))
-            .collect()
+        raised(&rise_to(c.transfer_height_m))
     };
     let turned = Isometry3::from_parts(lift.translation, bin_pose.rotation);
     let rise = Step::RiseTo {

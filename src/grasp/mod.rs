@@ -35,8 +35,7 @@ pub fn observation_cloud(
     let mut points = Vec::new();
     let mut normals = crate::perception::cloud::Normals::default();
     for (c, vp) in observation_views(obs) {
-        let dense = c.filter(|_| true);
-        let (c, n, _, _) = sampler::searched_points(dense, vp, search)?;
+        let (c, n, _, _) = sampler::searched_points(c, vp, search)?;
         points.extend(c.points);
         normals.normals.extend(n.normals);
         normals.curvature.extend(n.curvature);

@@ -706,7 +706,7 @@ pub fn generate(
 /// One view's points as the search sees them: the voxel grid, then PCL normals flipped toward
 /// `viewpoint`; with the two stages' times (ms).
 pub fn searched_points(
-    c: Cloud,
+    c: &Cloud,
     viewpoint: [f32; 3],
     search: &GraspSearch,
 ) -> Result<(Cloud, crate::perception::cloud::Normals, f64, f64)> {
@@ -714,7 +714,7 @@ pub fn searched_points(
     let c = if search.voxel > 0.0 {
         c.voxel_filter(search.voxel as f32)?
     } else {
-        c
+        c.clone()
     };
     let voxel_ms = tv.elapsed().as_secs_f64() * 1e3;
     let tn = Instant::now();
@@ -740,16 +740,8 @@ pub fn generate_views(
         ..Default::default()
     };
     let ms = |a: Instant| a.elapsed().as_secs_f64() * 1e3;
-    let inside = |p: &[f32; 3]| {
-        let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
-        p.iter().all(|c| c.is_finite())
-            && x >= ws.x[0]
-            && x <= ws.x[1]
-            && y >= ws.y[0]
-            && y <= ws.y[1]
-            && z >= ws.z[0]
-            && z <= ws.z[1]
-    };
+    // (A NaN or infinite coordinate fails the bounds.)
+    let inside = |p: &[f32; 3]| crate::perception::cloud::in_workspace(ws, p);
     let (mut points, mut pnormals, mut curvature) = (Vec::new(), Vec::new(), Vec::new());
     // Each view cropped; the ones without normals voxel-filtered and given PCL's afterwards.
     let mut cropped = Vec::with_capacity(views.len());
@@ -783,7 +775,7 @@ pub fn generate_views(
         }
         rep.points_cropped += pts.len();
         rep.crop_ms += ms(tc);
-        cropped.push((view, pts, given));
+        cropped.push((view, Cloud::from_points(pts), given));
     }
     // The views' voxel grids and normals side by side, the threads shared among them (the
     // normals do not depend on the threads: tests/native.rs). The stage times are wall
@@ -798,12 +790,12 @@ pub fn generate_views(
         ..search.clone()
     };
     let tn = Instant::now();
-    let mut estimated = crate::perception::on_threads(side_by_side, &estimate, |(v, pts, _)| {
-        searched_points(Cloud::from_points(pts.clone()), v.viewpoint, &each)
+    let mut estimated = crate::perception::on_threads(side_by_side, &estimate, |(v, c, _)| {
+        searched_points(c, v.viewpoint, &each)
     })
     .into_iter();
     let mut voxel_ms: f64 = 0.0;
-    for (view, pts, given) in &cropped {
+    for (view, kept, given) in &cropped {
         if view.normals.is_some() {
             // Given normals: no voxel grid (it would average points but not normals).
             match view.curvature {
@@ -815,9 +807,9 @@ pub fn generate_views(
                         .filter(|(p, _)| inside(p))
                         .map(|(_, k)| *k),
                 ),
-                _ => curvature.extend(std::iter::repeat_n(0.0, pts.len())),
+                _ => curvature.extend(std::iter::repeat_n(0.0, kept.points.len())),
             }
-            points.extend_from_slice(pts);
+            points.extend_from_slice(&kept.points);
             pnormals.extend_from_slice(given);
         } else {
             let (c, nr, v_ms, _) = estimated.next().expect("one estimate per view")?;

@@ -35,8 +35,8 @@ fn is_valid(p: &[f32; 3]) -> bool {
     p[0].is_finite() && p[1].is_finite() && p[2].is_finite()
 }
 
-/// Whether `p` lies inside the workspace box.
-fn inside(ws: &Workspace, p: &[f32; 3]) -> bool {
+/// Whether `p` lies inside the workspace box (a NaN coordinate does not).
+pub(crate) fn in_workspace(ws: &Workspace, p: &[f32; 3]) -> bool {
     let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
     x >= ws.x[0] && x <= ws.x[1] && y >= ws.y[0] && y <= ws.y[1] && z >= ws.z[0] && z <= ws.z[1]
 }
@@ -104,13 +104,13 @@ impl Cloud {
 
     /// Keeps points inside the workspace box.
     pub fn crop(&self, ws: &Workspace) -> Cloud {
-        self.filter(|p| inside(ws, p))
+        self.filter(|p| in_workspace(ws, p))
     }
 
     /// The points inside the workspace box and more than `clearance` (m) above the table:
     /// `crop(ws).remove_table(clearance)` in one pass.
     pub fn workspace_part(&self, ws: &Workspace, clearance: f32) -> Cloud {
-        self.filter(|p| p[2] > clearance && inside(ws, p))
+        self.filter(|p| p[2] > clearance && in_workspace(ws, p))
     }
 
     /// Concatenates several world-frame clouds (e.g. from several cameras), unorganised.
