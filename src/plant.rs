@@ -233,8 +233,9 @@ impl Robot for SimPlant {
                 Some((id, o.model.name.clone(), p))
             })
             .collect();
+        let tick = self.world.tick();
+        tracing::debug!(tick, step = name, "step started");
         if let Some((during, before)) = &self.step_log {
-            let tick = self.world.tick();
             for (id, object, was) in before {
                 match now.iter().find(|(i, ..)| i == id) {
                     Some((.., p)) if (p - was).norm() > 0.01 => tracing::debug!(

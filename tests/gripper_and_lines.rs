@@ -265,7 +265,12 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_faster_ones_are_shor
     let speed = [1.48, 1.48, 1.75, 1.31, 2.27, 2.36, 2.36];
     let accel = [10.0; 7];
     let mut ticks = vec![];
-    for profile in [Profile::Quintic, Profile::Trapezoid, Profile::Smooth] {
+    for profile in [
+        Profile::Quintic,
+        Profile::Trapezoid,
+        Profile::Smooth,
+        Profile::Brisk,
+    ] {
         for scale in [0.2, 0.6, 1.0] {
             let t = Trajectory::joint_move(&from, &to, (&speed, &accel), scale, profile, dt);
             let n = t.len();
@@ -276,7 +281,7 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_faster_ones_are_shor
             );
             let q = |i: usize, j: usize| if i == 0 { from[j] } else { t.sample(i - 1)[j] };
             // The acceleration's onset: the trapezoid's jumps to its full value at the first
-            // tick, the smooth profile's and the quintic's rise from zero.
+            // tick, the smooth and brisk profiles' and the quintic's rise from zero.
             let acc = |i: usize, j: usize| (q(i, j) - 2.0 * q(i - 1, j) + q(i - 2, j)) / (dt * dt);
             let peak = (2..=n).map(|i| acc(i, 0).abs()).fold(0.0, f64::max);
             let onset = acc(2, 0).abs() / peak;
@@ -303,13 +308,15 @@ fn every_profile_keeps_each_joint_within_its_limits_and_the_faster_ones_are_shor
             ticks.push(n);
         }
     }
-    // Speed-limited at every scale here: the trapezoid takes 1.25 / 1.875 of the quintic's time,
-    // the smooth profile 1.5 / 1.875.
+    // Speed-limited at every scale here: the trapezoid and the brisk profile take 1.25 / 1.875
+    // of the quintic's time, the smooth profile 1.5 / 1.875.
     for k in 0..3 {
         let r = ticks[3 + k] as f64 / ticks[k] as f64;
         assert!((r - 1.25 / 1.875).abs() < 0.01, "trapezoid / quintic = {r}");
         let r = ticks[6 + k] as f64 / ticks[k] as f64;
         assert!((r - 1.5 / 1.875).abs() < 0.01, "smooth / quintic = {r}");
+        let r = ticks[9 + k] as f64 / ticks[k] as f64;
+        assert!((r - 1.25 / 1.875).abs() < 0.01, "brisk / quintic = {r}");
     }
 }
 

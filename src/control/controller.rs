@@ -371,21 +371,22 @@ impl<R: Robot> Controller<R> {
                 scale: f,
                 level,
             } => Some(self.carry(bin, scale * f.clamp(0.05, 1.0), *level)?),
-            Step::JointTo(q) => Some(self.joint_move(q, scale)),
+            Step::JointTo(q) => Some(self.free_move_from(&self.q_target, q)),
             Step::Home(q) => Some(self.home_move(q)),
             Step::JointToFirst(poses) => Some(first_of(poses, |p| {
                 let q = self.kin.ik(p, &opts)?;
-                Ok(self.joint_move(&q, scale))
+                Ok(self.free_move_from(&self.q_target, &q))
             })?),
             Step::Descend { above, to } => Some(first_of(above, |p| {
                 let q = self.kin.ik(p, &opts)?;
+                let c = &self.cfg.control;
                 let line = self.line_timed_from(
                     &q,
                     to,
-                    self.cfg.control.free_line_speed_m_s,
-                    self.cfg.control.line_profile,
+                    (c.free_line_speed_m_s, c.free_line_accel_m_s2),
+                    c.line_profile,
                 )?;
-                let mut traj = self.joint_move(&q, scale);
+                let mut traj = self.free_move_from(&self.q_target, &q);
                 traj.samples.extend_from_slice(&line.samples);
                 Ok(traj)
             })?),
@@ -520,13 +521,12 @@ impl<R: Robot> Controller<R> {
     /// workspace: YCB objects were swept 20–30 cm off it), a joint move first to a posture
     /// straight above at the transfer height from which the move home is clear; then home.
     fn home_move(&self, home: &[f64]) -> Trajectory {
-        let scale = self.cfg.robot.speed_scale;
         let traj = self.rise_clear();
         let from = traj
             .as_ref()
             .and_then(Trajectory::last)
             .map_or_else(|| self.q_target.clone(), <[f64]>::to_vec);
-        let leg = self.clear_joint_move(&from, home, scale);
+        let leg = self.clear_joint_move(&from, home);
         match traj {
             Some(mut t) => {
                 t.samples.extend_from_slice(&leg.samples);
@@ -536,19 +536,18 @@ impl<R: Robot> Controller<R> {
         }
     }
 
-    /// The joint move `from` → `to` at `scale` of the speed limits, by way of a
-    /// [`Self::clear_waypoint`] where the direct move is not [`Self::clear_move`] and one
-    /// exists (else the direct move).
-    fn clear_joint_move(&self, from: &[f64], to: &[f64], scale: f64) -> Trajectory {
+    /// The [`Self::free_move_from`] `from` → `to`, by way of a [`Self::clear_waypoint`] where
+    /// the direct move is not [`Self::clear_move`] and one exists (else the direct move).
+    fn clear_joint_move(&self, from: &[f64], to: &[f64]) -> Trajectory {
         if !self.clear_move(from, to) {
             if let Some(via) = self.clear_waypoint(from, to) {
                 tracing::debug!(
                     tick = self.tick,
                     "a joint move goes by a waypoint over the clutter"
                 );
-                let mut t = self.joint_move_from(from, &via, scale);
+                let mut t = self.free_move_from(from, &via);
                 t.samples
-                    .extend_from_slice(&self.joint_move_from(&via, to, scale).samples);
+                    .extend_from_slice(&self.free_move_from(&via, to).samples);
                 return t;
             }
             tracing::debug!(
@@ -556,7 +555,7 @@ impl<R: Robot> Controller<R> {
                 "a joint move sweeps low: no clear waypoint"
             );
         }
-        self.joint_move_from(from, to, scale)
+        self.free_move_from(from, to)
     }
 
     /// Whether the joint move `from` → `to` keeps the tool near its ends while it is low: at
@@ -640,19 +639,19 @@ impl<R: Robot> Controller<R> {
     /// A joint move from the current target to `to` at `scale` of the speed limits, timed by
     /// `control.profile`.
     fn joint_move(&self, to: &[f64], scale: f64) -> Trajectory {
-        self.joint_move_from(&self.q_target, to, scale)
+        self.timed_move(&self.q_target, to, scale, self.cfg.control.profile)
     }
 
-    /// [`Self::joint_move`] from the joints `from` instead of the current target.
-    fn joint_move_from(&self, from: &[f64], to: &[f64], scale: f64) -> Trajectory {
-        Trajectory::joint_move(
-            from,
-            to,
-            (&self.speed, &self.accel),
-            scale,
-            self.cfg.control.profile,
-            self.dt,
-        )
+    /// A joint move with nothing in the hand, `from` → `to`: at `robot.speed_scale` of the
+    /// limits, timed by `control.free_profile`.
+    fn free_move_from(&self, from: &[f64], to: &[f64]) -> Trajectory {
+        let c = &self.cfg;
+        self.timed_move(from, to, c.robot.speed_scale, c.control.free_profile)
+    }
+
+    fn timed_move(&self, from: &[f64], to: &[f64], scale: f64, profile: Profile) -> Trajectory {
+        let limits = (&self.speed[..], &self.accel[..]);
+        Trajectory::joint_move(from, to, limits, scale, profile, self.dt)
     }
 
     fn line_to(&self, p: &Isometry3<f64>, speed: f64) -> Result<Trajectory> {
@@ -661,33 +660,25 @@ impl<R: Robot> Controller<R> {
 
     /// [`Self::line_to`] timed by `profile`.
     fn line_timed(&self, p: &Isometry3<f64>, speed: f64, profile: Profile) -> Result<Trajectory> {
-        self.line_timed_from(&self.q_target, p, speed, profile)
+        let accel = self.cfg.control.line_accel_m_s2;
+        self.line_timed_from(&self.q_target, p, (speed, accel), profile)
     }
 
-    /// [`Self::line_timed`] from the joints `from` instead of the current target.
+    /// [`Self::line_timed`] from the joints `from` instead of the current target, at the tool
+    /// speed and acceleration `(m/s, m/s²)`.
     fn line_timed_from(
         &self,
         from: &[f64],
         p: &Isometry3<f64>,
-        speed: f64,
+        (speed, accel): (f64, f64),
         profile: Profile,
     ) -> Result<Trajectory> {
-        let c = &self.cfg.control;
         let speeds: Vec<f64> = self
             .speed
             .iter()
             .map(|s| s * self.cfg.robot.speed_scale)
             .collect();
-        Trajectory::line(
-            &self.kin,
-            from,
-            p,
-            speed,
-            c.line_accel_m_s2,
-            &speeds,
-            profile,
-            self.dt,
-        )
+        Trajectory::line(&self.kin, from, p, speed, accel, &speeds, profile, self.dt)
     }
 
     /// The line to the first of `poses` the tool can reach by one; `None` when none can.

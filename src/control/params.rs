@@ -18,6 +18,9 @@ pub struct ControlConfig {
     pub free_line_speed_m_s: f64,
     /// Tool acceleration on straight lines, m/s². Default 1.5.
     pub line_accel_m_s2: f64,
+    /// Tool acceleration on the lines in free space (the descent onto a pre-grasp), m/s².
+    /// Default 3.0 (docs/decisions.md "Free moves").
+    pub free_line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
     pub push_length_m: f64,
     /// Approach and retreat height above a push start, m. Default 0.10.
@@ -55,6 +58,12 @@ pub struct ControlConfig {
     /// How a push's stroke is timed. Default "quintic": a pushed cube slides on past the end of
     /// a smooth stroke's quicker stop (`tests/push_moves_cube.rs`).
     pub push_profile: super::trajectory::Profile,
+    /// How the joint moves with nothing in the hand are timed: onto a grasp's pre-grasp, onto a
+    /// push's start, home after a push or a failed grasp. Default "brisk" (the smooth
+    /// profile's ramps over a fifth of the move: a speed-limited move in the trapezoid's time,
+    /// without its jumps in acceleration, which cost one-sided grasps their hold;
+    /// docs/decisions.md "Free moves").
+    pub free_profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
     /// cameras' view of the workspace, and the next primitive starts from there). Default
     /// false (docs/decisions.md "The grasp ending over the bin, with the pads' friction
@@ -102,6 +111,7 @@ impl Default for ControlConfig {
             line_speed_m_s: 0.25,
             free_line_speed_m_s: 0.5,
             line_accel_m_s2: 1.5,
+            free_line_accel_m_s2: 3.0,
             push_length_m: 0.10,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
@@ -114,6 +124,7 @@ impl Default for ControlConfig {
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,
             push_profile: super::trajectory::Profile::Quintic,
+            free_profile: super::trajectory::Profile::Brisk,
             home_after_grasp: false,
             close_ticks: 500,
             close_speed: 255,
@@ -138,6 +149,7 @@ impl ControlConfig {
                 ("line_speed_m_s", c.line_speed_m_s),
                 ("free_line_speed_m_s", c.free_line_speed_m_s),
                 ("line_accel_m_s2", c.line_accel_m_s2),
+                ("free_line_accel_m_s2", c.free_line_accel_m_s2),
                 ("push_length_m", c.push_length_m),
                 ("push_approach_m", c.push_approach_m),
                 ("pregrasp_m", c.pregrasp_m),

@@ -33,12 +33,35 @@ pub enum Profile {
     /// quintic's time without the trapezoid's sudden onset of acceleration. The joint moves'
     /// default (docs/decisions.md "Primitive timing").
     Smooth,
+    /// The smooth profile's half-cosine ramps over [`BRISK_BLEND`] at each end instead: peak
+    /// speed 1.25/T (a speed-limited move takes the trapezoid's time), acceleration 9.82/T²
+    /// per unit distance, continuous throughout. The free joint moves' default.
+    Brisk,
 }
 
 /// The trapezoid's acceleration (and deceleration) fraction of the move.
 pub const BLEND: f64 = 0.2;
 /// The smooth profile's ramp fraction at each end of the move.
 pub const SMOOTH_BLEND: f64 = 1.0 / 3.0;
+/// The brisk profile's ramp fraction at each end of the move.
+pub const BRISK_BLEND: f64 = 0.2;
+
+/// Progress at `t` of a move whose speed rises over the first `b` of it along a half cosine,
+/// stays constant, and falls the same way over the last `b`.
+fn half_cosine_ramps(t: f64, b: f64) -> f64 {
+    let v = 1.0 / (1.0 - b);
+    // Distance covered by a ramp after time u ≤ b.
+    let ramp = |u: f64| {
+        v * (u / 2.0 - b / (2.0 * std::f64::consts::PI) * (std::f64::consts::PI * u / b).sin())
+    };
+    if t < b {
+        ramp(t)
+    } else if t <= 1.0 - b {
+        v * (t - b / 2.0)
+    } else {
+        1.0 - ramp(1.0 - t)
+    }
+}
 
 impl Profile {
     /// Progress s ∈ [0, 1] at normalised time τ ∈ [0, 1].
@@ -56,21 +79,8 @@ impl Profile {
                     1.0 - (1.0 - t) * (1.0 - t) / k
                 }
             }
-            Profile::Smooth => {
-                let (b, v) = (SMOOTH_BLEND, 1.0 / (1.0 - SMOOTH_BLEND));
-                // Distance covered by a ramp after time u ≤ b.
-                let ramp = |u: f64| {
-                    v * (u / 2.0
-                        - b / (2.0 * std::f64::consts::PI) * (std::f64::consts::PI * u / b).sin())
-                };
-                if t < b {
-                    ramp(t)
-                } else if t <= 1.0 - b {
-                    v * (t - b / 2.0)
-                } else {
-                    1.0 - ramp(1.0 - t)
-                }
-            }
+            Profile::Smooth => half_cosine_ramps(t, SMOOTH_BLEND),
+            Profile::Brisk => half_cosine_ramps(t, BRISK_BLEND),
         }
     }
 
@@ -83,6 +93,10 @@ impl Profile {
             Profile::Smooth => (
                 1.0 / (1.0 - SMOOTH_BLEND),
                 std::f64::consts::PI / (2.0 * SMOOTH_BLEND * (1.0 - SMOOTH_BLEND)),
+            ),
+            Profile::Brisk => (
+                1.0 / (1.0 - BRISK_BLEND),
+                std::f64::consts::PI / (2.0 * BRISK_BLEND * (1.0 - BRISK_BLEND)),
             ),
         };
         (v * d / speed).max((a * d / accel).sqrt())
