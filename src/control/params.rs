@@ -19,7 +19,8 @@ pub struct ControlConfig {
     /// Tool acceleration on straight lines, m/s². Default 1.5.
     pub line_accel_m_s2: f64,
     /// Tool acceleration on the lines in free space (the descent onto a pre-grasp), m/s².
-    /// Default 3.0 (docs/decisions.md "Free moves").
+    /// Default 1.5 (3.0 with the brisk free moves saves ≈ 0.25 s a grasp; docs/decisions.md
+    /// "Free moves").
     pub free_line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
     pub push_length_m: f64,
@@ -59,10 +60,10 @@ pub struct ControlConfig {
     /// a smooth stroke's quicker stop (`tests/push_moves_cube.rs`).
     pub push_profile: super::trajectory::Profile,
     /// How the joint moves with nothing in the hand are timed: onto a grasp's pre-grasp, onto a
-    /// push's start, home after a push or a failed grasp. Default "brisk" (the smooth
-    /// profile's ramps over a fifth of the move: a speed-limited move in the trapezoid's time,
-    /// without its jumps in acceleration, which cost one-sided grasps their hold;
-    /// docs/decisions.md "Free moves").
+    /// push's start, home after a push or a failed grasp. Default "smooth". "brisk" (the
+    /// smooth profile's ramps over a fifth of the move: a speed-limited move in the
+    /// trapezoid's time) takes the geometric rule's grasps from 8.2 to 7.4 s but cost the
+    /// learned policy objects (docs/decisions.md "Free moves").
     pub free_profile: super::trajectory::Profile,
     /// Whether a grasp ends with the arm back home (else it waits over the bin, outside the
     /// cameras' view of the workspace, and the next primitive starts from there). Default
@@ -111,7 +112,7 @@ impl Default for ControlConfig {
             line_speed_m_s: 0.25,
             free_line_speed_m_s: 0.5,
             line_accel_m_s2: 1.5,
-            free_line_accel_m_s2: 3.0,
+            free_line_accel_m_s2: 1.5,
             push_length_m: 0.10,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
@@ -124,7 +125,7 @@ impl Default for ControlConfig {
             profile: super::trajectory::Profile::Smooth,
             line_profile: super::trajectory::Profile::Smooth,
             push_profile: super::trajectory::Profile::Quintic,
-            free_profile: super::trajectory::Profile::Brisk,
+            free_profile: super::trajectory::Profile::Smooth,
             home_after_grasp: false,
             close_ticks: 500,
             close_speed: 255,

@@ -35,7 +35,8 @@ pub enum Profile {
     Smooth,
     /// The smooth profile's half-cosine ramps over [`BRISK_BLEND`] at each end instead: peak
     /// speed 1.25/T (a speed-limited move takes the trapezoid's time), acceleration 9.82/T²
-    /// per unit distance, continuous throughout. The free joint moves' default.
+    /// per unit distance, continuous throughout (`control.free_profile`, docs/decisions.md
+    /// "Free moves").
     Brisk,
 }
 
