@@ -47,11 +47,13 @@ pub struct ControlConfig {
     /// Fraction of the planned joint speed used while carrying an object. Default 1.0 (a held
     /// object slips with time more than with speed: docs/decisions.md "Primitive timing").
     pub carry_speed_scale: f64,
-    /// How joint moves are timed: "smooth" (default: half-cosine speed ramps over a third of
-    /// the move at each end, the acceleration continuous), "quintic" (zero acceleration at both
-    /// ends: a speed-limited move takes 1.25 × the smooth one's time) or "trapezoid" (constant
-    /// acceleration for a fifth at each end: 0.83 × the smooth one's time; a lone chips can or
-    /// cone is thrown out of the grasp).
+    /// How the joint moves with an object in the hand (the rise, the carry) and to a pose
+    /// (`Step::JointToPose`) are timed (those with nothing in it: `free_profile`): "smooth"
+    /// (default: half-cosine speed ramps over a third of the move at each end, the
+    /// acceleration continuous), "quintic" (zero acceleration at both ends: a speed-limited
+    /// move takes 1.25 × the smooth one's time), "trapezoid" (constant acceleration for a
+    /// fifth at each end: 0.83 × the smooth one's time; a lone chips can or cone is thrown out
+    /// of the grasp) or "brisk".
     pub profile: super::trajectory::Profile,
     /// How the tool's straight lines are timed (the descent and approach of a grasp, its lift,
     /// a push's approach and retreat). Default "smooth".
