@@ -19,7 +19,7 @@ pub enum Step {
         scale: f64,
         level: bool,
     },
-    /// Joint move to joint values.
+    /// Joint move to joint values, with nothing in the hand (`control.free_profile`).
     JointTo(Vec<f64>),
     /// Home from over the clutter: a line straight up as far as the arm can (to the transfer
     /// height, or less near the base), then the joint move to these joint values — by a
@@ -32,7 +32,8 @@ pub enum Step {
     /// A push's stroke: a straight line in contact with what it pushes, timed by
     /// `control.push_profile`.
     Stroke(Isometry3<f64>),
-    /// Joint move to the first reachable of these poses (high waypoints first).
+    /// Joint move to the first reachable of these poses (high waypoints first), with nothing in
+    /// the hand (`control.free_profile`).
     JointToFirst(Vec<Isometry3<f64>>),
     /// Onto a pre-grasp from above: a joint move to the first of `above` from which a free
     /// line (at `control.free_line_speed_m_s`) reaches `to`, then that line; none = unreachable.
