@@ -35,8 +35,9 @@ pub enum Step {
     /// Joint move to the first reachable of these poses (high waypoints first), with nothing in
     /// the hand (`control.free_profile`).
     JointToFirst(Vec<Isometry3<f64>>),
-    /// Onto a pre-grasp from above: a joint move to the first of `above` from which a free
-    /// line (at `control.free_line_speed_m_s`) reaches `to`, then that line; none = unreachable.
+    /// Onto a pre-grasp from above: a joint move (`control.free_profile`) to the first of
+    /// `above` from which a free line (at `control.free_line_speed_m_s` and
+    /// `free_line_accel_m_s2`) reaches `to`, then that line; none = unreachable.
     Descend {
         above: Vec<Isometry3<f64>>,
         to: Isometry3<f64>,

@@ -64,6 +64,15 @@ fn half_cosine_ramps(t: f64, b: f64) -> f64 {
     }
 }
 
+/// Peak speed and peak acceleration per unit distance (× 1/T, × 1/T²) of
+/// [`half_cosine_ramps`] over `b` at each end.
+fn half_cosine_peaks(b: f64) -> (f64, f64) {
+    (
+        1.0 / (1.0 - b),
+        std::f64::consts::PI / (2.0 * b * (1.0 - b)),
+    )
+}
+
 impl Profile {
     /// Progress s ∈ [0, 1] at normalised time τ ∈ [0, 1].
     pub fn s(self, tau: f64) -> f64 {
@@ -91,14 +100,8 @@ impl Profile {
         let (v, a) = match self {
             Profile::Quintic => (1.875, 5.774),
             Profile::Trapezoid => (1.0 / (1.0 - BLEND), 1.0 / (BLEND * (1.0 - BLEND))),
-            Profile::Smooth => (
-                1.0 / (1.0 - SMOOTH_BLEND),
-                std::f64::consts::PI / (2.0 * SMOOTH_BLEND * (1.0 - SMOOTH_BLEND)),
-            ),
-            Profile::Brisk => (
-                1.0 / (1.0 - BRISK_BLEND),
-                std::f64::consts::PI / (2.0 * BRISK_BLEND * (1.0 - BRISK_BLEND)),
-            ),
+            Profile::Smooth => half_cosine_peaks(SMOOTH_BLEND),
+            Profile::Brisk => half_cosine_peaks(BRISK_BLEND),
         };
         (v * d / speed).max((a * d / accel).sqrt())
     }
