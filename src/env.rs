@@ -542,11 +542,13 @@ impl Env {
         let program = match action {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
+                let theta = theta(*rotation);
                 let start = primitives::PushStart {
                     x,
                     y,
-                    theta: theta(*rotation),
+                    theta,
                     surface: local_max(h, x, y, 0.01),
+                    length: c.stroke_length(x, y, theta, &self.cfg.workspace),
                 };
                 // A closed gripper pushes the same either way round: take the other closing
                 // sign when only that one is reachable.

@@ -321,6 +321,7 @@ pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
                     y,
                     theta,
                     surface,
+                    length: cfg.control.stroke_length(x, y, theta, &cfg.workspace),
                 },
                 tip,
                 ctl.home(),

@@ -223,7 +223,8 @@ mod imp {
     pub struct SceneState {
         tick0: u64,
         dt: f64,
-        push_length: f64,
+        control: crate::control::params::ControlConfig,
+        workspace: crate::config::Workspace,
         objects: BTreeMap<ObjectId, String>,
         links: usize,
     }
@@ -275,7 +276,8 @@ mod imp {
         v.scene = SceneState {
             tick0: tick,
             dt: cfg.sim.dt_s,
-            push_length: cfg.control.push_length_m,
+            control: cfg.control.clone(),
+            workspace: cfg.workspace,
             objects: BTreeMap::new(),
             links: 0,
         };
@@ -482,7 +484,7 @@ mod imp {
                 let th = std::f64::consts::TAU * *rotation as f64 / s.obs.rotations.max(1) as f64;
                 let z = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64 + 0.01;
                 let len = if matches!(s.decision.action, Action::Push { .. }) {
-                    v.scene.push_length
+                    v.scene.control.stroke_length(x, y, th, &v.scene.workspace)
                 } else {
                     0.04
                 };

@@ -39,6 +39,7 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
             y: start.y,
             theta,
             surface: 0.0,
+            length: cfg.control.push_length_m,
         };
         let program =
             primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
@@ -101,6 +102,7 @@ fn a_push_beside_the_base_goes_home_over_the_clutter() {
         y: -0.177,
         theta: 0.0,
         surface: 0.0,
+        length: cfg.control.push_length_m,
     };
     let tip = cfg.grasp.hand.centre_from_tip;
     let program = primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
@@ -112,4 +114,91 @@ fn a_push_beside_the_base_goes_home_over_the_clutter() {
             (ctl.robot.world.pose(*id).unwrap().translation.vector - was.translation.vector).norm();
         assert!(moved < 0.005, "a block moved {moved:.3} m");
     }
+}
+
+/// With `control.push_keep_inside` a stroke that would end beyond the workspace's edge is
+/// shortened to end `push_end_margin_m` inside it (one pointing outward at the edge to
+/// nothing), and the cube it pushes towards the edge stays in the workspace; the full stroke
+/// carries it out.
+#[test]
+fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
+    let mut cfg = Config::default();
+    let ws = cfg.workspace;
+    let c = &mut cfg.control;
+    assert_eq!(c.stroke_length(-0.6, 0.0, 0.3, &ws), c.push_length_m);
+    c.push_keep_inside = true;
+    c.push_end_margin_m = 0.05;
+    // Inside, the full stroke; towards an edge, one ending at the margin; outward at it, none.
+    assert_eq!(c.stroke_length(-0.6, 0.0, 0.3, &ws), c.push_length_m);
+    let l = c.stroke_length(-0.4, 0.1, 0.0, &ws);
+    assert!((l - (ws.x[1] - 0.05 + 0.4)).abs() < 1e-12, "{l}");
+    let th = std::f64::consts::FRAC_PI_4;
+    let l = c.stroke_length(-0.5, 0.12, th, &ws);
+    assert!(
+        (0.12 + l * th.sin() - (ws.y[1] - 0.05)).abs() < 1e-12,
+        "{l}"
+    );
+    assert_eq!(
+        c.stroke_length(ws.x[0] + 0.01, 0.0, std::f64::consts::PI, &ws),
+        0.0
+    );
+    for keep in [false, true] {
+        cfg.control.push_keep_inside = keep;
+        let mut world = World::new(&cfg.sim).unwrap();
+        let cube = Arc::new(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075));
+        let id = world
+            .add(
+                cube,
+                &Isometry3::translation(-0.34, 0.0, 0.025),
+                [0.2, 0.6, 0.2],
+            )
+            .unwrap();
+        world.settle().unwrap();
+        let (model, kin) = robot_setup(&cfg).unwrap();
+        let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+        let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+        let tip = cfg.grasp.hand.centre_from_tip;
+        let (x, y) = (-0.395, 0.0);
+        let push = primitives::PushStart {
+            x,
+            y,
+            theta: 0.0,
+            surface: 0.0,
+            length: cfg.control.stroke_length(x, y, 0.0, &ws),
+        };
+        let program =
+            primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+        let out = ctl.run(&program).unwrap();
+        assert_eq!(out.kind, OutcomeKind::Executed, "keep {keep}: {out:?}");
+        ctl.robot.world.settle().unwrap();
+        let cx = ctl.robot.world.pose(id).unwrap().translation.vector.x;
+        assert!(cx > -0.33, "keep {keep}: the cube did not move ({cx:.3})");
+        assert_eq!(
+            cx < ws.x[1],
+            keep,
+            "keep {keep}: the cube ended at x = {cx:.3}"
+        );
+    }
+    // A stroke of nothing (outward at the edge) still comes down, rises and goes home.
+    let world = World::new(&cfg.sim).unwrap();
+    let (model, kin) = robot_setup(&cfg).unwrap();
+    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
+    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let (x, y) = (ws.x[1] - 0.03, 0.05);
+    let push = primitives::PushStart {
+        x,
+        y,
+        theta: 0.0,
+        surface: 0.0,
+        length: cfg.control.stroke_length(x, y, 0.0, &ws),
+    };
+    assert_eq!(push.length, 0.0);
+    let tip = cfg.grasp.hand.centre_from_tip;
+    let program = primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(
+        out.kind,
+        OutcomeKind::Executed,
+        "a stroke of nothing: {out:?}"
+    );
 }

@@ -161,7 +161,7 @@ pub fn decide(mut cfg: Config, a: DecideArgs) -> Result<()> {
             let p = PushOut {
                 start: [x, y, z],
                 direction: [th.cos(), th.sin(), 0.0],
-                length_m: cfg.control.push_length_m,
+                length_m: cfg.control.stroke_length(x, y, th, &cfg.workspace),
                 rotation: *rotation,
                 pixel: *pixel,
             };

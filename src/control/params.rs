@@ -24,6 +24,14 @@ pub struct ControlConfig {
     pub free_line_accel_m_s2: f64,
     /// Push length, m. Default 0.10.
     pub push_length_m: f64,
+    /// Whether a push's stroke is shortened so that it ends `push_end_margin_m` inside the
+    /// workspace (VPG's push clips its end point to the workspace; this keeps the direction
+    /// and shortens the stroke, to nothing for a start at the edge pushing outward), so that
+    /// a push does not carry what it meets out of the workspace. Default false.
+    pub push_keep_inside: bool,
+    /// How far inside the workspace's edge a shortened stroke ends, m (`push_keep_inside`).
+    /// Default 0.05.
+    pub push_end_margin_m: f64,
     /// Approach and retreat height above a push start, m. Default 0.10.
     pub push_approach_m: f64,
     /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
@@ -116,6 +124,8 @@ impl Default for ControlConfig {
             line_accel_m_s2: 1.5,
             free_line_accel_m_s2: 1.5,
             push_length_m: 0.10,
+            push_keep_inside: false,
+            push_end_margin_m: 0.05,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
             pregrasp_m: 0.10,
@@ -143,6 +153,31 @@ impl Default for ControlConfig {
 }
 
 impl ControlConfig {
+    /// The stroke length of a push from (x, y) along `theta` (rad, counter-clockwise about +z
+    /// from +x) in workspace `ws`: `push_length_m`, or with `push_keep_inside` as far as the
+    /// stroke can go along `theta` and still end `push_end_margin_m` inside the workspace
+    /// (never negative).
+    pub fn stroke_length(&self, x: f64, y: f64, theta: f64, ws: &crate::config::Workspace) -> f64 {
+        if !self.push_keep_inside {
+            return self.push_length_m;
+        }
+        let m = self.push_end_margin_m;
+        // How far the stroke may go along one axis before it crosses [lo + m, hi - m].
+        let room = |p: f64, d: f64, lo: f64, hi: f64| {
+            if d > 1e-9 {
+                (hi - m - p) / d
+            } else if d < -1e-9 {
+                (lo + m - p) / d
+            } else {
+                f64::INFINITY
+            }
+        };
+        let (c, s) = (theta.cos(), theta.sin());
+        room(x, c, ws.x[0], ws.x[1])
+            .min(room(y, s, ws.y[0], ws.y[1]))
+            .clamp(0.0, self.push_length_m)
+    }
+
     pub(crate) fn validate(&self, o: &str) -> Result<()> {
         let c = self;
         all_positive(
@@ -165,6 +200,9 @@ impl ControlConfig {
         )?;
         if !(c.carry_speed_scale > 0.0 && c.carry_speed_scale <= 1.0) {
             return Err(bad(o, "control.carry_speed_scale", "must be in (0, 1]"));
+        }
+        if !nonneg(c.push_end_margin_m) {
+            return Err(bad(o, "control.push_end_margin_m", "must be >= 0"));
         }
         if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
             return Err(bad(

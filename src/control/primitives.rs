@@ -168,10 +168,12 @@ pub struct PushStart {
     pub theta: f64,
     /// The local heightmap maximum at the start, m.
     pub surface: f64,
+    /// The stroke's length, m (`ControlConfig::stroke_length`).
+    pub length: f64,
 }
 
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
-/// `surface` + clearance (never below the table), 0.10 m along θ at constant height, retract.
+/// `surface` + clearance (never below the table), `length` along θ at constant height, retract.
 /// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach.
 pub fn push(
     start: &PushStart,
@@ -185,9 +187,10 @@ pub fn push(
         y,
         theta,
         surface,
+        length,
     } = *start;
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
-    let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
+    let (dx, dy) = (theta.cos() * length, theta.sin() * length);
     // Onto the start from above: the transfer height first, lower near the base.
     let above: Vec<Isometry3<f64>> = heights(c.transfer_height_m, z + c.push_approach_m)
         .chain(push_approach_low(z, c))
@@ -239,9 +242,10 @@ pub fn push_reachable(
         y,
         theta,
         surface,
+        length,
     } = *start;
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
-    let (dx, dy) = (theta.cos() * c.push_length_m, theta.sin() * c.push_length_m);
+    let (dx, dy) = (theta.cos() * length, theta.sin() * length);
     let opts = crate::robot::IkOptions {
         restarts: 2,
         ..kin.ik

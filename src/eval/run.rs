@@ -206,9 +206,7 @@ pub fn run_trial_timed(
     };
     let images = logs.images.map(|d| d.join(&scope));
     let mut walls = Vec::new();
-    let mut story = logs.story.map(|_| {
-        super::story::Story::new(cfg.control.push_length_m, cfg.control.topdown_grasp_width_m)
-    });
+    let mut story = logs.story.map(|_| super::story::Story::new(cfg));
     match play(
         &mut env,
         policy.as_mut(),

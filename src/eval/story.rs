@@ -63,8 +63,8 @@ struct Panel {
 /// The panels of one trial, gathered action by action.
 pub struct Story {
     panels: Vec<Panel>,
-    push_length: f64,
-    topdown_width: f64,
+    control: crate::control::params::ControlConfig,
+    workspace: crate::config::Workspace,
 }
 
 /// What happened when an action ran, for its caption.
@@ -79,13 +79,13 @@ pub struct Happened {
 }
 
 impl Story {
-    /// An empty story; pushes are drawn `push_length` long, top-down grasps `topdown_width`
-    /// wide (m).
-    pub fn new(push_length: f64, topdown_width: f64) -> Self {
+    /// An empty story; pushes are drawn as long as `cfg`'s strokes, top-down grasps as wide
+    /// as its `control.topdown_grasp_width_m`.
+    pub fn new(cfg: &crate::config::Config) -> Self {
         Self {
             panels: Vec::new(),
-            push_length,
-            topdown_width,
+            control: cfg.control.clone(),
+            workspace: cfg.workspace,
         }
     }
 
@@ -109,12 +109,10 @@ impl Story {
             Action::Push { pixel, rotation } => {
                 let [x, y] = hm.world_of(pixel.0, pixel.1);
                 let th = theta(rotation);
+                let len = self.control.stroke_length(x, y, th, &self.workspace);
                 Some(Mark::Push {
                     start: [x, y],
-                    end: [
-                        x + th.cos() * self.push_length,
-                        y + th.sin() * self.push_length,
-                    ],
+                    end: [x + th.cos() * len, y + th.sin() * len],
                 })
             }
             Action::GraspTopDown { pixel, rotation } => {
@@ -122,7 +120,7 @@ impl Story {
                 Some(Mark::Grasp {
                     centre: hm.world_of(pixel.0, pixel.1),
                     closing: [th.cos(), th.sin()],
-                    width: self.topdown_width,
+                    width: self.control.topdown_grasp_width_m,
                 })
             }
         };
