@@ -152,6 +152,7 @@ pub fn policy_observation(
             heightmap: obs.heightmap,
             candidates,
             rotations: cfg.policy.rotations as usize,
+            strokes: cfg.control.strokes(&cfg.workspace),
         },
         report,
     ))

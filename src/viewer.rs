@@ -223,8 +223,7 @@ mod imp {
     pub struct SceneState {
         tick0: u64,
         dt: f64,
-        control: crate::control::params::ControlConfig,
-        workspace: crate::config::Workspace,
+        strokes: crate::control::params::Strokes,
         objects: BTreeMap<ObjectId, String>,
         links: usize,
     }
@@ -276,8 +275,7 @@ mod imp {
         v.scene = SceneState {
             tick0: tick,
             dt: cfg.sim.dt_s,
-            control: cfg.control.clone(),
-            workspace: cfg.workspace,
+            strokes: cfg.control.strokes(&cfg.workspace),
             objects: BTreeMap::new(),
             links: 0,
         };
@@ -484,7 +482,7 @@ mod imp {
                 let th = std::f64::consts::TAU * *rotation as f64 / s.obs.rotations.max(1) as f64;
                 let z = h.heights[pixel.0 * h.cols + pixel.1].max(0.0) as f64 + 0.01;
                 let len = if matches!(s.decision.action, Action::Push { .. }) {
-                    v.scene.control.stroke_length(x, y, th, &v.scene.workspace)
+                    v.scene.strokes.length(x, y, th)
                 } else {
                     0.04
                 };

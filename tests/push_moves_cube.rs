@@ -142,6 +142,10 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
         c.stroke_length(ws.x[0] + 0.01, 0.0, std::f64::consts::PI, &ws),
         0.0
     );
+    // A learned policy is offered the pushes of 5 cm or more (`push_min_stroke_m`).
+    let strokes = c.strokes(&ws);
+    assert!(strokes.offered(-0.6, 0.0, 0.3) && strokes.offered(-0.38, 0.1, 0.0));
+    assert!(!strokes.offered(-0.37, 0.1, 0.0) && !strokes.offered(ws.x[0] + 0.01, 0.0, 3.2));
     for keep in [false, true] {
         cfg.control.push_keep_inside = keep;
         let mut world = World::new(&cfg.sim).unwrap();

@@ -27,11 +27,15 @@ pub struct ControlConfig {
     /// Whether a push's stroke is shortened so that it ends `push_end_margin_m` inside the
     /// workspace (VPG's push clips its end point to the workspace; this keeps the direction
     /// and shortens the stroke, to nothing for a start at the edge pushing outward), so that
-    /// a push does not carry what it meets out of the workspace. Default false.
+    /// a push does not carry what it meets out of the workspace. Default true (false: every
+    /// stroke `push_length_m`, as before; docs/decisions.md "Pushes that end inside").
     pub push_keep_inside: bool,
     /// How far inside the workspace's edge a shortened stroke ends, m (`push_keep_inside`).
     /// Default 0.05.
     pub push_end_margin_m: f64,
+    /// With `push_keep_inside`, the pushes whose stroke would be shorter than this are not
+    /// offered to the learned policies (their push maps mask them), m. Default 0.05.
+    pub push_min_stroke_m: f64,
     /// Approach and retreat height above a push start, m. Default 0.10.
     pub push_approach_m: f64,
     /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
@@ -124,8 +128,9 @@ impl Default for ControlConfig {
             line_accel_m_s2: 1.5,
             free_line_accel_m_s2: 1.5,
             push_length_m: 0.10,
-            push_keep_inside: false,
+            push_keep_inside: true,
             push_end_margin_m: 0.05,
+            push_min_stroke_m: 0.05,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
             pregrasp_m: 0.10,
@@ -153,29 +158,21 @@ impl Default for ControlConfig {
 }
 
 impl ControlConfig {
-    /// The stroke length of a push from (x, y) along `theta` (rad, counter-clockwise about +z
-    /// from +x) in workspace `ws`: `push_length_m`, or with `push_keep_inside` as far as the
-    /// stroke can go along `theta` and still end `push_end_margin_m` inside the workspace
-    /// (never negative).
-    pub fn stroke_length(&self, x: f64, y: f64, theta: f64, ws: &crate::config::Workspace) -> f64 {
-        if !self.push_keep_inside {
-            return self.push_length_m;
+    /// How long a push's stroke is in workspace `ws`, wherever it starts.
+    pub fn strokes(&self, ws: &crate::config::Workspace) -> Strokes {
+        Strokes {
+            length_m: self.push_length_m,
+            inside: self
+                .push_keep_inside
+                .then_some((*ws, self.push_end_margin_m)),
+            min_m: self.push_min_stroke_m,
         }
-        let m = self.push_end_margin_m;
-        // How far the stroke may go along one axis before it crosses [lo + m, hi - m].
-        let room = |p: f64, d: f64, lo: f64, hi: f64| {
-            if d > 1e-9 {
-                (hi - m - p) / d
-            } else if d < -1e-9 {
-                (lo + m - p) / d
-            } else {
-                f64::INFINITY
-            }
-        };
-        let (c, s) = (theta.cos(), theta.sin());
-        room(x, c, ws.x[0], ws.x[1])
-            .min(room(y, s, ws.y[0], ws.y[1]))
-            .clamp(0.0, self.push_length_m)
+    }
+
+    /// The stroke length of a push from (x, y) along `theta` in workspace `ws`
+    /// ([`Strokes::length`]).
+    pub fn stroke_length(&self, x: f64, y: f64, theta: f64, ws: &crate::config::Workspace) -> f64 {
+        self.strokes(ws).length(x, y, theta)
     }
 
     pub(crate) fn validate(&self, o: &str) -> Result<()> {
@@ -204,6 +201,13 @@ impl ControlConfig {
         if !nonneg(c.push_end_margin_m) {
             return Err(bad(o, "control.push_end_margin_m", "must be >= 0"));
         }
+        if !nonneg(c.push_min_stroke_m) || c.push_min_stroke_m > c.push_length_m {
+            return Err(bad(
+                o,
+                "control.push_min_stroke_m",
+                "must be in [0, push_length_m]",
+            ));
+        }
         if !nonneg(c.push_clearance_m) || c.close_ticks == 0 {
             return Err(bad(
                 o,
@@ -225,5 +229,55 @@ impl ControlConfig {
             return Err(bad(o, "control.latency_ticks", "must be <= 1000000"));
         }
         Ok(())
+    }
+}
+
+/// How long a push's stroke is, wherever it starts (`ControlConfig::strokes`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Strokes {
+    /// The full stroke, m (`push_length_m`).
+    pub length_m: f64,
+    /// The workspace a stroke must end inside and by how much, m (`push_keep_inside`,
+    /// `push_end_margin_m`); None: every stroke is `length_m` long.
+    pub inside: Option<(crate::config::Workspace, f64)>,
+    /// Strokes shorter than this are not offered to a learned policy, m (`push_min_stroke_m`;
+    /// only with `inside`).
+    pub min_m: f64,
+}
+
+impl Default for Strokes {
+    fn default() -> Self {
+        ControlConfig::default().strokes(&crate::config::Workspace::default())
+    }
+}
+
+impl Strokes {
+    /// The stroke of a push from (x, y) along `theta` (rad, counter-clockwise about +z from
+    /// +x): `length_m`, or within `inside` as far as it can go along `theta` and still end
+    /// the margin inside the workspace (never negative; VPG's push clips its end point to the
+    /// workspace, this keeps the direction).
+    pub fn length(&self, x: f64, y: f64, theta: f64) -> f64 {
+        let Some((ws, m)) = self.inside else {
+            return self.length_m;
+        };
+        // How far the stroke may go along one axis before it crosses [lo + m, hi - m].
+        let room = |p: f64, d: f64, lo: f64, hi: f64| {
+            if d > 1e-9 {
+                (hi - m - p) / d
+            } else if d < -1e-9 {
+                (lo + m - p) / d
+            } else {
+                f64::INFINITY
+            }
+        };
+        room(x, theta.cos(), ws.x[0], ws.x[1])
+            .min(room(y, theta.sin(), ws.y[0], ws.y[1]))
+            .clamp(0.0, self.length_m)
+    }
+
+    /// Whether a learned policy is offered the push from (x, y) along `theta`: its stroke is
+    /// at least `min_m` (always, without `inside`).
+    pub fn offered(&self, x: f64, y: f64, theta: f64) -> bool {
+        self.inside.is_none() || self.length(x, y, theta) >= self.min_m - 1e-9
     }
 }

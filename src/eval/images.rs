@@ -107,7 +107,11 @@ pub fn push_map_image(
     let mut img = image::RgbImage::new(q.cols as u32, q.rows as u32);
     for (i, v) in map.iter().enumerate() {
         let c = viridis(((v - lo) / span) as f64);
-        let dim = if q.push_mask[i] { 1.0 } else { 0.35 };
+        let dim = if q.push_allowed(i, rotation) {
+            1.0
+        } else {
+            0.35
+        };
         let px = [c.0, c.1, c.2].map(|x| (x as f32 * dim) as u8);
         img.put_pixel((i % q.cols) as u32, (i / q.cols) as u32, image::Rgb(px));
     }

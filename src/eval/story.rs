@@ -63,8 +63,8 @@ struct Panel {
 /// The panels of one trial, gathered action by action.
 pub struct Story {
     panels: Vec<Panel>,
-    control: crate::control::params::ControlConfig,
-    workspace: crate::config::Workspace,
+    strokes: crate::control::params::Strokes,
+    topdown_width: f64,
 }
 
 /// What happened when an action ran, for its caption.
@@ -84,8 +84,8 @@ impl Story {
     pub fn new(cfg: &crate::config::Config) -> Self {
         Self {
             panels: Vec::new(),
-            control: cfg.control.clone(),
-            workspace: cfg.workspace,
+            strokes: cfg.control.strokes(&cfg.workspace),
+            topdown_width: cfg.control.topdown_grasp_width_m,
         }
     }
 
@@ -109,7 +109,7 @@ impl Story {
             Action::Push { pixel, rotation } => {
                 let [x, y] = hm.world_of(pixel.0, pixel.1);
                 let th = theta(rotation);
-                let len = self.control.stroke_length(x, y, th, &self.workspace);
+                let len = self.strokes.length(x, y, th);
                 Some(Mark::Push {
                     start: [x, y],
                     end: [x + th.cos() * len, y + th.sin() * len],
@@ -120,7 +120,7 @@ impl Story {
                 Some(Mark::Grasp {
                     centre: hm.world_of(pixel.0, pixel.1),
                     closing: [th.cos(), th.sin()],
-                    width: self.control.topdown_grasp_width_m,
+                    width: self.topdown_width,
                 })
             }
         };

@@ -372,6 +372,7 @@ mod tests {
             },
             candidates,
             rotations: 16,
+            strokes: Default::default(),
         }
     }
 

@@ -15,6 +15,9 @@ pub struct Observation {
     pub candidates: Vec<GraspCandidate>,
     /// Push rotations (16 in the paper).
     pub rotations: usize,
+    /// How long a push's stroke is from where it starts, and which pushes a learned policy is
+    /// offered (`control.push_keep_inside`).
+    pub strokes: crate::control::params::Strokes,
 }
 
 /// An action (paper: push pixel + rotation, or a 6-DoF candidate; VPG: top-down grasp pixel).

@@ -16,7 +16,8 @@ const PUSH_MAX_CLEARANCE: f64 = 0.04;
 pub struct QValues {
     /// Push Q, [rotations × rows × cols] row-major.
     pub push: Vec<f32>,
-    /// Whether a push may start at each pixel (rows × cols).
+    /// Whether a push may start at each pixel, every rotation alike (rows × cols), or per
+    /// rotation ([rotations × rows × cols], [`stroke_mask`]): [`QValues::push_allowed`].
     pub push_mask: Vec<bool>,
     /// Grasp success probability per candidate (the paper's scorer).
     pub grasp: Vec<f32>,
@@ -30,14 +31,22 @@ pub struct QValues {
     pub nets_ms: f64,
 }
 
-/// The best entry of a [rotations × rows × cols] map among the masked pixels: (pixel,
-/// rotation, Q).
-fn best_in(map: &[f32], mask: &[bool], cols: usize) -> Option<((usize, usize), usize, f32)> {
-    let n = mask.len();
+/// The best entry of a [rotations × rows × cols] map among the masked entries (a mask of
+/// rows × cols masks every rotation alike): (pixel, rotation, Q).
+fn best_in(
+    map: &[f32],
+    mask: &[bool],
+    rows: usize,
+    cols: usize,
+) -> Option<((usize, usize), usize, f32)> {
+    let n = rows * cols;
+    if n == 0 || mask.is_empty() {
+        return None;
+    }
     let mut best: Option<((usize, usize), usize, f32)> = None;
     for (i, q) in map.iter().enumerate() {
         let p = i % n;
-        if !mask[p] {
+        if !mask[i % mask.len()] {
             continue;
         }
         if best.is_none_or(|b| *q > b.2) {
@@ -48,14 +57,21 @@ fn best_in(map: &[f32], mask: &[bool], cols: usize) -> Option<((usize, usize), u
 }
 
 impl QValues {
+    /// Whether the push from pixel index `p` (row · cols + col) along `rotation` is allowed.
+    pub fn push_allowed(&self, p: usize, rotation: usize) -> bool {
+        let n = self.rows * self.cols;
+        let m = &self.push_mask;
+        !m.is_empty() && m[(rotation * n + p) % m.len()]
+    }
+
     /// The best push (rotation, row, col) and its Q, among the allowed start pixels.
     pub fn best_push(&self) -> Option<((usize, usize), usize, f32)> {
-        best_in(&self.push, &self.push_mask, self.cols)
+        best_in(&self.push, &self.push_mask, self.rows, self.cols)
     }
 
     /// VPG's best top-down grasp (pixel, rotation, Q), among the occupied pixels.
     pub fn best_topdown(&self) -> Option<((usize, usize), usize, f32)> {
-        best_in(&self.grasp_map, &self.grasp_mask, self.cols)
+        best_in(&self.grasp_map, &self.grasp_mask, self.rows, self.cols)
     }
 
     /// The best grasp candidate and its Q.
@@ -111,6 +127,30 @@ pub fn push_mask(h: &crate::perception::heightmap::Heightmap) -> Vec<bool> {
     };
     let (inner, outer) = (near(PUSH_MIN_CLEARANCE), near(PUSH_MAX_CLEARANCE));
     (0..rows * cols).map(|i| outer[i] && !inner[i]).collect()
+}
+
+/// `pixel_mask` (rows × cols, [`push_mask`]) per rotation: [rotations × rows × cols], a push
+/// allowed where its start is and `strokes` offers it; `pixel_mask` itself where `strokes`
+/// offers every push.
+pub fn stroke_mask(
+    pixel_mask: Vec<bool>,
+    h: &crate::perception::heightmap::Heightmap,
+    rotations: usize,
+    strokes: &crate::control::params::Strokes,
+) -> Vec<bool> {
+    if strokes.inside.is_none() || strokes.min_m <= 0.0 {
+        return pixel_mask;
+    }
+    let n = h.rows * h.cols;
+    let mut out = vec![false; rotations * n];
+    for k in 0..rotations {
+        let theta = std::f64::consts::TAU * k as f64 / rotations as f64;
+        for p in (0..n).filter(|&p| pixel_mask[p]) {
+            let [x, y] = h.world_of(p / h.cols, p % h.cols);
+            out[k * n + p] = strokes.offered(x, y, theta);
+        }
+    }
+    out
 }
 
 /// The nearest heightmap pixel to (x, y) (for a grasp centre just outside the grid).
@@ -238,5 +278,55 @@ mod tests {
             ..q
         };
         assert_eq!(greedy_order(&out).len(), 1);
+    }
+
+    #[test]
+    fn a_mask_per_rotation_keeps_the_best_push_to_its_allowed_rotations() {
+        // 2 rotations of a 2 × 2 map; the best entry (rotation 1, pixel 2) is masked.
+        let mut q = QValues {
+            push: vec![0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 0.9, 0.5],
+            push_mask: vec![true, true, true, true],
+            rows: 2,
+            cols: 2,
+            ..QValues::default()
+        };
+        assert_eq!(q.best_push(), Some(((1, 0), 1, 0.9)));
+        q.push_mask = vec![true, true, true, false, true, true, false, true];
+        assert_eq!(q.best_push(), Some(((1, 1), 1, 0.5)));
+        assert!(q.push_allowed(2, 0) && !q.push_allowed(2, 1) && !q.push_allowed(3, 0));
+        q.push_mask = vec![false; 8];
+        assert_eq!(q.best_push(), None);
+    }
+
+    #[test]
+    fn the_stroke_mask_leaves_out_the_pushes_that_would_stop_short_at_the_edge() {
+        use crate::control::params::ControlConfig;
+        let ws = crate::config::Workspace::default();
+        let (rows, cols) = crate::perception::heightmap::Heightmap::shape(&ws, 0.002).unwrap();
+        let h = crate::perception::heightmap::Heightmap {
+            rows,
+            cols,
+            resolution: 0.002,
+            workspace: ws,
+            heights: vec![0.0; rows * cols],
+            colors: vec![[0; 3]; rows * cols],
+        };
+        let mut c = ControlConfig {
+            push_keep_inside: false,
+            ..ControlConfig::default()
+        };
+        let every = vec![true; rows * cols];
+        // Off: the pixel mask itself.
+        assert_eq!(stroke_mask(every.clone(), &h, 16, &c.strokes(&ws)), every);
+        c.push_keep_inside = true;
+        let m = stroke_mask(every, &h, 16, &c.strokes(&ws));
+        assert_eq!(m.len(), 16 * rows * cols);
+        let n = rows * cols;
+        let at = |row: usize, col: usize, k: usize| m[k * n + row * cols + col];
+        // At the +x edge's middle: pushing along -x (rotation 8) offered, along +x (0) not.
+        let (r, last) = (rows / 2, cols - 1);
+        assert!(at(r, last, 8) && !at(r, last, 0));
+        // In the middle every rotation is offered.
+        assert!((0..16).all(|k| at(rows / 2, cols / 2, k)));
     }
 }

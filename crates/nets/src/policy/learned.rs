@@ -16,7 +16,7 @@ use super::store::{Nets, NetsKind};
 use super::{input, push_net};
 use crate::policy::observation::{Action, Decision, Observation, Policy};
 use crate::policy::q::OCCUPIED;
-pub use crate::policy::q::{clamp_pixel, greedy_order, push_mask, QValues};
+pub use crate::policy::q::{clamp_pixel, greedy_order, push_mask, stroke_mask, QValues};
 use pushgrasp::error::{Error, Result};
 use pushgrasp::learn::PushExplore;
 use pushgrasp::rng::Stream;
@@ -81,7 +81,7 @@ pub fn evaluate(nets: &Nets, obs: &Observation, centre: [f64; 3]) -> Result<QVal
         };
         Ok(QValues {
             push: push_q,
-            push_mask: push_mask(h),
+            push_mask: stroke_mask(push_mask(h), h, obs.rotations.max(1), &obs.strokes),
             grasp: grasp_q,
             grasp_map,
             grasp_mask,
@@ -178,7 +178,10 @@ impl QPolicy {
         q: &QValues,
         greedy: Vec<Decision>,
     ) -> Vec<Decision> {
-        let band: Vec<usize> = (0..q.push_mask.len()).filter(|&i| q.push_mask[i]).collect();
+        let rotations = obs.rotations.max(1);
+        let band: Vec<usize> = (0..q.rows * q.cols)
+            .filter(|&p| (0..rotations).any(|k| q.push_allowed(p, k)))
+            .collect();
         if !q.grasp_map.is_empty() {
             // VPG: a random primitive, then a random allowed pixel and rotation of it.
             let occupied: Vec<usize> = (0..q.grasp_mask.len())
@@ -227,20 +230,29 @@ impl QPolicy {
         vec![Decision { action, score }]
     }
 
-    /// An exploring push among the allowed start pixels `band`: uniform, or the push net's
-    /// best (`push_explore`), equal maxima drawn at random (an untrained push head is zero
-    /// everywhere).
+    /// An exploring push among the allowed start pixels `band`: uniform (a start, then one of
+    /// its allowed rotations), or the push net's best (`push_explore`), equal maxima drawn at
+    /// random (an untrained push head is zero everywhere).
     fn explore_push(&mut self, obs: &Observation, q: &QValues, band: &[usize]) -> Option<Action> {
         let n = q.rows * q.cols;
         let (p, rotation) = match self.push_explore {
             PushExplore::Uniform => {
                 let &p = band.choose(&mut self.explore)?;
-                (p, self.explore.gen_range(0..obs.rotations.max(1)))
+                let rotations = obs.rotations.max(1);
+                let k = if q.push_mask.len() == n {
+                    // Every rotation alike: drawn as before the per-rotation masks.
+                    self.explore.gen_range(0..rotations)
+                } else {
+                    let allowed: Vec<usize> =
+                        (0..rotations).filter(|&k| q.push_allowed(p, k)).collect();
+                    *allowed.choose(&mut self.explore)?
+                };
+                (p, k)
             }
             PushExplore::Best => {
                 let (_, _, best) = q.best_push()?;
                 let ties: Vec<usize> = (0..q.push.len())
-                    .filter(|&i| q.push_mask[i % n] && q.push[i] == best)
+                    .filter(|&i| q.push_allowed(i % n, i / n) && q.push[i] == best)
                     .collect();
                 let &i = ties.choose(&mut self.explore)?;
                 (i % n, i / n)
