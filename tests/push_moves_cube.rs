@@ -5,8 +5,39 @@ use pushgrasp::config::Config;
 use pushgrasp::control::{primitives, Controller, OutcomeKind};
 use pushgrasp::plant::{robot_setup, SimPlant};
 use pushgrasp::sim::objects::ObjectModel;
-use pushgrasp::sim::World;
+use pushgrasp::sim::{ObjectId, World};
 use std::sync::Arc;
+
+/// A settled world with a 5 cm cube resting at (x, y), and the cube.
+fn cube_world(cfg: &Config, x: f64, y: f64) -> (World, ObjectId) {
+    let mut world = World::new(&cfg.sim).unwrap();
+    let cube = Arc::new(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075));
+    let id = world
+        .add(cube, &Isometry3::translation(x, y, 0.025), [0.2, 0.6, 0.2])
+        .unwrap();
+    world.settle().unwrap();
+    (world, id)
+}
+
+/// The arm at home beside `world`.
+fn controller(cfg: &Config, world: World) -> Controller<SimPlant> {
+    let (model, kin) = robot_setup(cfg).unwrap();
+    let plant = SimPlant::new(world, &model, cfg, &cfg.robot.home).unwrap();
+    Controller::new(plant, kin, cfg, &cfg.robot.home)
+}
+
+/// Runs the push `start` with `cfg`'s primitives; how it ended.
+fn run_push(
+    cfg: &Config,
+    ctl: &mut Controller<SimPlant>,
+    start: &primitives::PushStart,
+) -> OutcomeKind {
+    let tip = cfg.grasp.hand.centre_from_tip; // fingertips below the tool frame
+    let program = primitives::push(start, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+    let out = ctl.run(&program).unwrap();
+    ctl.robot.world.settle().unwrap();
+    out.kind
+}
 
 #[test]
 fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
@@ -16,21 +47,9 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
         (4, std::f64::consts::FRAC_PI_2),
         (10, 10.0 * 22.5f64.to_radians()),
     ] {
-        let mut world = World::new(&cfg.sim).unwrap();
-        let cube = Arc::new(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075));
-        let id = world
-            .add(
-                cube,
-                &Isometry3::translation(-0.5, 0.0, 0.025),
-                [0.2, 0.6, 0.2],
-            )
-            .unwrap();
-        world.settle().unwrap();
+        let (world, id) = cube_world(&cfg, -0.5, 0.0);
         let before = world.pose(id).unwrap();
-        let (model, kin) = robot_setup(&cfg).unwrap();
-        let tip = cfg.grasp.hand.centre_from_tip; // fingertips below the tool frame
-        let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-        let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+        let mut ctl = controller(&cfg, world);
         let dir = Vector3::new(theta.cos(), theta.sin(), 0.0);
         // Far enough back that the closed fingers clear the cube's corners when they come down.
         let start = before.translation.vector - dir * 0.055;
@@ -41,11 +60,8 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
             surface: 0.0,
             length: cfg.control.push_length_m,
         };
-        let program =
-            primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
-        let out = ctl.run(&program).unwrap();
-        assert_eq!(out.kind, OutcomeKind::Executed, "rotation {k}: {out:?}");
-        ctl.robot.world.settle().unwrap();
+        let kind = run_push(&cfg, &mut ctl, &push);
+        assert_eq!(kind, OutcomeKind::Executed, "rotation {k}");
         let after = ctl.robot.world.pose(id).unwrap();
         let moved = after.translation.vector - before.translation.vector;
         let along = moved.dot(&dir);
@@ -94,9 +110,7 @@ fn a_push_beside_the_base_goes_home_over_the_clutter() {
         .collect();
     world.settle().unwrap();
     let before: Vec<_> = ids.iter().map(|id| world.pose(*id).unwrap()).collect();
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let mut ctl = controller(&cfg, world);
     let push = primitives::PushStart {
         x: -0.613,
         y: -0.177,
@@ -104,11 +118,7 @@ fn a_push_beside_the_base_goes_home_over_the_clutter() {
         surface: 0.0,
         length: cfg.control.push_length_m,
     };
-    let tip = cfg.grasp.hand.centre_from_tip;
-    let program = primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
-    let out = ctl.run(&program).unwrap();
-    assert_eq!(out.kind, OutcomeKind::Executed, "{out:?}");
-    ctl.robot.world.settle().unwrap();
+    assert_eq!(run_push(&cfg, &mut ctl, &push), OutcomeKind::Executed);
     for (id, was) in ids.iter().zip(&before) {
         let moved =
             (ctl.robot.world.pose(*id).unwrap().translation.vector - was.translation.vector).norm();
@@ -148,20 +158,8 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
     assert!(!strokes.offered(-0.37, 0.1, 0.0) && !strokes.offered(ws.x[0] + 0.01, 0.0, 3.2));
     for keep in [false, true] {
         cfg.control.push_keep_inside = keep;
-        let mut world = World::new(&cfg.sim).unwrap();
-        let cube = Arc::new(ObjectModel::cuboid("cube5", 0.05, 0.05, 0.05, 0.075));
-        let id = world
-            .add(
-                cube,
-                &Isometry3::translation(-0.34, 0.0, 0.025),
-                [0.2, 0.6, 0.2],
-            )
-            .unwrap();
-        world.settle().unwrap();
-        let (model, kin) = robot_setup(&cfg).unwrap();
-        let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-        let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
-        let tip = cfg.grasp.hand.centre_from_tip;
+        let (world, id) = cube_world(&cfg, -0.34, 0.0);
+        let mut ctl = controller(&cfg, world);
         let (x, y) = (-0.395, 0.0);
         let push = primitives::PushStart {
             x,
@@ -170,11 +168,8 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
             surface: 0.0,
             length: cfg.control.stroke_length(x, y, 0.0, &ws),
         };
-        let program =
-            primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
-        let out = ctl.run(&program).unwrap();
-        assert_eq!(out.kind, OutcomeKind::Executed, "keep {keep}: {out:?}");
-        ctl.robot.world.settle().unwrap();
+        let kind = run_push(&cfg, &mut ctl, &push);
+        assert_eq!(kind, OutcomeKind::Executed, "keep {keep}");
         let cx = ctl.robot.world.pose(id).unwrap().translation.vector.x;
         assert!(cx > -0.33, "keep {keep}: the cube did not move ({cx:.3})");
         assert_eq!(
@@ -184,10 +179,7 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
         );
     }
     // A stroke of nothing (outward at the edge) still comes down, rises and goes home.
-    let world = World::new(&cfg.sim).unwrap();
-    let (model, kin) = robot_setup(&cfg).unwrap();
-    let plant = SimPlant::new(world, &model, &cfg, &cfg.robot.home).unwrap();
-    let mut ctl = Controller::new(plant, kin, &cfg, &cfg.robot.home);
+    let mut ctl = controller(&cfg, World::new(&cfg.sim).unwrap());
     let (x, y) = (ws.x[1] - 0.03, 0.05);
     let push = primitives::PushStart {
         x,
@@ -197,12 +189,6 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
         length: cfg.control.stroke_length(x, y, 0.0, &ws),
     };
     assert_eq!(push.length, 0.0);
-    let tip = cfg.grasp.hand.centre_from_tip;
-    let program = primitives::push(&push, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
-    let out = ctl.run(&program).unwrap();
-    assert_eq!(
-        out.kind,
-        OutcomeKind::Executed,
-        "a stroke of nothing: {out:?}"
-    );
+    let kind = run_push(&cfg, &mut ctl, &push);
+    assert_eq!(kind, OutcomeKind::Executed, "a stroke of nothing");
 }
