@@ -527,7 +527,7 @@ impl Env {
         let h = &obs.heightmap;
         let c = &self.cfg.control;
         let natural = self.lp.ctl.natural_closing();
-        let home = self.lp.ctl.home().to_vec();
+        let home = self.lp.ctl.rest()?;
         let tip = self.search.hand.centre_from_tip;
         let check_pixel = |p: (usize, usize)| {
             if p.0 >= h.rows || p.1 >= h.cols {

@@ -309,6 +309,7 @@ pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
             continue;
         };
         let ctl = &lp.ctl;
+        let rest = ctl.rest()?;
         let program = match action {
             Action::Push {
                 x,
@@ -324,14 +325,14 @@ pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
                     length: cfg.control.stroke_length(x, y, theta, &cfg.workspace),
                 },
                 tip,
-                ctl.home(),
+                &rest,
                 &ctl.natural_closing(),
                 &cfg.control,
             ),
             Action::Grasp { pose, width } => primitives::grasp(
                 &primitives::prefer_closing(&pose, &ctl.natural_closing()),
                 width,
-                ctl.home(),
+                &rest,
                 &ctl.bin_pose(),
                 &ctl.gripper_model(),
                 &cfg.control,

@@ -1,4 +1,5 @@
-//! A push moves a cube 6–10 cm along the push direction without tipping it over.
+//! A push moves a cube 6–10 cm along the push direction without tipping it over; where a push
+//! and a failed grasp leave the arm.
 
 use nalgebra::{Isometry3, Vector3};
 use pushgrasp::config::Config;
@@ -33,7 +34,8 @@ fn run_push(
     start: &primitives::PushStart,
 ) -> OutcomeKind {
     let tip = cfg.grasp.hand.centre_from_tip; // fingertips below the tool frame
-    let program = primitives::push(start, tip, ctl.home(), &ctl.natural_closing(), &cfg.control);
+    let rest = ctl.rest().unwrap();
+    let program = primitives::push(start, tip, &rest, &ctl.natural_closing(), &cfg.control);
     let out = ctl.run(&program).unwrap();
     ctl.robot.world.settle().unwrap();
     out.kind
@@ -191,4 +193,52 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
     assert_eq!(push.length, 0.0);
     let kind = run_push(&cfg, &mut ctl, &push);
     assert_eq!(kind, OutcomeKind::Executed, "a stroke of nothing");
+}
+
+#[test]
+fn with_rest_over_bin_a_push_and_a_failed_grasp_end_over_the_bin() {
+    let mut cfg = Config::default();
+    let (world, _) = cube_world(&cfg, -0.5, 0.0);
+    assert_eq!(controller(&cfg, world).rest().unwrap(), cfg.robot.home);
+    cfg.control.rest_over_bin = true;
+    let (world, _) = cube_world(&cfg, -0.5, 0.0);
+    let mut ctl = controller(&cfg, world);
+    let rest = ctl.rest().unwrap();
+    let (_, kin) = robot_setup(&cfg).unwrap();
+    let at = kin.fk(&rest).translation.vector;
+    let bin = Vector3::from(cfg.control.bin);
+    assert!(
+        (at - bin).norm() < 1e-3,
+        "the rest posture puts the tool at {at:?}"
+    );
+    let ended_at_rest = |ctl: &Controller<SimPlant>, what: &str| {
+        let d = (ctl.commanded().iter().zip(&rest)).fold(0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(d < 1e-9, "{what} ended {d:.3} rad from the rest posture");
+    };
+    let push = primitives::PushStart {
+        x: -0.56,
+        y: 0.0,
+        theta: 0.0,
+        surface: 0.0,
+        length: cfg.control.stroke_length(-0.56, 0.0, 0.0, &cfg.workspace),
+    };
+    assert_eq!(run_push(&cfg, &mut ctl, &push), OutcomeKind::Executed);
+    ended_at_rest(&ctl, "the push");
+    // A grasp where nothing is: it holds nothing and ends at the same posture.
+    let pose = pushgrasp::robot::reach::top_down([-0.45, 0.15, 0.02], 0.0);
+    let program = primitives::grasp(
+        &pose,
+        0.05,
+        &rest,
+        &ctl.bin_pose(),
+        &ctl.gripper_model(),
+        &cfg.control,
+    );
+    let out = ctl.run(&program).unwrap();
+    assert_eq!(out.grasped, Some(false), "{out:?}");
+    ended_at_rest(&ctl, "the failed grasp");
+    // Ignored with `home_after_grasp`: home.
+    cfg.control.home_after_grasp = true;
+    let (world, _) = cube_world(&cfg, -0.5, 0.0);
+    assert_eq!(controller(&cfg, world).rest().unwrap(), cfg.robot.home);
 }

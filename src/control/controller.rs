@@ -828,6 +828,17 @@ impl<R: Robot> Controller<R> {
         self.kin.fk(&self.kin.rest).rotation * nalgebra::Vector3::y()
     }
 
+    /// Where a push and a failed grasp end: home, or with `control.rest_over_bin` the posture
+    /// over the bin that a held grasp's carry ends in (solved as the carry solves it).
+    pub fn rest(&self) -> Result<Vec<f64>> {
+        let c = &self.cfg.control;
+        if c.rest_over_bin && !c.home_after_grasp {
+            self.kin.ik(&self.bin_pose(), &self.kin.ik)
+        } else {
+            Ok(self.home.clone())
+        }
+    }
+
     /// The parked posture.
     pub fn home(&self) -> &[f64] {
         &self.home

@@ -84,6 +84,10 @@ pub struct ControlConfig {
     /// false (docs/decisions.md "The grasp ending over the bin, with the pads' friction
     /// anchors": 7.3–8.4 s per grasp against 11, the hold kept).
     pub home_after_grasp: bool,
+    /// Whether a push and a failed grasp end with the arm over the bin (the posture a held
+    /// grasp releases in: outside the cameras' view, and where the next primitive starts from
+    /// after a held grasp) instead of home. Default false. Ignored with `home_after_grasp`.
+    pub rest_over_bin: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
     /// The speed register (0–255) the fingers close at in a grasp: the gap closes at
@@ -144,6 +148,7 @@ impl Default for ControlConfig {
             push_profile: super::trajectory::Profile::Quintic,
             free_profile: super::trajectory::Profile::Smooth,
             home_after_grasp: false,
+            rest_over_bin: false,
             close_ticks: 500,
             close_speed: 255,
             release_ticks: 1000,

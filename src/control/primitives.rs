@@ -174,7 +174,8 @@ pub struct PushStart {
 
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
 /// `surface` + clearance (never below the table), `length` along θ at constant height, retract.
-/// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach.
+/// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach;
+/// `home` is the posture it ends in ([`super::Controller::rest`]).
 pub fn push(
     start: &PushStart,
     tip_below_tcp: f64,
@@ -264,7 +265,8 @@ pub fn push_reachable(
 /// A 6-DoF grasp at `pose` as given (callers choose between its two symmetric forms, e.g.
 /// with [`prefer_closing`]): open to `width` + 2 cm, to the pre-grasp (0.10 m back along the
 /// approach), in along the approach, close with the force limit, lift 0.15 m (or less where
-/// the arm cannot), check the gap; if held, carry to the bin and open; then home.
+/// the arm cannot), check the gap; if held, carry to the bin and open (then home with
+/// `home_after_grasp`); if not, open and go to `home` ([`super::Controller::rest`]).
 pub fn grasp(
     pose: &Isometry3<f64>,
     width: f64,
