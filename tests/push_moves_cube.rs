@@ -92,10 +92,20 @@ fn a_push_moves_a_cube_along_the_push_direction_without_tipping_it() {
 /// A push that ends beside the arm's base, where a tool pointing down cannot rise, goes home
 /// over the clutter: the joint move home from that posture swept the tool 35 cm across the
 /// workspace at 7–18 cm height and carried four YCB objects off the table
-/// (docs/decisions.md "Robot", "Home over the clutter"). Two tall blocks stand on that path.
+/// (docs/decisions.md "Robot", "Home over the clutter"). Two tall blocks stand on that path;
+/// the move to the rest over the bin (`control.rest_over_bin`, the default) passes them too.
 #[test]
 fn a_push_beside_the_base_goes_home_over_the_clutter() {
-    let cfg = Config::default();
+    for rest_over_bin in [false, true] {
+        push_beside_the_base(rest_over_bin);
+    }
+}
+
+/// The push of [`a_push_beside_the_base_goes_home_over_the_clutter`], ending home or over the
+/// bin (`control.rest_over_bin`).
+fn push_beside_the_base(rest_over_bin: bool) {
+    let mut cfg = Config::default();
+    cfg.control.rest_over_bin = rest_over_bin;
     let mut world = World::new(&cfg.sim).unwrap();
     let block = Arc::new(ObjectModel::cuboid("block", 0.04, 0.04, 0.12, 0.1));
     let ids: Vec<_> = [[-0.56, -0.06], [-0.61, 0.06]]
@@ -124,7 +134,10 @@ fn a_push_beside_the_base_goes_home_over_the_clutter() {
     for (id, was) in ids.iter().zip(&before) {
         let moved =
             (ctl.robot.world.pose(*id).unwrap().translation.vector - was.translation.vector).norm();
-        assert!(moved < 0.005, "a block moved {moved:.3} m");
+        assert!(
+            moved < 0.005,
+            "rest over the bin {rest_over_bin}: a block moved {moved:.3} m"
+        );
     }
 }
 
@@ -198,6 +211,7 @@ fn a_push_kept_inside_leaves_the_cube_in_the_workspace() {
 #[test]
 fn with_rest_over_bin_a_push_and_a_failed_grasp_end_over_the_bin() {
     let mut cfg = Config::default();
+    cfg.control.rest_over_bin = false;
     let (world, _) = cube_world(&cfg, -0.5, 0.0);
     assert_eq!(controller(&cfg, world).rest().unwrap(), cfg.robot.home);
     cfg.control.rest_over_bin = true;

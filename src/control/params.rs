@@ -86,7 +86,9 @@ pub struct ControlConfig {
     pub home_after_grasp: bool,
     /// Whether a push and a failed grasp end with the arm over the bin (the posture a held
     /// grasp releases in: outside the cameras' view, and where the next primitive starts from
-    /// after a held grasp) instead of home. Default false. Ignored with `home_after_grasp`.
+    /// after a held grasp) instead of home. Default true (false: home, as before; the
+    /// geometric rule's grasps 8.0–8.4 → 7.2–7.3 s, docs/decisions.md "Resting over the
+    /// bin"). Ignored with `home_after_grasp`.
     pub rest_over_bin: bool,
     /// Ticks to let the fingers close. Default 500.
     pub close_ticks: u64,
@@ -148,7 +150,7 @@ impl Default for ControlConfig {
             push_profile: super::trajectory::Profile::Quintic,
             free_profile: super::trajectory::Profile::Smooth,
             home_after_grasp: false,
-            rest_over_bin: false,
+            rest_over_bin: true,
             close_ticks: 500,
             close_speed: 255,
             release_ticks: 1000,
@@ -262,6 +264,12 @@ impl Strokes {
     /// the margin inside the workspace (never negative; VPG's push clips its end point to the
     /// workspace, this keeps the direction).
     pub fn length(&self, x: f64, y: f64, theta: f64) -> f64 {
+        self.length_along(x, y, theta.cos(), theta.sin())
+    }
+
+    /// [`Self::length`] along the direction (cos θ, sin θ) given (a caller looping over
+    /// pixels at one θ computes them once).
+    pub fn length_along(&self, x: f64, y: f64, cos: f64, sin: f64) -> f64 {
         let Some((ws, m)) = self.inside else {
             return self.length_m;
         };
@@ -275,14 +283,19 @@ impl Strokes {
                 f64::INFINITY
             }
         };
-        room(x, theta.cos(), ws.x[0], ws.x[1])
-            .min(room(y, theta.sin(), ws.y[0], ws.y[1]))
+        room(x, cos, ws.x[0], ws.x[1])
+            .min(room(y, sin, ws.y[0], ws.y[1]))
             .clamp(0.0, self.length_m)
     }
 
     /// Whether a learned policy is offered the push from (x, y) along `theta`: its stroke is
     /// at least `min_m` (always, without `inside`).
     pub fn offered(&self, x: f64, y: f64, theta: f64) -> bool {
-        self.inside.is_none() || self.length(x, y, theta) >= self.min_m - 1e-9
+        self.offered_along(x, y, theta.cos(), theta.sin())
+    }
+
+    /// [`Self::offered`] along the direction (cos θ, sin θ) given.
+    pub fn offered_along(&self, x: f64, y: f64, cos: f64, sin: f64) -> bool {
+        self.inside.is_none() || self.length_along(x, y, cos, sin) >= self.min_m - 1e-9
     }
 }

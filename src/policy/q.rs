@@ -145,9 +145,10 @@ pub fn stroke_mask(
     let mut out = vec![false; rotations * n];
     for k in 0..rotations {
         let theta = std::f64::consts::TAU * k as f64 / rotations as f64;
+        let (cos, sin) = (theta.cos(), theta.sin());
         for p in (0..n).filter(|&p| pixel_mask[p]) {
             let [x, y] = h.world_of(p / h.cols, p % h.cols);
-            out[k * n + p] = strokes.offered(x, y, theta);
+            out[k * n + p] = strokes.offered_along(x, y, cos, sin);
         }
     }
     out
