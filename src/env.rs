@@ -527,7 +527,7 @@ impl Env {
         let h = &obs.heightmap;
         let c = &self.cfg.control;
         let natural = self.lp.ctl.natural_closing();
-        let home = self.lp.ctl.rest()?;
+        let rest = self.lp.ctl.rest()?;
         let tip = self.search.hand.centre_from_tip;
         let check_pixel = |p: (usize, usize)| {
             if p.0 >= h.rows || p.1 >= h.cols {
@@ -561,7 +561,7 @@ impl Env {
                 } else {
                     natural
                 };
-                primitives::push(&start, tip, &home, &sign, c)
+                primitives::push(&start, tip, &rest, &sign, c)
             }
             Action::Grasp { candidate } => {
                 let g = obs.candidates.get(*candidate).ok_or_else(|| {
@@ -574,7 +574,7 @@ impl Env {
                 primitives::grasp(
                     &g.pose,
                     g.width,
-                    &home,
+                    &rest,
                     &self.lp.ctl.bin_pose(),
                     &self.lp.ctl.gripper_model(),
                     c,
@@ -585,7 +585,7 @@ impl Env {
                 primitives::grasp(
                     &topdown_pose(obs, *pixel, *rotation, &natural),
                     c.topdown_grasp_width_m,
-                    &home,
+                    &rest,
                     &self.lp.ctl.bin_pose(),
                     &self.lp.ctl.gripper_model(),
                     c,
