@@ -175,11 +175,11 @@ pub struct PushStart {
 /// A push (DESIGN.md "Conventions"): gripper closed, fingertips lowered at (x, y) to
 /// `surface` + clearance (never below the table), `length` along θ at constant height, retract.
 /// `tip_below_tcp` is how far the fingertips reach past the tool frame along the approach;
-/// `home` is the posture it ends in ([`super::Controller::rest`]).
+/// `rest` is the posture it ends in ([`super::Controller::rest`]).
 pub fn push(
     start: &PushStart,
     tip_below_tcp: f64,
-    home: &[f64],
+    rest: &[f64],
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> Program {
@@ -210,7 +210,7 @@ pub fn push(
                     .map(|h| push_pose(x + dx, y + dy, h, theta, natural))
                     .collect(),
             ),
-            Step::Home(home.to_vec()),
+            Step::Home(rest.to_vec()),
         ],
         on_failure: vec![],
     }
@@ -266,11 +266,12 @@ pub fn push_reachable(
 /// with [`prefer_closing`]): open to `width` + 2 cm, to the pre-grasp (0.10 m back along the
 /// approach), in along the approach, close with the force limit, lift 0.15 m (or less where
 /// the arm cannot), check the gap; if held, carry to the bin and open (then home with
-/// `home_after_grasp`); if not, open and go to `home` ([`super::Controller::rest`]).
+/// `home_after_grasp`, where `rest` is home); if not, open and go to `rest`
+/// ([`super::Controller::rest`]).
 pub fn grasp(
     pose: &Isometry3<f64>,
     width: f64,
-    home: &[f64],
+    rest: &[f64],
     bin_pose: &Isometry3<f64>,
     gripper: &super::GripperModel,
     c: &ControlConfig,
@@ -366,12 +367,12 @@ pub fn grasp(
                 Step::Release(c.release_ticks)
             },
         ])
-        .chain(c.home_after_grasp.then(|| Step::JointTo(home.to_vec())))
+        .chain(c.home_after_grasp.then(|| Step::JointTo(rest.to_vec())))
         .collect(),
         on_failure: vec![
             Step::Gripper(GripperCommand::OPEN, 200),
             Step::LineToFirst(empty_rise),
-            Step::Home(home.to_vec()),
+            Step::Home(rest.to_vec()),
         ],
     }
 }
