@@ -18,7 +18,7 @@ use crate::policy::{Action, Decision, Observation, Policy};
 use crate::rng::Seeds;
 use crate::robot::reach::top_down;
 use crate::robot::{Kinematics, RobotModel};
-use crate::scripted::local_max;
+use crate::scripted::push_surface;
 use crate::sim::scene::{self, Arrangement};
 use crate::sim::{RemovalReason, ShapeSet, World};
 use crate::viewer::{StepView, Viewer, BODY_FRAME_TICKS};
@@ -548,7 +548,7 @@ impl Env {
                     x,
                     y,
                     theta,
-                    surface: local_max(h, x, y, 0.01),
+                    surface: push_surface(h, x, y, theta, &self.search.hand, c),
                     length: c.stroke_length(x, y, theta, &self.cfg.workspace),
                 };
                 // A closed gripper pushes the same either way round: take the other closing

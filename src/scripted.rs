@@ -42,6 +42,66 @@ pub fn local_max(h: &Heightmap, x: f64, y: f64, radius: f64) -> f64 {
     best as f64
 }
 
+/// The surface a push's fingertips come down to at (x, y) when the push runs along `theta`
+/// (rad): [`local_max`] within 1 cm, and with `control.push_hand_clear` also the highest point
+/// under the closed fingers (`2 × finger_width` across the stroke, `height` along it) and,
+/// `depth` lower, under the palm above them (`palm[1]` across, `palm[2]` along; none with a
+/// palm of zero depth), so that the hand's way straight down lands on nothing but the table
+/// or what it then pushes (docs/decisions.md "A push comes down clear of its hand").
+pub fn push_surface(
+    h: &Heightmap,
+    x: f64,
+    y: f64,
+    theta: f64,
+    hand: &crate::grasp::HandGeometry,
+    c: &crate::config::ControlConfig,
+) -> f64 {
+    let tip = local_max(h, x, y, 0.01);
+    if !c.push_hand_clear {
+        return tip;
+    }
+    let (cos, sin) = (theta.cos(), theta.sin());
+    // Half extents (along the stroke, across it) of the closed fingers and of the palm.
+    let fingers = (hand.height / 2.0, hand.finger_width);
+    let palm = if hand.palm[0] > 0.0 {
+        (hand.palm[2] / 2.0, hand.palm[1] / 2.0)
+    } else {
+        (0.0, 0.0)
+    };
+    let inside = |e: (f64, f64), a: f64, b: f64| a.abs() <= e.0 && b.abs() <= e.1;
+    let reach = fingers.0.hypot(fingers.1).max(palm.0.hypot(palm.1));
+    if h.rows == 0 || h.cols == 0 {
+        return tip;
+    }
+    // The pixels of the square around the start that holds both (clamped to the map).
+    let index = |t: f64, origin: f64, n: usize| {
+        ((t - origin) / h.resolution)
+            .floor()
+            .clamp(0.0, (n - 1) as f64) as usize
+    };
+    let (ox, oy) = (h.workspace.x[0], h.workspace.y[0]);
+    let (r0, r1) = (index(y - reach, oy, h.rows), index(y + reach, oy, h.rows));
+    let (c0, c1) = (index(x - reach, ox, h.cols), index(x + reach, ox, h.cols));
+    let mut best = tip;
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            let v = h.heights[row * h.cols + col] as f64;
+            if !v.is_finite() {
+                continue;
+            }
+            let [wx, wy] = h.world_of(row, col);
+            let (dx, dy) = (wx - x, wy - y);
+            let (a, b) = (dx * cos + dy * sin, -dx * sin + dy * cos);
+            if inside(fingers, a, b) {
+                best = best.max(v);
+            } else if inside(palm, a, b) {
+                best = best.max(v - hand.depth);
+            }
+        }
+    }
+    best
+}
+
 /// The `n`-th scripted action for this heightmap, or `None` when nothing stands on the table.
 /// Grasps expect an object `width` m wide.
 pub fn decide(h: &Heightmap, n: u64, width: f64) -> Option<Action> {
@@ -402,4 +462,69 @@ pub fn run_control_on<R: Robot, C: Cell<R> + Send>(
         outcomes,
     };
     Ok((report, lp.ctl.robot))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{ControlConfig, Workspace};
+    use crate::grasp::HandGeometry;
+
+    /// A default-workspace heightmap at 2 mm, the table bare, with boxes of `(x, y, half
+    /// size, height)` standing on it.
+    fn table(boxes: &[(f64, f64, f64, f32)]) -> Heightmap {
+        let ws = Workspace::default();
+        let (rows, cols) = Heightmap::shape(&ws, 0.002).unwrap();
+        let mut h = Heightmap {
+            rows,
+            cols,
+            resolution: 0.002,
+            workspace: ws,
+            heights: vec![0.0; rows * cols],
+            colors: vec![[0; 3]; rows * cols],
+        };
+        for r in 0..rows {
+            for c in 0..cols {
+                let [x, y] = h.world_of(r, c);
+                for (bx, by, s, z) in boxes {
+                    if (x - bx).abs() <= *s && (y - by).abs() <= *s {
+                        h.heights[r * cols + c] = *z;
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn a_push_comes_down_clear_of_what_stands_under_its_palm() {
+        let hand = HandGeometry::robotiq_pinch();
+        let off = ControlConfig::default();
+        let on = ControlConfig {
+            push_hand_clear: true,
+            ..off.clone()
+        };
+        let (x, y) = (-0.5, 0.0);
+        // A 20 cm tall box 4–6 cm to the side of a push along +x: under the palm (6 cm either
+        // side of the stroke), beside the fingers.
+        let h = table(&[(x, y + 0.05, 0.01, 0.20)]);
+        assert_eq!(push_surface(&h, x, y, 0.0, &hand, &off), 0.0);
+        let s = push_surface(&h, x, y, 0.0, &hand, &on);
+        assert!((s - (0.20 - hand.depth)).abs() < 1e-6, "{s}");
+        // Pushing along +y the same box is ahead of the fingers, 4 cm from the start: past
+        // the palm's 3.5 cm along the stroke, so it is what the push moves, not under it.
+        assert_eq!(
+            push_surface(&h, x, y, std::f64::consts::FRAC_PI_2, &hand, &on),
+            0.0
+        );
+        // A low block (2 cm) under the palm does not reach it; under the fingers it does.
+        let low = table(&[(x, y + 0.05, 0.01, 0.02)]);
+        assert_eq!(push_surface(&low, x, y, 0.0, &hand, &on), 0.0);
+        let under = table(&[(x + 0.014, y, 0.0015, 0.02)]);
+        assert!((push_surface(&under, x, y, 0.0, &hand, &on) - 0.02).abs() < 1e-6);
+        assert_eq!(push_surface(&under, x, y, 0.0, &hand, &off), 0.0);
+        // A start at the map's corner looks only at the pixels there are.
+        let [cx, cy] = [h.workspace.x[0], h.workspace.y[0]];
+        assert_eq!(push_surface(&h, cx, cy, 0.0, &hand, &on), 0.0);
+    }
 }

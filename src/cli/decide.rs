@@ -157,7 +157,7 @@ pub fn decide(mut cfg: Config, a: DecideArgs) -> Result<()> {
         Action::Push { pixel, rotation } | Action::GraspTopDown { pixel, rotation } => {
             let [x, y] = h.world_of(pixel.0, pixel.1);
             let th = std::f64::consts::TAU * *rotation as f64 / obs.rotations.max(1) as f64;
-            let z = pushgrasp::scripted::local_max(h, x, y, 0.01);
+            let z = pushgrasp::scripted::push_surface(h, x, y, th, &cfg.grasp.hand, &cfg.control);
             let p = PushOut {
                 start: [x, y, z],
                 direction: [th.cos(), th.sin(), 0.0],

@@ -36,6 +36,12 @@ pub struct ControlConfig {
     /// With `push_keep_inside`, the pushes whose stroke would be shorter than this are not
     /// offered to the learned policies (their push maps mask them), m. Default 0.05.
     pub push_min_stroke_m: f64,
+    /// Whether a push comes down to the highest point under its whole closed hand (the
+    /// fingers, and the palm `depth` above them) instead of the highest within 1 cm of the
+    /// start, so that its way down lands on nothing ([`crate::scripted::push_surface`]).
+    /// Default true (false: within 1 cm, as before; docs/decisions.md "A push comes down
+    /// clear of its hand": Ours's YCB pushes lost 16, 24 objects at seeds 0, 1, with it 10, 11).
+    pub push_hand_clear: bool,
     /// Approach and retreat height above a push start, m. Default 0.10.
     pub push_approach_m: f64,
     /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
@@ -139,6 +145,7 @@ impl Default for ControlConfig {
             push_min_stroke_m: 0.05,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
+            push_hand_clear: true,
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
