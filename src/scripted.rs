@@ -43,11 +43,12 @@ pub fn local_max(h: &Heightmap, x: f64, y: f64, radius: f64) -> f64 {
 }
 
 /// The surface a push's fingertips come down to at (x, y) when the push runs along `theta`
-/// (rad): [`local_max`] within 1 cm, and with `control.push_hand_clear` also the highest point
-/// under the closed fingers (`2 × finger_width` across the stroke, `height` along it) and,
-/// `depth` lower, under the palm above them (`palm[1]` across, `palm[2]` along; none with a
-/// palm of zero depth), so that the hand's way straight down lands on nothing but the table
-/// or what it then pushes (docs/decisions.md "A push comes down clear of its hand").
+/// (rad): [`local_max`] within 1 cm, and as `control.push_clear` says, `depth` lower, the
+/// highest point under the palm above the fingers (`palm[1]` across the stroke, `palm[2]`
+/// along it; none with a palm of zero depth), and the highest under the closed fingers
+/// (`2 × finger_width` across, `height` along), so that the hand's way straight down lands on
+/// nothing but the table or what it then pushes (docs/decisions.md "A push comes down clear
+/// of its hand").
 pub fn push_surface(
     h: &Heightmap,
     x: f64,
@@ -56,13 +57,18 @@ pub fn push_surface(
     hand: &crate::grasp::HandGeometry,
     c: &crate::config::ControlConfig,
 ) -> f64 {
+    use crate::control::PushClear;
     let tip = local_max(h, x, y, 0.01);
-    if !c.push_hand_clear {
+    if c.push_clear == PushClear::Tip {
         return tip;
     }
     let (cos, sin) = (theta.cos(), theta.sin());
     // Half extents (along the stroke, across it) of the closed fingers and of the palm.
-    let fingers = (hand.height / 2.0, hand.finger_width);
+    let fingers = if c.push_clear == PushClear::Hand {
+        (hand.height / 2.0, hand.finger_width)
+    } else {
+        (0.0, 0.0)
+    };
     let palm = if hand.palm[0] > 0.0 {
         (hand.palm[2] / 2.0, hand.palm[1] / 2.0)
     } else {
@@ -499,30 +505,39 @@ mod tests {
     #[test]
     fn a_push_comes_down_clear_of_what_stands_under_its_palm() {
         let hand = HandGeometry::robotiq_pinch();
-        let off = ControlConfig::default();
-        let on = ControlConfig {
-            push_hand_clear: true,
-            ..off.clone()
+        use crate::control::PushClear;
+        let with = |push_clear| ControlConfig {
+            push_clear,
+            ..ControlConfig::default()
         };
+        let (off, palm, on) = (
+            with(PushClear::Tip),
+            with(PushClear::Palm),
+            with(PushClear::Hand),
+        );
         let (x, y) = (-0.5, 0.0);
         // A 20 cm tall box 4–6 cm to the side of a push along +x: under the palm (6 cm either
         // side of the stroke), beside the fingers.
         let h = table(&[(x, y + 0.05, 0.01, 0.20)]);
         assert_eq!(push_surface(&h, x, y, 0.0, &hand, &off), 0.0);
-        let s = push_surface(&h, x, y, 0.0, &hand, &on);
-        assert!((s - (0.20 - hand.depth)).abs() < 1e-6, "{s}");
+        for c in [&palm, &on] {
+            let s = push_surface(&h, x, y, 0.0, &hand, c);
+            assert!((s - (0.20 - hand.depth)).abs() < 1e-6, "{s}");
+        }
         // Pushing along +y the same box is ahead of the fingers, 4 cm from the start: past
         // the palm's 3.5 cm along the stroke, so it is what the push moves, not under it.
         assert_eq!(
             push_surface(&h, x, y, std::f64::consts::FRAC_PI_2, &hand, &on),
             0.0
         );
-        // A low block (2 cm) under the palm does not reach it; under the fingers it does.
+        // A low block (2 cm) under the palm does not reach it; under the fingers, 14 mm ahead
+        // of the start, it does ("hand"), beyond the 1 cm the tip looks at ("palm", "tip").
         let low = table(&[(x, y + 0.05, 0.01, 0.02)]);
         assert_eq!(push_surface(&low, x, y, 0.0, &hand, &on), 0.0);
         let under = table(&[(x + 0.014, y, 0.0015, 0.02)]);
         assert!((push_surface(&under, x, y, 0.0, &hand, &on) - 0.02).abs() < 1e-6);
         assert_eq!(push_surface(&under, x, y, 0.0, &hand, &off), 0.0);
+        assert_eq!(push_surface(&under, x, y, 0.0, &hand, &palm), 0.0);
         // A start at the map's corner looks only at the pixels there are.
         let [cx, cy] = [h.workspace.x[0], h.workspace.y[0]];
         assert_eq!(push_surface(&h, cx, cy, 0.0, &hand, &on), 0.0);

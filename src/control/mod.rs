@@ -15,6 +15,7 @@ use crate::error::Result;
 pub use control_loop::{ControlLoop, Decided, DecisionMode, DecisionStats, DecisionTask};
 pub use controller::{Controller, Outcome, OutcomeKind};
 pub use gripper::{GripperCommand, GripperModel};
+pub use params::PushClear;
 
 /// What the robot reports each tick.
 #[derive(Clone, Debug, Default, PartialEq)]

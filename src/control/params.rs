@@ -36,12 +36,12 @@ pub struct ControlConfig {
     /// With `push_keep_inside`, the pushes whose stroke would be shorter than this are not
     /// offered to the learned policies (their push maps mask them), m. Default 0.05.
     pub push_min_stroke_m: f64,
-    /// Whether a push comes down to the highest point under its whole closed hand (the
-    /// fingers, and the palm `depth` above them) instead of the highest within 1 cm of the
-    /// start, so that its way down lands on nothing ([`crate::scripted::push_surface`]).
-    /// Default true (false: within 1 cm, as before; docs/decisions.md "A push comes down
-    /// clear of its hand": Ours's YCB pushes lost 16, 24 objects at seeds 0, 1, with it 10, 11).
-    pub push_hand_clear: bool,
+    /// What a push's way straight down onto its start must clear
+    /// ([`crate::scripted::push_surface`]): "tip" (the highest point within 1 cm of the
+    /// start, as before), "palm" (also, 6 cm lower, what stands under the palm above the
+    /// fingers) or "hand" (also what stands under the closed fingers' whole 30 × 24 mm).
+    /// Default "palm" (docs/decisions.md "A push comes down clear of its hand").
+    pub push_clear: PushClear,
     /// Approach and retreat height above a push start, m. Default 0.10.
     pub push_approach_m: f64,
     /// Fingertip clearance above the local surface when pushing, m. Default 0.005.
@@ -145,7 +145,7 @@ impl Default for ControlConfig {
             push_min_stroke_m: 0.05,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
-            push_hand_clear: true,
+            push_clear: PushClear::Palm,
             pregrasp_m: 0.10,
             lift_m: 0.15,
             transfer_height_m: 0.30,
@@ -169,6 +169,18 @@ impl Default for ControlConfig {
             decision_mode: crate::control::DecisionMode::Inline,
         }
     }
+}
+
+/// What a push's descent onto its start clears (`control.push_clear`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushClear {
+    /// The highest point within 1 cm of the start.
+    Tip,
+    /// And, the fingers' length lower, the highest under the palm above them.
+    Palm,
+    /// And the highest under the closed fingers.
+    Hand,
 }
 
 impl ControlConfig {
