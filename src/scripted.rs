@@ -479,22 +479,13 @@ mod tests {
     /// A default-workspace heightmap at 2 mm, the table bare, with boxes of `(x, y, half
     /// size, height)` standing on it.
     fn table(boxes: &[(f64, f64, f64, f32)]) -> Heightmap {
-        let ws = Workspace::default();
-        let (rows, cols) = Heightmap::shape(&ws, 0.002).unwrap();
-        let mut h = Heightmap {
-            rows,
-            cols,
-            resolution: 0.002,
-            workspace: ws,
-            heights: vec![0.0; rows * cols],
-            colors: vec![[0; 3]; rows * cols],
-        };
-        for r in 0..rows {
-            for c in 0..cols {
+        let mut h = Heightmap::bare(&Workspace::default(), 0.002).unwrap();
+        for r in 0..h.rows {
+            for c in 0..h.cols {
                 let [x, y] = h.world_of(r, c);
                 for (bx, by, s, z) in boxes {
                     if (x - bx).abs() <= *s && (y - by).abs() <= *s {
-                        h.heights[r * cols + c] = *z;
+                        h.heights[r * h.cols + c] = *z;
                     }
                 }
             }

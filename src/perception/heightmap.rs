@@ -43,6 +43,19 @@ impl Heightmap {
         Ok((rows, cols))
     }
 
+    /// The bare table: every pixel of the workspace at height 0, black.
+    pub fn bare(ws: &Workspace, resolution: f64) -> Result<Heightmap> {
+        let (rows, cols) = Self::shape(ws, resolution)?;
+        Ok(Heightmap {
+            rows,
+            cols,
+            resolution,
+            workspace: *ws,
+            heights: vec![0.0; rows * cols],
+            colors: vec![[0; 3]; rows * cols],
+        })
+    }
+
     /// Projects one or several world-frame clouds (several cameras) onto the workspace grid.
     pub fn from_clouds(clouds: &[&Cloud], ws: &Workspace, resolution: f64) -> Result<Heightmap> {
         let (rows, cols) = Self::shape(ws, resolution)?;

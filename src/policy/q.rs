@@ -303,15 +303,8 @@ mod tests {
     fn the_stroke_mask_leaves_out_the_pushes_that_would_stop_short_at_the_edge() {
         use crate::control::params::ControlConfig;
         let ws = crate::config::Workspace::default();
-        let (rows, cols) = crate::perception::heightmap::Heightmap::shape(&ws, 0.002).unwrap();
-        let h = crate::perception::heightmap::Heightmap {
-            rows,
-            cols,
-            resolution: 0.002,
-            workspace: ws,
-            heights: vec![0.0; rows * cols],
-            colors: vec![[0; 3]; rows * cols],
-        };
+        let h = crate::perception::heightmap::Heightmap::bare(&ws, 0.002).unwrap();
+        let (rows, cols) = (h.rows, h.cols);
         let mut c = ControlConfig {
             push_keep_inside: false,
             ..ControlConfig::default()
