@@ -59,26 +59,23 @@ pub fn push_surface(
 ) -> f64 {
     use crate::control::PushClear;
     let tip = local_max(h, x, y, 0.01);
-    if c.push_clear == PushClear::Tip {
+    // Half extents (along the stroke, across it) of the closed fingers and of the palm, where
+    // the rule looks under them.
+    let fingers =
+        (c.push_clear == PushClear::Hand).then_some((hand.height / 2.0, hand.finger_width));
+    let palm = (c.push_clear != PushClear::Tip && hand.palm[0] > 0.0)
+        .then_some((hand.palm[2] / 2.0, hand.palm[1] / 2.0));
+    let reach = [fingers, palm]
+        .iter()
+        .flatten()
+        .map(|e| e.0.hypot(e.1))
+        .fold(0.0, f64::max);
+    if reach == 0.0 || h.rows == 0 || h.cols == 0 {
         return tip;
     }
     let (cos, sin) = (theta.cos(), theta.sin());
-    // Half extents (along the stroke, across it) of the closed fingers and of the palm.
-    let fingers = if c.push_clear == PushClear::Hand {
-        (hand.height / 2.0, hand.finger_width)
-    } else {
-        (0.0, 0.0)
-    };
-    let palm = if hand.palm[0] > 0.0 {
-        (hand.palm[2] / 2.0, hand.palm[1] / 2.0)
-    } else {
-        (0.0, 0.0)
-    };
-    let inside = |e: (f64, f64), a: f64, b: f64| a.abs() <= e.0 && b.abs() <= e.1;
-    let reach = fingers.0.hypot(fingers.1).max(palm.0.hypot(palm.1));
-    if h.rows == 0 || h.cols == 0 {
-        return tip;
-    }
+    let inside =
+        |e: Option<(f64, f64)>, a: f64, b: f64| e.is_some_and(|e| a.abs() <= e.0 && b.abs() <= e.1);
     // The pixels of the square around the start that holds both (clamped to the map).
     let index = |t: f64, origin: f64, n: usize| {
         ((t - origin) / h.resolution)
