@@ -218,8 +218,12 @@ fn with_rest_over_bin_a_push_and_a_failed_grasp_end_over_the_bin() {
     let (world, _) = cube_world(&cfg, -0.5, 0.0);
     let mut ctl = controller(&cfg, world);
     let rest = ctl.rest().unwrap();
-    let (_, kin) = robot_setup(&cfg).unwrap();
-    let at = kin.fk(&rest).translation.vector;
+    assert_eq!(
+        ctl.rest().unwrap(),
+        rest,
+        "solved once, the same posture again"
+    );
+    let at = ctl.kin.fk(&rest).translation.vector;
     let bin = Vector3::from(cfg.control.bin);
     assert!(
         (at - bin).norm() < 1e-3,

@@ -73,6 +73,8 @@ pub struct Controller<R: Robot> {
     cfg: Config,
     dt: f64,
     home: Vec<f64>,
+    /// The rest posture over the bin, solved once on first use (`rest`).
+    rest_over_bin: std::cell::OnceCell<Vec<f64>>,
     speed: Vec<f64>,
     accel: Vec<f64>,
     state: RobotState,
@@ -117,6 +119,7 @@ impl<R: Robot> Controller<R> {
             cfg: cfg.clone(),
             dt,
             home: cfg.robot.home.clone(),
+            rest_over_bin: std::cell::OnceCell::new(),
             speed,
             accel,
             state: RobotState {
@@ -829,14 +832,18 @@ impl<R: Robot> Controller<R> {
     }
 
     /// Where a push and a failed grasp end: home, or with `control.rest_over_bin` the posture
-    /// over the bin that a held grasp's carry ends in (solved as the carry solves it).
+    /// over the bin that a held grasp's carry ends in (solved as the carry solves it, once: the
+    /// solve starts from the kinematics' fixed rest posture, so each call would give the same).
     pub fn rest(&self) -> Result<Vec<f64>> {
         let c = &self.cfg.control;
-        if c.rest_over_bin && !c.home_after_grasp {
-            self.kin.ik(&self.bin_pose(), &self.kin.ik)
-        } else {
-            Ok(self.home.clone())
+        if !(c.rest_over_bin && !c.home_after_grasp) {
+            return Ok(self.home.clone());
         }
+        if let Some(q) = self.rest_over_bin.get() {
+            return Ok(q.clone());
+        }
+        let q = self.kin.ik(&self.bin_pose(), &self.kin.ik)?;
+        Ok(self.rest_over_bin.get_or_init(|| q).clone())
     }
 
     /// The parked posture.
