@@ -8,17 +8,16 @@
 
 use std::sync::Arc;
 
-use crate::config::Config;
-use crate::control::{primitives, ControlLoop, Controller, Decided, DecisionTask};
+use crate::config::{Config, ControlConfig};
+use crate::control::{primitives, ControlLoop, Controller, Decided, DecisionTask, PushClear};
 use crate::error::{Error, Result};
-use crate::grasp::{self, GraspSearch};
+use crate::grasp::{self, GraspSearch, HandGeometry};
 use crate::perception::{self, camera::Camera, heightmap::Heightmap, raster};
 use crate::plant::{robot_setup, SimPlant};
 use crate::policy::{Action, Decision, Observation, Policy};
 use crate::rng::Seeds;
 use crate::robot::reach::top_down;
 use crate::robot::{Kinematics, RobotModel};
-use crate::scripted::push_surface;
 use crate::sim::scene::{self, Arrangement};
 use crate::sim::{RemovalReason, ShapeSet, World};
 use crate::viewer::{StepView, Viewer, BODY_FRAME_TICKS};
@@ -544,13 +543,7 @@ impl Env {
             Action::Push { pixel, rotation } => {
                 let [x, y] = check_pixel(*pixel)?;
                 let theta = theta(*rotation);
-                let start = primitives::PushStart {
-                    x,
-                    y,
-                    theta,
-                    surface: push_surface(h, x, y, theta, &self.search.hand, c),
-                    length: c.stroke_length(x, y, theta, &self.cfg.workspace),
-                };
+                let start = push_start(h, [x, y], theta, &self.search.hand, &self.cfg);
                 // A closed gripper pushes the same either way round: take the other closing
                 // sign when only that one is reachable.
                 let kin = &self.lp.ctl.kin;
@@ -648,5 +641,149 @@ impl Env {
     /// The empty-table heightmap test: whether anything stands in the workspace.
     pub fn heightmap_empty(h: &Heightmap) -> bool {
         h.heights.iter().all(|v| v.is_nan() || *v < 0.01)
+    }
+}
+
+/// The push primitive's start for a push action at (x, y) along `theta` (rad): where the
+/// fingertips come down (`push_surface`) and the stroke's length. The environment executes it;
+/// `decide` prints it.
+pub fn push_start(
+    h: &Heightmap,
+    [x, y]: [f64; 2],
+    theta: f64,
+    hand: &HandGeometry,
+    cfg: &Config,
+) -> primitives::PushStart {
+    primitives::PushStart {
+        x,
+        y,
+        theta,
+        surface: push_surface(h, x, y, theta, hand, &cfg.control),
+        length: cfg.control.stroke_length(x, y, theta, &cfg.workspace),
+    }
+}
+
+/// The surface a push's fingertips come down to at (x, y) when the push runs along `theta`
+/// (rad): [`Heightmap::max_within`] 1 cm, and as `control.push_clear` says, `depth` lower, the
+/// highest point under the palm above the fingers (`palm[1]` across the stroke, `palm[2]`
+/// along it; none with a palm of zero depth), and the highest under the closed fingers
+/// (`2 × finger_width` across, `height` along), so that the hand's way straight down lands on
+/// nothing but the table or what it then pushes (docs/decisions.md "A push comes down clear
+/// of its hand").
+fn push_surface(
+    h: &Heightmap,
+    x: f64,
+    y: f64,
+    theta: f64,
+    hand: &HandGeometry,
+    c: &ControlConfig,
+) -> f64 {
+    let tip = h.max_within(x, y, 0.01);
+    // Half extents (along the stroke, across it) of the closed fingers and of the palm, where
+    // the rule looks under them.
+    let fingers =
+        (c.push_clear == PushClear::Hand).then_some((hand.height / 2.0, hand.finger_width));
+    let palm = (c.push_clear != PushClear::Tip && hand.palm[0] > 0.0)
+        .then_some((hand.palm[2] / 2.0, hand.palm[1] / 2.0));
+    let reach = [fingers, palm]
+        .iter()
+        .flatten()
+        .map(|e| e.0.hypot(e.1))
+        .fold(0.0, f64::max);
+    if reach == 0.0 || h.rows == 0 || h.cols == 0 {
+        return tip;
+    }
+    let (cos, sin) = (theta.cos(), theta.sin());
+    let inside =
+        |e: Option<(f64, f64)>, a: f64, b: f64| e.is_some_and(|e| a.abs() <= e.0 && b.abs() <= e.1);
+    // The pixels of the square around the start that holds both (clamped to the map).
+    let index = |t: f64, origin: f64, n: usize| {
+        ((t - origin) / h.resolution)
+            .floor()
+            .clamp(0.0, (n - 1) as f64) as usize
+    };
+    let (ox, oy) = (h.workspace.x[0], h.workspace.y[0]);
+    let (r0, r1) = (index(y - reach, oy, h.rows), index(y + reach, oy, h.rows));
+    let (c0, c1) = (index(x - reach, ox, h.cols), index(x + reach, ox, h.cols));
+    let mut best = tip;
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            let v = h.heights[row * h.cols + col] as f64;
+            if !v.is_finite() {
+                continue;
+            }
+            let [wx, wy] = h.world_of(row, col);
+            let (dx, dy) = (wx - x, wy - y);
+            let (a, b) = (dx * cos + dy * sin, -dx * sin + dy * cos);
+            if inside(fingers, a, b) {
+                best = best.max(v);
+            } else if inside(palm, a, b) {
+                best = best.max(v - hand.depth);
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Workspace;
+
+    /// A default-workspace heightmap at 2 mm, the table bare, with boxes of `(x, y, half
+    /// size, height)` standing on it.
+    fn table(boxes: &[(f64, f64, f64, f32)]) -> Heightmap {
+        let mut h = Heightmap::bare(&Workspace::default(), 0.002).unwrap();
+        for r in 0..h.rows {
+            for c in 0..h.cols {
+                let [x, y] = h.world_of(r, c);
+                for (bx, by, s, z) in boxes {
+                    if (x - bx).abs() <= *s && (y - by).abs() <= *s {
+                        h.heights[r * h.cols + c] = *z;
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn a_push_comes_down_clear_of_what_stands_under_its_palm() {
+        let hand = HandGeometry::robotiq_pinch();
+        let with = |push_clear| ControlConfig {
+            push_clear,
+            ..ControlConfig::default()
+        };
+        let (off, palm, on) = (
+            with(PushClear::Tip),
+            with(PushClear::Palm),
+            with(PushClear::Hand),
+        );
+        let (x, y) = (-0.5, 0.0);
+        // A 20 cm tall box 4–6 cm to the side of a push along +x: under the palm (6 cm either
+        // side of the stroke), beside the fingers.
+        let h = table(&[(x, y + 0.05, 0.01, 0.20)]);
+        assert_eq!(push_surface(&h, x, y, 0.0, &hand, &off), 0.0);
+        for c in [&palm, &on] {
+            let s = push_surface(&h, x, y, 0.0, &hand, c);
+            assert!((s - (0.20 - hand.depth)).abs() < 1e-6, "{s}");
+        }
+        // Pushing along +y the same box is ahead of the fingers, 4 cm from the start: past
+        // the palm's 3.5 cm along the stroke, so it is what the push moves, not under it.
+        assert_eq!(
+            push_surface(&h, x, y, std::f64::consts::FRAC_PI_2, &hand, &on),
+            0.0
+        );
+        // A low block (2 cm) under the palm does not reach it; under the fingers, 14 mm ahead
+        // of the start, it does ("hand"), beyond the 1 cm the tip looks at ("palm", "tip").
+        let low = table(&[(x, y + 0.05, 0.01, 0.02)]);
+        assert_eq!(push_surface(&low, x, y, 0.0, &hand, &on), 0.0);
+        let under = table(&[(x + 0.014, y, 0.0015, 0.02)]);
+        assert!((push_surface(&under, x, y, 0.0, &hand, &on) - 0.02).abs() < 1e-6);
+        assert_eq!(push_surface(&under, x, y, 0.0, &hand, &off), 0.0);
+        assert_eq!(push_surface(&under, x, y, 0.0, &hand, &palm), 0.0);
+        // A start at the map's corner looks only at the pixels there are.
+        let [cx, cy] = [h.workspace.x[0], h.workspace.y[0]];
+        assert_eq!(push_surface(&h, cx, cy, 0.0, &hand, &on), 0.0);
     }
 }

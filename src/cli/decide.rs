@@ -157,11 +157,11 @@ pub fn decide(mut cfg: Config, a: DecideArgs) -> Result<()> {
         Action::Push { pixel, rotation } | Action::GraspTopDown { pixel, rotation } => {
             let [x, y] = h.world_of(pixel.0, pixel.1);
             let th = std::f64::consts::TAU * *rotation as f64 / obs.rotations.max(1) as f64;
-            let z = pushgrasp::scripted::push_surface(h, x, y, th, &cfg.grasp.hand, &cfg.control);
+            let s = pushgrasp::env::push_start(h, [x, y], th, &cfg.grasp.hand, &cfg);
             let p = PushOut {
-                start: [x, y, z],
+                start: [x, y, s.surface],
                 direction: [th.cos(), th.sin(), 0.0],
-                length_m: cfg.control.stroke_length(x, y, th, &cfg.workspace),
+                length_m: s.length,
                 rotation: *rotation,
                 pixel: *pixel,
             };

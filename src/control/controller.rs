@@ -836,7 +836,8 @@ impl<R: Robot> Controller<R> {
     /// solve starts from the kinematics' fixed rest posture, so each call would give the same).
     pub fn rest(&self) -> Result<Vec<f64>> {
         let c = &self.cfg.control;
-        if !(c.rest_over_bin && !c.home_after_grasp) {
+        let over_bin = c.rest_over_bin && !c.home_after_grasp;
+        if !over_bin {
             return Ok(self.home.clone());
         }
         if let Some(q) = self.rest_over_bin.get() {

@@ -37,7 +37,7 @@ pub struct ControlConfig {
     /// offered to the learned policies (their push maps mask them), m. Default 0.05.
     pub push_min_stroke_m: f64,
     /// What a push's way straight down onto its start must clear
-    /// ([`crate::scripted::push_surface`]): "tip" (the highest point within 1 cm of the
+    /// ([`crate::env::push_start`]): "tip" (the highest point within 1 cm of the
     /// start, as before), "palm" (also, 6 cm lower, what stands under the palm above the
     /// fingers) or "hand" (also what stands under the closed fingers' whole 30 × 24 mm).
     /// Default "palm" (docs/decisions.md "A push comes down clear of its hand").

@@ -166,7 +166,7 @@ pub struct PushStart {
     pub y: f64,
     /// Direction, rad counter-clockwise about +z from +x.
     pub theta: f64,
-    /// The surface the fingertips come down to, m (`scripted::push_surface`).
+    /// The surface the fingertips come down to, m (`env::push_start`).
     pub surface: f64,
     /// The stroke's length, m (`ControlConfig::stroke_length`).
     pub length: f64,

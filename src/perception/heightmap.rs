@@ -56,6 +56,27 @@ impl Heightmap {
         })
     }
 
+    /// The highest value within `radius` (m) of (x, y), 0 when empty or outside the map.
+    pub fn max_within(&self, x: f64, y: f64, radius: f64) -> f64 {
+        let r = (radius / self.resolution).ceil() as i64;
+        let Some((row, col)) = self.pixel_of(x, y) else {
+            return 0.0;
+        };
+        let mut best = 0.0f32;
+        for dr in -r..=r {
+            for dc in -r..=r {
+                let (rr, cc) = (row as i64 + dr, col as i64 + dc);
+                if rr >= 0 && cc >= 0 && (rr as usize) < self.rows && (cc as usize) < self.cols {
+                    let v = self.heights[rr as usize * self.cols + cc as usize];
+                    if v > best {
+                        best = v;
+                    }
+                }
+            }
+        }
+        best as f64
+    }
+
     /// Projects one or several world-frame clouds (several cameras) onto the workspace grid.
     pub fn from_clouds(clouds: &[&Cloud], ws: &Workspace, resolution: f64) -> Result<Heightmap> {
         let (rows, cols) = Self::shape(ws, resolution)?;
