@@ -58,23 +58,17 @@ impl Heightmap {
 
     /// The highest value within `radius` (m) of (x, y), 0 when empty or outside the map.
     pub fn max_within(&self, x: f64, y: f64, radius: f64) -> f64 {
-        let r = (radius / self.resolution).ceil() as i64;
         let Some((row, col)) = self.pixel_of(x, y) else {
             return 0.0;
         };
-        let mut best = 0.0f32;
-        for dr in -r..=r {
-            for dc in -r..=r {
-                let (rr, cc) = (row as i64 + dr, col as i64 + dc);
-                if rr >= 0 && cc >= 0 && (rr as usize) < self.rows && (cc as usize) < self.cols {
-                    let v = self.heights[rr as usize * self.cols + cc as usize];
-                    if v > best {
-                        best = v;
-                    }
-                }
-            }
+        if radius < 0.0 {
+            return 0.0;
         }
-        best as f64
+        let r = (radius / self.resolution).ceil() as usize;
+        let (c0, c1) = (col.saturating_sub(r), (col + r).min(self.cols - 1));
+        (row.saturating_sub(r)..=(row + r).min(self.rows - 1))
+            .flat_map(|rr| &self.heights[rr * self.cols + c0..=rr * self.cols + c1])
+            .fold(0.0f32, |best, &v| if v > best { v } else { best }) as f64
     }
 
     /// Projects one or several world-frame clouds (several cameras) onto the workspace grid.
