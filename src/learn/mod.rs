@@ -8,4 +8,4 @@ pub mod params;
 pub mod replay;
 
 pub use log::{read_log, rolling_grasp_success, LogLine, Method, WINDOW};
-pub use params::{GraspLabel, PushExplore, TrainConfig};
+pub use params::{GraspLabel, PushExplore, TrainConfig, LOST_PUSH_PIXELS};

@@ -49,14 +49,20 @@ pub struct TrainConfig {
     /// A push after which the heightmap's footprint (pixels higher than `change.min_delta_m`)
     /// shrank by more than this many pixels is labelled as one that changed nothing (0, no
     /// future value): it pushed an object out of the workspace or over its edge, which the
-    /// camera sees. 0: off (the paper's rule, a change is a change). Default 0 (not written
-    /// when 0, so existing configuration hashes and resumed runs are unchanged).
-    #[serde(skip_serializing_if = "is_zero")]
+    /// camera sees. 0: off (the paper's rule, a change is a change). Default
+    /// [`LOST_PUSH_PIXELS`] (not written when default, so a default configuration's hash is
+    /// the one it had before; a run's `config.toml` from before the default, which left 0
+    /// out, resumes with 200 unless `lost_push_pixels = 0` is added to it).
+    #[serde(skip_serializing_if = "is_default_lost")]
     pub lost_push_pixels: u64,
 }
 
-fn is_zero(v: &u64) -> bool {
-    *v == 0
+/// `train.lost_push_pixels`'s default: what the shipped models were trained with
+/// (docs/decisions.md "A push that loses what it moved").
+pub const LOST_PUSH_PIXELS: u64 = 200;
+
+fn is_default_lost(v: &u64) -> bool {
+    *v == LOST_PUSH_PIXELS
 }
 
 /// Where an exploring push goes (`train.push_explore`).
@@ -118,7 +124,7 @@ impl Default for TrainConfig {
             snapshot_every: 250,
             grasp_label: GraspLabel::Lift,
             push_explore: PushExplore::Uniform,
-            lost_push_pixels: 0,
+            lost_push_pixels: LOST_PUSH_PIXELS,
         }
     }
 }
@@ -214,17 +220,21 @@ mod tests {
     }
 
     #[test]
-    fn a_push_that_took_footprint_out_of_view_counts_as_no_change_only_when_asked() {
+    fn a_push_that_took_footprint_out_of_view_counts_as_no_change_unless_switched_off() {
         let d = TrainConfig::default();
         assert!(!toml::to_string(&d).unwrap().contains("lost_push_pixels"));
-        assert!(d.push_counts(true, 10_000) && !d.push_counts(false, 0));
-        let t: TrainConfig = toml::from_str("lost_push_pixels = 150").unwrap();
-        assert!(toml::to_string(&t)
-            .unwrap()
-            .contains("lost_push_pixels = 150"));
-        assert!(t.push_counts(true, 150));
-        assert!(!t.push_counts(true, 151));
-        assert!(!t.push_counts(false, 0));
+        assert!(d.push_counts(true, LOST_PUSH_PIXELS));
+        assert!(!d.push_counts(true, LOST_PUSH_PIXELS + 1));
+        assert!(!d.push_counts(false, 0));
+        // Another threshold and 0 (off, the paper's rule) are written, and read back as written.
+        for (v, counts_all) in [(150, false), (0, true)] {
+            let t: TrainConfig = toml::from_str(&format!("lost_push_pixels = {v}")).unwrap();
+            let text = toml::to_string(&t).unwrap();
+            assert!(text.contains(&format!("lost_push_pixels = {v}")), "{text}");
+            assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), t);
+            assert_eq!(t.push_counts(true, 10_000), counts_all);
+            assert!(t.push_counts(true, 150) && !t.push_counts(false, 0));
+        }
         let e = toml::from_str::<TrainConfig>("lost_push_pixels = -1").unwrap_err();
         assert!(e.to_string().contains("lost_push_pixels"), "{e}");
     }
