@@ -532,8 +532,15 @@ pub fn write(
                 .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
                 .and_then(|v| v["method"].as_str().map(String::from))
                 .unwrap_or_else(|| r.display().to_string());
-            logs.push((name, crate::learn::read_log(r)?));
+            logs.push((name, r, crate::learn::read_log(r)?));
         }
+        let methods: Vec<&str> = cells
+            .iter()
+            .filter_map(|c| c.entry.method.as_deref())
+            .collect();
+        in_methods_order(&mut logs, &methods, |(name, _, _)| name);
+        let (runs, logs): (Vec<&PathBuf>, Vec<(String, Vec<crate::learn::LogLine>)>) =
+            logs.into_iter().map(|(n, r, l)| (r, (n, l))).unzip();
         let png = out.join("curves.png");
         crate::learn::curves::overlay(&logs, &png)?;
         md += "## Training curves\n\n![grasp success over a 200-action window](curves.png)\n\n";
@@ -561,6 +568,18 @@ pub fn write(
         rows: rows.into_iter().map(|(_, r)| r).collect(),
         incomplete,
     })
+}
+
+/// Sorts `items` by where their method first appears in `methods` (the models' order, which
+/// Fig. 4 draws its lines in), unknown ones last, so a method keeps its colour in every figure.
+fn in_methods_order<T>(items: &mut [T], methods: &[&str], method: impl Fn(&T) -> &str) {
+    let rank = |name: &str| {
+        methods
+            .iter()
+            .position(|m| *m == name)
+            .unwrap_or(usize::MAX)
+    };
+    items.sort_by_key(|t| rank(method(t)));
 }
 
 /// AE and GS against N per policy, and the table of the same numbers.
@@ -626,6 +645,14 @@ mod tests {
             pooled_ae: Some(ae),
             paper: None,
         }
+    }
+
+    #[test]
+    fn training_curves_follow_the_models_order() {
+        let methods = ["ours-push-reward", "ours", "ours", "vpg"];
+        let mut runs = vec!["vpg", "mine", "ours", "ours-push-reward"];
+        in_methods_order(&mut runs, &methods, |r| r);
+        assert_eq!(runs, ["ours-push-reward", "ours", "vpg", "mine"]);
     }
 
     #[test]
