@@ -4,6 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::{all_positive, bad};
 use crate::error::Result;
+use crate::learn::Method;
 
 /// Online Q-learning (paper III-A; VPG's schedule where the paper is silent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,21 +50,19 @@ pub struct TrainConfig {
     /// A push after which the heightmap's footprint (pixels higher than `change.min_delta_m`)
     /// shrank by more than this many pixels is labelled as one that changed nothing (0, no
     /// future value): it pushed an object out of the workspace or over its edge, which the
-    /// camera sees. 0: off (the paper's rule, a change is a change). Default
-    /// [`LOST_PUSH_PIXELS`] (not written when default, so a default configuration's hash is
-    /// the one it had before; a run's `config.toml` from before the default, which left 0
-    /// out, resumes with 200 unless `lost_push_pixels = 0` is added to it).
-    #[serde(skip_serializing_if = "is_default_lost")]
-    pub lost_push_pixels: u64,
+    /// camera sees. 0: off (the paper's rule, a change is a change). Left out: the method's
+    /// own rule ([`TrainConfig::lost_push_pixels`]: [`LOST_PUSH_PIXELS`] for "ours" and
+    /// "ours-push-reward", 0 for "vpg", VPG's published rule), and not written, so a default
+    /// configuration's hash is the one it had before. A run's `config.toml` from before, which
+    /// left 0 out, resumes an "ours" run with 200 unless `lost_push_pixels = 0` is added.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lost_push_pixels: Option<u64>,
 }
 
-/// `train.lost_push_pixels`'s default: what the shipped models were trained with
-/// (docs/decisions.md "A push that loses what it moved").
+/// `train.lost_push_pixels` for the paper's method and its ablation when the config leaves it
+/// out: what the shipped models were trained with (docs/decisions.md "A push that loses what
+/// it moved").
 pub const LOST_PUSH_PIXELS: u64 = 200;
-
-fn is_default_lost(v: &u64) -> bool {
-    *v == LOST_PUSH_PIXELS
-}
 
 /// Where an exploring push goes (`train.push_explore`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -124,7 +123,7 @@ impl Default for TrainConfig {
             snapshot_every: 250,
             grasp_label: GraspLabel::Lift,
             push_explore: PushExplore::Uniform,
-            lost_push_pixels: LOST_PUSH_PIXELS,
+            lost_push_pixels: None,
         }
     }
 }
@@ -136,9 +135,18 @@ impl TrainConfig {
     }
 
     /// Whether a push that `changed` the scene and took `vanished_pixels` of its footprint
-    /// out of view earns a changed push's label (`lost_push_pixels`).
-    pub fn push_counts(&self, changed: bool, vanished_pixels: u64) -> bool {
-        changed && (self.lost_push_pixels == 0 || vanished_pixels <= self.lost_push_pixels)
+    /// out of view earns a changed push's label under `method` (`lost_push_pixels`).
+    pub fn push_counts(&self, method: Method, changed: bool, vanished_pixels: u64) -> bool {
+        let most = self.lost_push_pixels(method);
+        changed && (most == 0 || vanished_pixels <= most)
+    }
+
+    /// `lost_push_pixels` as `method` trains with it: the config's, else the method's own.
+    pub fn lost_push_pixels(&self, method: Method) -> u64 {
+        self.lost_push_pixels.unwrap_or(match method {
+            Method::Ours | Method::OursPushReward => LOST_PUSH_PIXELS,
+            Method::Vpg => 0,
+        })
     }
 
     pub(crate) fn validate(&self, o: &str) -> Result<()> {
@@ -220,20 +228,29 @@ mod tests {
     }
 
     #[test]
-    fn a_push_that_took_footprint_out_of_view_counts_as_no_change_unless_switched_off() {
+    fn a_push_that_took_footprint_out_of_view_counts_as_no_change_by_the_methods_rule() {
         let d = TrainConfig::default();
         assert!(!toml::to_string(&d).unwrap().contains("lost_push_pixels"));
-        assert!(d.push_counts(true, LOST_PUSH_PIXELS));
-        assert!(!d.push_counts(true, LOST_PUSH_PIXELS + 1));
-        assert!(!d.push_counts(false, 0));
-        // Another threshold and 0 (off, the paper's rule) are written, and read back as written.
-        for (v, counts_all) in [(150, false), (0, true)] {
+        for m in [Method::Ours, Method::OursPushReward] {
+            assert_eq!(d.lost_push_pixels(m), LOST_PUSH_PIXELS);
+            assert!(d.push_counts(m, true, LOST_PUSH_PIXELS));
+            assert!(!d.push_counts(m, true, LOST_PUSH_PIXELS + 1));
+            assert!(!d.push_counts(m, false, 0));
+        }
+        // VPG keeps its published rule: a change is a change.
+        assert_eq!(d.lost_push_pixels(Method::Vpg), 0);
+        assert!(d.push_counts(Method::Vpg, true, 10_000));
+        // A value set is written, read back as written, and holds for every method.
+        for (v, counts_all) in [(150, false), (0, true), (LOST_PUSH_PIXELS, false)] {
             let t: TrainConfig = toml::from_str(&format!("lost_push_pixels = {v}")).unwrap();
             let text = toml::to_string(&t).unwrap();
             assert!(text.contains(&format!("lost_push_pixels = {v}")), "{text}");
             assert_eq!(toml::from_str::<TrainConfig>(&text).unwrap(), t);
-            assert_eq!(t.push_counts(true, 10_000), counts_all);
-            assert!(t.push_counts(true, 150) && !t.push_counts(false, 0));
+            for m in [Method::Ours, Method::OursPushReward, Method::Vpg] {
+                assert_eq!(t.lost_push_pixels(m), v);
+                assert_eq!(t.push_counts(m, true, 10_000), counts_all);
+                assert!(t.push_counts(m, true, 150) && !t.push_counts(m, false, 0));
+            }
         }
         let e = toml::from_str::<TrainConfig>("lost_push_pixels = -1").unwrap_err();
         assert!(e.to_string().contains("lost_push_pixels"), "{e}");

@@ -117,6 +117,11 @@ fn a_short_run_writes_its_records_and_a_resumed_run_equals_an_uninterrupted_one(
         serde_json::from_str(&std::fs::read_to_string(a.join("final.ot.meta.json")).unwrap())
             .unwrap();
     assert_eq!(meta["training"]["method"], "ours");
+    // The config leaves `lost_push_pixels` out: the paper's method takes pushgrasp's rule.
+    assert_eq!(
+        meta["training"]["lost_push_pixels"],
+        pushgrasp::learn::LOST_PUSH_PIXELS
+    );
     assert_eq!(meta["observation"]["heightmap_rows"], 224);
     // The curve is a picture with something on it.
     let img = image::open(a.join("curves.png")).unwrap().to_rgb8();
@@ -470,6 +475,8 @@ fn vpg_trains_top_down_grasps_and_resumes_bitwise() {
         .any(|l| matches!(l.act, pushgrasp::policy::Action::GraspTopDown { .. })));
     let meta = pushgrasp::policy::spec::read_meta(&a.join("final.ot")).unwrap();
     assert_eq!(meta.spec.architecture, pushgrasp::policy::Architecture::Vpg);
+    // ... and VPG its published one (a change is a change).
+    assert_eq!(meta.training.as_ref().unwrap().lost_push_pixels, 0);
     train_method("vpg", &cfg, &b, 3, false);
     train_method("vpg", &cfg, &b, 6, true);
     assert_eq!(timeless(&log), timeless(&read_log(&b).unwrap()));

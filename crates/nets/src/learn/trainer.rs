@@ -677,9 +677,13 @@ impl Trainer {
         let t0 = Instant::now();
         let mut line = p.line;
         let h = self.replay.staged(line.action)?;
-        // A push that lost what it moved counts as one that changed nothing (when asked).
+        // A push that lost what it moved counts as one that changed nothing (the method's rule,
+        // or the config's).
         let changed = match line.primitive {
-            PrimitiveKind::Push => self.tc.push_counts(line.changed, line.vanished_pixels),
+            PrimitiveKind::Push => {
+                self.tc
+                    .push_counts(self.opts.method, line.changed, line.vanished_pixels)
+            }
             PrimitiveKind::Grasp => line.changed,
         };
         // The future value is needed only where the rule bootstraps.
@@ -801,7 +805,7 @@ impl Trainer {
             push_reward: self.opts.method.push_reward() as f64,
             grasp_label: self.tc.grasp_label,
             push_explore: self.tc.push_explore,
-            lost_push_pixels: self.tc.lost_push_pixels,
+            lost_push_pixels: self.tc.lost_push_pixels(self.opts.method),
             gamma: self.tc.gamma,
             actions: self.state.actions,
             seed: self.cfg.seed,
