@@ -173,7 +173,7 @@ pub fn decide_on_frames(
     let wanted = policy.ranks_candidates().then_some(&search);
     let (mut obs, _) = policy_observation(perceived, cfg, wanted, sampling)?;
     let ranked = policy.ranked(&obs);
-    let d = executable_choice(&mut obs, ranked, &kin, &search);
+    let d = executable_choice(&mut obs, ranked, &kin, &search, cfg);
     Ok((obs, d))
 }
 
@@ -220,7 +220,8 @@ impl DecisionTask<SimPlant> for PolicyTask<'_> {
         let t0 = std::time::Instant::now();
         let ranked = self.policy.ranked(&obs);
         let t1 = std::time::Instant::now();
-        let d = executable_choice(&mut obs, ranked, self.perceive.kin, self.perceive.search);
+        let p = &self.perceive;
+        let d = executable_choice(&mut obs, ranked, p.kin, p.search, p.cfg);
         self.wall.policy_ms = ms(t1 - t0);
         self.wall.nets_ms = self.policy.q_values().map_or(0.0, |q| q.nets_ms);
         self.wall.executable_ms = ms(t1.elapsed());
@@ -249,19 +250,26 @@ pub fn topdown_pose(
 /// solves; the ranked list can hold thousands).
 pub const MAX_REACH_CHECKS: usize = 64;
 
+/// Pushes checked for reachability per decision, at most.
+pub const MAX_PUSH_CHECKS: usize = 16;
+
 /// The first of `ranked` the arm can execute: a grasp candidate is checked (pre-grasp, approach
 /// line, lift) and replaced in `obs` by its executable form, a top-down grasp (VPG's) checked the
-/// same way at the pose the primitive closes at; an unreachable one gives way to the next.
-/// Pushes are taken as they are (the push primitive picks its reachable closing sign). When no
-/// grasp is executable and the list holds no push, the best cluster push.
+/// same way at the pose the primitive closes at, a push as the controller will run it (its
+/// approach, the line down and the stroke, [`primitives::push_executable`]); an unreachable one
+/// gives way to the next. When nothing in the list is executable, the best cluster push.
 pub fn executable_choice(
     obs: &mut Observation,
     ranked: Vec<Decision>,
     kin: &Kinematics,
     search: &GraspSearch,
+    cfg: &Config,
 ) -> Decision {
     let natural = kin.fk(&kin.rest).rotation * nalgebra::Vector3::y();
     let mut checks = 0;
+    // Push starts found unreachable, with their rotation: a push of the same rotation within
+    // 2 cm of one is skipped unchecked (its approach would fail alike).
+    let mut failed_pushes: Vec<([f64; 2], usize)> = Vec::new();
     // Hands next to one found unreachable (1 cm, 15°) are skipped unchecked: the budget then
     // covers the whole ranked list's variety rather than one cluster of near-copies.
     let mut failed: Vec<nalgebra::Isometry3<f64>> = Vec::new();
@@ -275,9 +283,43 @@ pub fn executable_choice(
         }
         // The hand to check, and its symmetric form (a candidate's executable form may be it).
         let (pose, other) = match d.action {
-            Action::Push { .. } => {
-                tracing::debug!(candidates = obs.candidates.len(), checks, "push chosen");
-                return d;
+            Action::Push { pixel, rotation } => {
+                if failed_pushes.len() >= MAX_PUSH_CHECKS
+                    || pixel.0 >= obs.heightmap.rows
+                    || pixel.1 >= obs.heightmap.cols
+                {
+                    continue;
+                }
+                let xy = obs.heightmap.world_of(pixel.0, pixel.1);
+                let near_failed = |(f, k): &([f64; 2], usize)| {
+                    *k == rotation && (f[0] - xy[0]).hypot(f[1] - xy[1]) < 0.02
+                };
+                if failed_pushes.iter().any(near_failed) {
+                    continue;
+                }
+                let theta = std::f64::consts::TAU * rotation as f64 / obs.rotations.max(1) as f64;
+                let start = push_start(&obs.heightmap, xy, theta, &search.hand, cfg);
+                let tip = search.hand.centre_from_tip;
+                let c = &cfg.control;
+                let sign = primitives::push_closing(kin, &start, tip, &natural, c);
+                let long_enough = !c.push_keep_inside || start.length >= c.push_min_stroke_m - 1e-9;
+                if long_enough && primitives::push_executable(kin, &start, tip, &sign, c) {
+                    tracing::debug!(
+                        candidates = obs.candidates.len(),
+                        checks,
+                        pushes_unreachable = failed_pushes.len(),
+                        "push chosen"
+                    );
+                    return d;
+                }
+                tracing::debug!(
+                    ?pixel,
+                    rotation,
+                    long_enough,
+                    "push not executable: the next is taken"
+                );
+                failed_pushes.push((xy, rotation));
+                continue;
             }
             Action::Grasp { candidate } => match obs.candidates.get(candidate) {
                 Some(g) => (g.pose, Some(g.flipped().pose)),
@@ -544,16 +586,7 @@ impl Env {
                 let [x, y] = check_pixel(*pixel)?;
                 let theta = theta(*rotation);
                 let start = push_start(h, [x, y], theta, &self.search.hand, &self.cfg);
-                // A closed gripper pushes the same either way round: take the other closing
-                // sign when only that one is reachable.
-                let kin = &self.lp.ctl.kin;
-                let sign = if !primitives::push_reachable(kin, &start, tip, &natural, c)
-                    && primitives::push_reachable(kin, &start, tip, &-natural, c)
-                {
-                    -natural
-                } else {
-                    natural
-                };
+                let sign = primitives::push_closing(&self.lp.ctl.kin, &start, tip, &natural, c);
                 primitives::push(&start, tip, &rest, &sign, c)
             }
             Action::Grasp { candidate } => {
@@ -659,8 +692,74 @@ pub fn push_start(
         y,
         theta,
         surface: push_surface(h, x, y, theta, hand, &cfg.control),
-        length: cfg.control.stroke_length(x, y, theta, &cfg.workspace),
+        length: push_length(h, [x, y], theta, hand, cfg),
     }
+}
+
+/// How far inside the workspace's edge what a push moves must end, m
+/// (`control.push_keep_pushed_inside`).
+const PUSHED_MARGIN_M: f64 = 0.01;
+/// Gaps along the stroke's line narrower than this join what lies on either side into one
+/// pushed run, m (a push moves a row of touching objects together).
+const PUSHED_GAP_M: f64 = 0.015;
+
+/// The stroke of a push from (x, y) along `theta`: [`crate::control::params::Strokes::length`],
+/// and with `control.push_keep_pushed_inside` no longer than leaves what it meets inside the
+/// workspace: the fingers' corridor (`hand.finger_width` either side of the line) is walked
+/// from the start; the first occupied point within the stroke, s₀, starts the pushed run, which
+/// goes on along the line while the gaps are under [`PUSHED_GAP_M`] to its far end s₁; pushed
+/// by L − s₀ it must end [`PUSHED_MARGIN_M`] inside the edge, so L ≤ s₀ + edge − margin − s₁.
+fn push_length(
+    h: &Heightmap,
+    [x, y]: [f64; 2],
+    theta: f64,
+    hand: &HandGeometry,
+    cfg: &Config,
+) -> f64 {
+    let c = &cfg.control;
+    let length = c.stroke_length(x, y, theta, &cfg.workspace);
+    if !(c.push_keep_inside && c.push_keep_pushed_inside) || h.rows == 0 || h.cols == 0 {
+        return length;
+    }
+    let (cos, sin) = (theta.cos(), theta.sin());
+    // The distance along the line to the workspace's edge.
+    let ws = &cfg.workspace;
+    let room = |p: f64, d: f64, lo: f64, hi: f64| {
+        if d > 1e-9 {
+            (hi - p) / d
+        } else if d < -1e-9 {
+            (lo - p) / d
+        } else {
+            f64::INFINITY
+        }
+    };
+    let edge = room(x, cos, ws.x[0], ws.x[1]).min(room(y, sin, ws.y[0], ws.y[1]));
+    let step = h.resolution;
+    let across = (hand.finger_width / step).ceil() as i64;
+    let occupied = |s: f64| {
+        (-across..=across).any(|k| {
+            let t = k as f64 * step;
+            h.pixel_of(x + s * cos - t * sin, y + s * sin + t * cos)
+                .is_some_and(|(r, col)| h.heights[r * h.cols + col] > crate::policy::q::OCCUPIED)
+        })
+    };
+    let samples = (edge.max(0.0) / step).floor() as usize;
+    let at = |k: usize| k as f64 * step;
+    let Some(first) = (0..=samples)
+        .take_while(|k| at(*k) <= length)
+        .find(|k| occupied(at(*k)))
+    else {
+        return length;
+    };
+    let mut last = first;
+    for k in first + 1..=samples {
+        if occupied(at(k)) {
+            last = k;
+        } else if at(k) - at(last) >= PUSHED_GAP_M {
+            break;
+        }
+    }
+    length.min((at(first) + edge - PUSHED_MARGIN_M - at(last)).max(0.0))
 }
 
 /// The surface a push's fingertips come down to at (x, y) when the push runs along `theta`
@@ -785,5 +884,35 @@ mod tests {
         // A start at the map's corner looks only at the pixels there are.
         let [cx, cy] = [h.workspace.x[0], h.workspace.y[0]];
         assert_eq!(push_surface(&h, cx, cy, 0.0, &hand, &on), 0.0);
+    }
+
+    #[test]
+    fn a_push_is_cut_short_so_that_what_it_meets_stays_inside() {
+        let hand = HandGeometry::robotiq_pinch();
+        let mut cfg = Config::default();
+        let ws = cfg.workspace;
+        let y = 0.0;
+        // Along +x toward the edge, starting 20 cm from it: the fingers alone may go 15 cm
+        // (5 cm margin) and the stroke is the full 10 cm.
+        let x = ws.x[1] - 0.20;
+        let bare = table(&[]);
+        assert!((push_length(&bare, [x, y], 0.0, &hand, &cfg) - 0.10).abs() < 1e-9);
+        // A 10 cm box whose near side is 2 cm ahead: pushed 10 cm its far side would end 2 cm
+        // past the edge; the stroke stops with it 1 cm inside: 2 + 20 - 1 - 12 = 9 cm.
+        let near = table(&[(x + 0.07, y, 0.05, 0.05)]);
+        let l = push_length(&near, [x, y], 0.0, &hand, &cfg);
+        assert!((l - 0.09).abs() < 0.005, "{l}");
+        // A row of touching boxes to the edge leaves nothing: the push would shove it off.
+        let row = table(&[(x + 0.07, y, 0.05, 0.05), (x + 0.165, y, 0.045, 0.03)]);
+        assert!(push_length(&row, [x, y], 0.0, &hand, &cfg) < 0.02);
+        // A box beyond a gap of 3 cm is not part of what the push moves first.
+        let apart = table(&[(x + 0.03, y, 0.01, 0.05), (x + 0.17, y, 0.02, 0.03)]);
+        assert!((push_length(&apart, [x, y], 0.0, &hand, &cfg) - 0.10).abs() < 1e-9);
+        // Away from the line (5 cm to the side) a box is not met.
+        let beside = table(&[(x + 0.07, y + 0.06, 0.01, 0.05)]);
+        assert!((push_length(&beside, [x, y], 0.0, &hand, &cfg) - 0.10).abs() < 1e-9);
+        // Off: the fingers' rule alone.
+        cfg.control.push_keep_pushed_inside = false;
+        assert!((push_length(&near, [x, y], 0.0, &hand, &cfg) - 0.10).abs() < 1e-9);
     }
 }

@@ -670,21 +670,66 @@ fn an_unreachable_top_down_grasp_gives_way_to_the_next_ranked() {
         action: Action::GraspTopDown { pixel, rotation },
         score,
     };
-    let push = Decision {
-        action: Action::Push {
-            pixel: (0, 0),
-            rotation: 0,
-        },
-        score: 0.1,
+    let push = |(pixel, rotation): ((usize, usize), usize), score| Decision {
+        action: Action::Push { pixel, rotation },
+        score,
     };
+    let (bad_push, good_push) = push_pair(&cfg, &obs, &kin, &search, &natural);
     let chosen = executable_choice(
         &mut obs,
-        vec![grasp(bad, 0.9), grasp(good, 0.5), push.clone()],
+        vec![grasp(bad, 0.9), grasp(good, 0.5), push(good_push, 0.1)],
         &kin,
         &search,
+        &cfg,
     );
     assert_eq!(chosen.action, grasp(good, 0.5).action);
     // With no executable grasp ranked above it, the push.
-    let chosen = executable_choice(&mut obs, vec![grasp(bad, 0.9), push.clone()], &kin, &search);
-    assert_eq!(chosen.action, push.action);
+    let ranked = vec![grasp(bad, 0.9), push(good_push, 0.1)];
+    let chosen = executable_choice(&mut obs, ranked, &kin, &search, &cfg);
+    assert_eq!(chosen.action, push(good_push, 0.1).action);
+    // A push the arm cannot make gives way to the next ranked, a grasp or a push.
+    let ranked = vec![push(bad_push, 0.9), grasp(good, 0.5)];
+    let chosen = executable_choice(&mut obs, ranked, &kin, &search, &cfg);
+    assert_eq!(chosen.action, grasp(good, 0.5).action);
+    let ranked = vec![push(bad_push, 0.9), push(good_push, 0.5)];
+    let chosen = executable_choice(&mut obs, ranked, &kin, &search, &cfg);
+    assert_eq!(chosen.action, push(good_push, 0.5).action);
+}
+
+/// A push (pixel, rotation) of `obs` the arm cannot make and one it can, as the environment
+/// would run them (`push_start`, the closing sign `push_closing` picks), found by a coarse scan.
+fn push_pair(
+    cfg: &pushgrasp::config::Config,
+    obs: &pushgrasp::policy::Observation,
+    kin: &pushgrasp::robot::Kinematics,
+    search: &pushgrasp::grasp::GraspSearch,
+    natural: &nalgebra::Vector3<f64>,
+) -> (((usize, usize), usize), ((usize, usize), usize)) {
+    use pushgrasp::control::primitives::{push_closing, push_executable};
+    let h = &obs.heightmap;
+    let (tip, c) = (search.hand.centre_from_tip, &cfg.control);
+    let (mut bad, mut good) = (None, None);
+    for row in (4..h.rows).step_by(24) {
+        for col in (4..h.cols).step_by(24) {
+            for rotation in [0, 4, 8, 12] {
+                let theta = std::f64::consts::TAU * rotation as f64 / 16.0;
+                let start =
+                    pushgrasp::env::push_start(h, h.world_of(row, col), theta, &search.hand, cfg);
+                if start.length < c.push_min_stroke_m {
+                    continue;
+                }
+                let sign = push_closing(kin, &start, tip, natural, c);
+                let slot = if push_executable(kin, &start, tip, &sign, c) {
+                    &mut good
+                } else {
+                    &mut bad
+                };
+                slot.get_or_insert(((row, col), rotation));
+            }
+        }
+    }
+    (
+        bad.expect("a push the arm cannot make"),
+        good.expect("a push it can"),
+    )
 }

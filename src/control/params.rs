@@ -36,6 +36,14 @@ pub struct ControlConfig {
     /// With `push_keep_inside`, the pushes whose stroke would be shorter than this are not
     /// offered to the learned policies (their push maps mask them), m. Default 0.05.
     pub push_min_stroke_m: f64,
+    /// With `push_keep_inside`, whether the stroke is also shortened so that what it meets —
+    /// the occupied heightmap pixels in the fingers' way ahead of the start, with whatever
+    /// touches them along that line (gaps under 1.5 cm) — still ends 1 cm inside the
+    /// workspace's edge once pushed; a push it cuts below `push_min_stroke_m` is not executed
+    /// (the next action in the policy's order is). The end margin assumes an object of the
+    /// test shapes' size ahead of the fingers; this measures it (a YCB box is 20 cm long).
+    /// Default true (docs/decisions.md "A push keeps what it pushes inside").
+    pub push_keep_pushed_inside: bool,
     /// What a push's way straight down onto its start must clear
     /// ([`crate::env::push_start`]): "tip" (the highest point within 1 cm of the
     /// start, as before), "palm" (also, 6 cm lower, what stands under the palm above the
@@ -143,6 +151,7 @@ impl Default for ControlConfig {
             push_keep_inside: true,
             push_end_margin_m: 0.05,
             push_min_stroke_m: 0.05,
+            push_keep_pushed_inside: true,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
             push_clear: PushClear::Palm,

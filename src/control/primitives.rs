@@ -192,18 +192,14 @@ pub fn push(
     } = *start;
     let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
     let (dx, dy) = (theta.cos() * length, theta.sin() * length);
-    // Onto the start from above: the transfer height first, lower near the base.
-    let above: Vec<Isometry3<f64>> = heights(c.transfer_height_m, z + c.push_approach_m)
-        .chain(push_approach_low(z, c))
-        .map(|h| push_pose(x, y, h, theta, natural))
-        .collect();
+    let PushPoses { above, down, end } = push_poses(start, tip_below_tcp, natural, c);
     Program {
         kind: PrimitiveKind::Push,
         steps: vec![
             Step::Gripper(GripperCommand::CLOSE, 200),
             Step::JointToFirst(above),
-            Step::LineTo(push_pose(x, y, z, theta, natural)),
-            Step::Stroke(push_pose(x + dx, y + dy, z, theta, natural)),
+            Step::LineTo(down),
+            Step::Stroke(end),
             Step::LineToFirst(
                 std::iter::once(z + c.push_approach_m)
                     .chain(push_approach_low(z, c))
@@ -214,6 +210,79 @@ pub fn push(
         ],
         on_failure: vec![],
     }
+}
+
+/// The poses [`push`] moves through before its retreat: the approach poses it tries in turn
+/// (the transfer height first, lower near the base), the start at the stroke's height, and
+/// the stroke's end.
+pub struct PushPoses {
+    pub above: Vec<Isometry3<f64>>,
+    pub down: Isometry3<f64>,
+    pub end: Isometry3<f64>,
+}
+
+/// [`PushPoses`] of a push from `start` (arguments as [`push`]).
+pub fn push_poses(
+    start: &PushStart,
+    tip_below_tcp: f64,
+    natural: &Vector3<f64>,
+    c: &ControlConfig,
+) -> PushPoses {
+    let PushStart {
+        x,
+        y,
+        theta,
+        surface,
+        length,
+    } = *start;
+    let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
+    let (dx, dy) = (theta.cos() * length, theta.sin() * length);
+    PushPoses {
+        above: heights(c.transfer_height_m, z + c.push_approach_m)
+            .chain(push_approach_low(z, c))
+            .map(|h| push_pose(x, y, h, theta, natural))
+            .collect(),
+        down: push_pose(x, y, z, theta, natural),
+        end: push_pose(x + dx, y + dy, z, theta, natural),
+    }
+}
+
+/// The closing direction a push runs with: `natural`, or its opposite when only that one is
+/// [`push_reachable`] (a closed gripper pushes the same either way round).
+pub fn push_closing(
+    kin: &crate::robot::Kinematics,
+    start: &PushStart,
+    tip_below_tcp: f64,
+    natural: &Vector3<f64>,
+    c: &ControlConfig,
+) -> Vector3<f64> {
+    if !push_reachable(kin, start, tip_below_tcp, natural, c)
+        && push_reachable(kin, start, tip_below_tcp, &-natural, c)
+    {
+        -natural
+    } else {
+        *natural
+    }
+}
+
+/// Whether the controller can run [`push`] (closing along `natural`) to the stroke's end: the
+/// first approach pose it tries that has an IK solution (solved as the controller solves it),
+/// and from there coarse lines down to the start and along the stroke. A policy's choice is
+/// checked with it before it is executed (`env::executable_choice`).
+pub fn push_executable(
+    kin: &crate::robot::Kinematics,
+    start: &PushStart,
+    tip_below_tcp: f64,
+    natural: &Vector3<f64>,
+    c: &ControlConfig,
+) -> bool {
+    let PushPoses { above, down, end } = push_poses(start, tip_below_tcp, natural, c);
+    let Some(q) = above.iter().find_map(|p| kin.ik(p, &kin.ik).ok()) else {
+        return false;
+    };
+    kin.line_reachable(&q, &down)
+        .and_then(|q| kin.line_reachable(&q, &end))
+        .is_some()
 }
 
 /// Approach heights below the usual one, for pushes near the base (where the wrist cannot be

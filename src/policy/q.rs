@@ -170,15 +170,28 @@ pub fn clamp_pixel(h: &crate::perception::heightmap::Heightmap, x: f64, y: f64) 
 /// first [`crate::env::MAX_REACH_CHECKS`] distinct hands among them for reachability).
 pub const TOPDOWN_RANKED: usize = 512;
 
-/// The `k` best top-down grasps among the occupied pixels, best first (ties to the lower
-/// index, as [`QValues::best_topdown`]); knocked-out (non-finite) entries left out.
-fn ranked_topdown(q: &QValues, k: usize) -> Vec<((usize, usize), usize, f32)> {
-    let n = q.grasp_mask.len();
-    let mut all: Vec<(usize, f32)> = q
-        .grasp_map
+/// Pushes ranked in the greedy order, at most (the environment checks the first
+/// [`crate::env::MAX_PUSH_CHECKS`] distinct starts among them for reachability).
+pub const PUSH_RANKED: usize = 256;
+
+/// The `k` best entries of a [rotations × rows × cols] `map` where `mask` allows them (a mask
+/// of rows × cols masks every rotation alike), best first (ties to the lower index, as
+/// [`best_in`]); knocked-out (non-finite) entries left out: (pixel, rotation, Q).
+fn ranked_in(
+    map: &[f32],
+    mask: &[bool],
+    rows: usize,
+    cols: usize,
+    k: usize,
+) -> Vec<((usize, usize), usize, f32)> {
+    let n = rows * cols;
+    if n == 0 || mask.is_empty() {
+        return Vec::new();
+    }
+    let mut all: Vec<(usize, f32)> = map
         .iter()
         .enumerate()
-        .filter(|(i, v)| q.grasp_mask[i % n] && v.is_finite())
+        .filter(|(i, v)| mask[i % mask.len()] && v.is_finite())
         .map(|(i, v)| (i, *v))
         .collect();
     let order = |a: &(usize, f32), b: &(usize, f32)| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0));
@@ -188,22 +201,37 @@ fn ranked_topdown(q: &QValues, k: usize) -> Vec<((usize, usize), usize, f32)> {
     }
     all.sort_by(order);
     all.into_iter()
-        .map(|(i, v)| (((i % n) / q.cols, (i % n) % q.cols), i / n, v))
+        .map(|(i, v)| (((i % n) / cols, (i % n) % cols), i / n, v))
         .collect()
 }
 
-/// The greedy order of a Q evaluation: grasps better than the best push (best first), the
-/// push, then the other grasps (the environment takes the first the arm can execute).
+/// The `k` best top-down grasps among the occupied pixels ([`ranked_in`]).
+fn ranked_topdown(q: &QValues, k: usize) -> Vec<((usize, usize), usize, f32)> {
+    ranked_in(&q.grasp_map, &q.grasp_mask, q.rows, q.cols, k)
+}
+
+/// The [`PUSH_RANKED`] best allowed pushes as decisions, best first ([`ranked_in`]).
+fn ranked_pushes(q: &QValues) -> Vec<Decision> {
+    ranked_in(&q.push, &q.push_mask, q.rows, q.cols, PUSH_RANKED)
+        .into_iter()
+        .map(|(pixel, rotation, s)| Decision {
+            action: Action::Push { pixel, rotation },
+            score: s as f64,
+        })
+        .collect()
+}
+
+/// The greedy order of a Q evaluation: the grasp candidates and the [`PUSH_RANKED`] best pushes
+/// merged by Q, best first, a grasp before a push only when strictly better (the environment
+/// takes the first the arm can execute, so an unreachable best push gives way to the next best
+/// action).
 pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     if !q.grasp_map.is_empty() {
         // VPG: the better of the two maps' best — its top-down grasps best first down to the
         // best push (ties go to the grasp: an untrained VPG values everything at 0), then the
-        // push, so that the environment takes the best grasp the arm can execute.
-        let push = q.best_push().map(|(pixel, rotation, s)| Decision {
-            action: Action::Push { pixel, rotation },
-            score: s as f64,
-        });
-        let floor = push.as_ref().map_or(f32::NEG_INFINITY, |p| p.score as f32);
+        // pushes, so that the environment takes the best grasp the arm can execute.
+        let pushes = ranked_pushes(q);
+        let floor = pushes.first().map_or(f32::NEG_INFINITY, |p| p.score as f32);
         let mut out: Vec<Decision> = ranked_topdown(q, TOPDOWN_RANKED)
             .into_iter()
             .take_while(|(_, _, s)| *s >= floor)
@@ -212,7 +240,7 @@ pub fn greedy_order(q: &QValues) -> Vec<Decision> {
                 score: s as f64,
             })
             .collect();
-        out.extend(push);
+        out.extend(pushes);
         if out.is_empty() {
             // Nothing but knocked-out grasps: the best of them, as before.
             out.extend(q.best_topdown().map(|(pixel, rotation, s)| Decision {
@@ -224,20 +252,20 @@ pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     }
     let mut grasps: Vec<(usize, f32)> = q.grasp.iter().copied().enumerate().collect();
     grasps.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
-    let push = q.best_push().map(|(pixel, rotation, s)| Decision {
-        action: Action::Push { pixel, rotation },
-        score: s as f64,
-    });
     let grasp = |(i, s): (usize, f32)| Decision {
         action: Action::Grasp { candidate: i },
         score: s as f64,
     };
-    let split = push.as_ref().map_or(grasps.len(), |p| {
-        grasps.partition_point(|g| g.1 as f64 > p.score)
-    });
-    let mut out: Vec<Decision> = grasps[..split].iter().copied().map(grasp).collect();
-    out.extend(push);
-    out.extend(grasps[split..].iter().copied().map(grasp));
+    // Merged by Q, a grasp before a push only when strictly better.
+    let mut pushes = ranked_pushes(q).into_iter().peekable();
+    let mut out = Vec::with_capacity(grasps.len() + PUSH_RANKED);
+    for g in grasps {
+        while let Some(p) = pushes.next_if(|p| !(g.1 as f64 > p.score)) {
+            out.push(p);
+        }
+        out.push(grasp(g));
+    }
+    out.extend(pushes);
     out
 }
 
@@ -270,6 +298,10 @@ mod tests {
                     pixel: (0, 0),
                     rotation: 0
                 },
+                Action::Push {
+                    pixel: (0, 0),
+                    rotation: 1
+                },
             ]
         );
         // A knocked-out map still offers its best entry.
@@ -279,6 +311,36 @@ mod tests {
             ..q
         };
         assert_eq!(greedy_order(&out).len(), 1);
+    }
+
+    #[test]
+    fn grasps_and_the_best_pushes_are_merged_by_q_a_push_first_on_ties() {
+        // 2 rotations of a 2 × 2 map; pixel 3 may not start a push, one entry is knocked out.
+        let q = QValues {
+            push: vec![0.5, 0.2, f32::NAN, 0.9, 0.3, 0.0, 0.3, 0.1],
+            push_mask: vec![true, true, true, false],
+            grasp: vec![0.3, 0.6, 0.05],
+            rows: 2,
+            cols: 2,
+            ..QValues::default()
+        };
+        let got: Vec<Action> = greedy_order(&q).into_iter().map(|d| d.action).collect();
+        let p = |pixel, rotation| Action::Push { pixel, rotation };
+        let g = |candidate| Action::Grasp { candidate };
+        assert_eq!(
+            got,
+            vec![
+                g(1),
+                p((0, 0), 0),
+                p((0, 0), 1),
+                p((1, 0), 1),
+                g(0),
+                p((0, 1), 0),
+                g(2),
+                p((0, 1), 1),
+            ]
+        );
+        assert_eq!(greedy_order(&q)[1].score, q.best_push().unwrap().2 as f64);
     }
 
     #[test]

@@ -57,7 +57,7 @@ fn frames_from_render_give_the_environments_decision() {
         let mut p = pushgrasp::eval::run::make_policy(&model, &seeds, &cfg).unwrap();
         let mut own = own.clone();
         let ranked = p.ranked(&own);
-        let mine = executable_choice(&mut own, ranked, &kin, &search);
+        let mine = executable_choice(&mut own, ranked, &kin, &search, &cfg);
         let mut p2 = pushgrasp::eval::run::make_policy(&model, &seeds, &cfg).unwrap();
         let (obs, theirs) = decide_on_frames(
             &cfg,

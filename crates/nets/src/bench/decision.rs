@@ -102,7 +102,7 @@ pub fn chain(cfg: &Config, objects: usize, repeat: usize, policy: &str) -> Resul
         let nets_ms = ranker.q_values().map_or(0.0, |q| q.nets_ms);
         let t3 = Instant::now();
         offered = obs.candidates.len();
-        pushgrasp::env::executable_choice(&mut obs, ranked, &kin, &search);
+        pushgrasp::env::executable_choice(&mut obs, ranked, &kin, &search, cfg);
         let executable_ms = ms(t3);
         for (k, v) in [
             tm.render_ms,
