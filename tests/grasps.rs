@@ -696,6 +696,9 @@ fn an_unreachable_top_down_grasp_gives_way_to_the_next_ranked() {
     assert_eq!(chosen.action, push(good_push, 0.5).action);
 }
 
+/// A push's start pixel and rotation.
+type PushAt = ((usize, usize), usize);
+
 /// A push (pixel, rotation) of `obs` the arm cannot make and one it can, as the environment
 /// would run them (`push_start`, the closing sign `push_closing` picks), found by a coarse scan.
 fn push_pair(
@@ -704,7 +707,7 @@ fn push_pair(
     kin: &pushgrasp::robot::Kinematics,
     search: &pushgrasp::grasp::GraspSearch,
     natural: &nalgebra::Vector3<f64>,
-) -> (((usize, usize), usize), ((usize, usize), usize)) {
+) -> (PushAt, PushAt) {
     use pushgrasp::control::primitives::{push_closing, push_executable};
     let h = &obs.heightmap;
     let (tip, c) = (search.hand.centre_from_tip, &cfg.control);

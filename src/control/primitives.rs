@@ -183,16 +183,12 @@ pub fn push(
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> Program {
-    let PushStart {
-        x,
-        y,
-        theta,
-        surface,
-        length,
-    } = *start;
-    let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
-    let (dx, dy) = (theta.cos() * length, theta.sin() * length);
-    let PushPoses { above, down, end } = push_poses(start, tip_below_tcp, natural, c);
+    let PushPoses {
+        above,
+        down,
+        end,
+        retreat,
+    } = push_poses(start, tip_below_tcp, natural, c);
     Program {
         kind: PrimitiveKind::Push,
         steps: vec![
@@ -200,25 +196,27 @@ pub fn push(
             Step::JointToFirst(above),
             Step::LineTo(down),
             Step::Stroke(end),
-            Step::LineToFirst(
-                std::iter::once(z + c.push_approach_m)
-                    .chain(push_approach_low(z, c))
-                    .map(|h| push_pose(x + dx, y + dy, h, theta, natural))
-                    .collect(),
-            ),
+            Step::LineToFirst(retreat),
             Step::Home(rest.to_vec()),
         ],
         on_failure: vec![],
     }
 }
 
-/// The poses [`push`] moves through before its retreat: the approach poses it tries in turn
-/// (the transfer height first, lower near the base), the start at the stroke's height, and
-/// the stroke's end.
+/// The poses [`push`] moves through: the approach poses it tries in turn (the transfer height
+/// first, lower near the base), the start at the stroke's height, the stroke's end, and the
+/// retreat heights above the end it tries in turn.
 pub struct PushPoses {
     pub above: Vec<Isometry3<f64>>,
     pub down: Isometry3<f64>,
     pub end: Isometry3<f64>,
+    pub retreat: Vec<Isometry3<f64>>,
+}
+
+/// The heights above a push's stroke height `z` its approach tries after the transfer
+/// height, and its retreat tries (highest first).
+fn push_approach_heights(z: f64, c: &ControlConfig) -> impl Iterator<Item = f64> {
+    std::iter::once(z + c.push_approach_m).chain(push_approach_low(z, c))
 }
 
 /// [`PushPoses`] of a push from `start` (arguments as [`push`]).
@@ -244,6 +242,9 @@ pub fn push_poses(
             .collect(),
         down: push_pose(x, y, z, theta, natural),
         end: push_pose(x + dx, y + dy, z, theta, natural),
+        retreat: push_approach_heights(z, c)
+            .map(|h| push_pose(x + dx, y + dy, h, theta, natural))
+            .collect(),
     }
 }
 
@@ -276,7 +277,9 @@ pub fn push_executable(
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> bool {
-    let PushPoses { above, down, end } = push_poses(start, tip_below_tcp, natural, c);
+    let PushPoses {
+        above, down, end, ..
+    } = push_poses(start, tip_below_tcp, natural, c);
     let Some(q) = above.iter().find_map(|p| kin.ik(p, &kin.ik).ok()) else {
         return false;
     };
@@ -307,27 +310,22 @@ pub fn push_reachable(
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> bool {
-    let PushStart {
-        x,
-        y,
-        theta,
-        surface,
-        length,
-    } = *start;
-    let z = surface.max(0.0) + c.push_clearance_m + tip_below_tcp;
-    let (dx, dy) = (theta.cos() * length, theta.sin() * length);
+    let PushPoses {
+        above, down, end, ..
+    } = push_poses(start, tip_below_tcp, natural, c);
     let opts = crate::robot::IkOptions {
         restarts: 2,
         ..kin.ik
     };
-    let Some(q) = std::iter::once(z + c.push_approach_m)
-        .chain(push_approach_low(z, c))
-        .find_map(|h| kin.ik(&push_pose(x, y, h, theta, natural), &opts).ok())
+    // The approach heights below the transfer height's (the last three of `above`).
+    let Some(q) = above[above.len().saturating_sub(3)..]
+        .iter()
+        .find_map(|p| kin.ik(p, &opts).ok())
     else {
         return false;
     };
-    kin.line_reachable(&q, &push_pose(x, y, z, theta, natural))
-        .and_then(|q| kin.line_reachable(&q, &push_pose(x + dx, y + dy, z, theta, natural)))
+    kin.line_reachable(&q, &down)
+        .and_then(|q| kin.line_reachable(&q, &end))
         .is_some()
 }
 

@@ -2,6 +2,8 @@
 //! the push and grasp Q values, where a push may start, and the greedy order over them. The
 //! nets that compute them live in the `pushgrasp-nets` crate.
 
+use std::cmp::Ordering::Greater;
+
 use super::observation::{Action, Decision};
 
 /// Heights above this count as occupied, m.
@@ -260,7 +262,8 @@ pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     let mut pushes = ranked_pushes(q).into_iter().peekable();
     let mut out = Vec::with_capacity(grasps.len() + PUSH_RANKED);
     for g in grasps {
-        while let Some(p) = pushes.next_if(|p| !(g.1 as f64 > p.score)) {
+        let grasp_better = |p: &Decision| (g.1 as f64).partial_cmp(&p.score) == Some(Greater);
+        while let Some(p) = pushes.next_if(|p| !grasp_better(p)) {
             out.push(p);
         }
         out.push(grasp(g));
