@@ -297,13 +297,7 @@ pub fn executable_choice(
                 if failed_pushes.iter().any(near_failed) {
                     continue;
                 }
-                let theta = std::f64::consts::TAU * rotation as f64 / obs.rotations.max(1) as f64;
-                let start = push_start(&obs.heightmap, xy, theta, &search.hand, cfg);
-                let tip = search.hand.centre_from_tip;
-                let c = &cfg.control;
-                let sign = primitives::push_closing(kin, &start, tip, &natural, c);
-                let long_enough = !c.push_keep_inside || start.length >= c.push_min_stroke_m - 1e-9;
-                if long_enough && primitives::push_executable(kin, &start, tip, &sign, c) {
+                if push_executable_at(obs, pixel, rotation, kin, search, cfg) {
                     tracing::debug!(
                         candidates = obs.candidates.len(),
                         checks,
@@ -312,12 +306,7 @@ pub fn executable_choice(
                     );
                     return d;
                 }
-                tracing::debug!(
-                    ?pixel,
-                    rotation,
-                    long_enough,
-                    "push not executable: the next is taken"
-                );
+                tracing::debug!(?pixel, rotation, "push not executable: the next is taken");
                 failed_pushes.push((xy, rotation));
                 continue;
             }
@@ -362,13 +351,42 @@ pub fn executable_choice(
         checks,
         "no executable grasp among the ranked"
     );
-    let (pixel, rotation) = crate::policy::baselines::cluster_pushes(obs)
-        .first()
+    // The first cluster push the arm can make (else the first: something must be done).
+    let clusters = crate::policy::baselines::cluster_pushes(obs);
+    let (pixel, rotation) = clusters
+        .iter()
+        .take(MAX_PUSH_CHECKS)
+        .find(|(p, k)| push_executable_at(obs, *p, *k, kin, search, cfg))
+        .or(clusters.first())
         .copied()
         .unwrap_or(((obs.heightmap.rows / 2, obs.heightmap.cols / 2), 0));
     Decision {
         action: Action::Push { pixel, rotation },
         score: 0.0,
+    }
+}
+
+/// Whether the push at `pixel` (inside the heightmap) and `rotation` of `obs` is executable as
+/// the environment would run it: its stroke ([`push_start`]) at least `push_min_stroke_m` where
+/// strokes are kept inside, and [`primitives::push_executable`] with the closing sign
+/// [`primitives::push_closing`] takes.
+fn push_executable_at(
+    obs: &Observation,
+    pixel: (usize, usize),
+    rotation: usize,
+    kin: &Kinematics,
+    search: &GraspSearch,
+    cfg: &Config,
+) -> bool {
+    let natural = kin.fk(&kin.rest).rotation * nalgebra::Vector3::y();
+    let xy = obs.heightmap.world_of(pixel.0, pixel.1);
+    let theta = std::f64::consts::TAU * rotation as f64 / obs.rotations.max(1) as f64;
+    let start = push_start(&obs.heightmap, xy, theta, &search.hand, cfg);
+    let (tip, c) = (search.hand.centre_from_tip, &cfg.control);
+    let long_enough = !c.push_keep_inside || start.length >= c.push_min_stroke_m - 1e-9;
+    long_enough && {
+        let sign = primitives::push_closing(kin, &start, tip, &natural, c);
+        primitives::push_executable(kin, &start, tip, &sign, c)
     }
 }
 

@@ -231,18 +231,20 @@ pub fn greedy_order(q: &QValues) -> Vec<Decision> {
     if !q.grasp_map.is_empty() {
         // VPG: the better of the two maps' best — its top-down grasps best first down to the
         // best push (ties go to the grasp: an untrained VPG values everything at 0), then the
-        // pushes, so that the environment takes the best grasp the arm can execute.
+        // pushes, then the other grasps, so that the environment takes the best action the
+        // arm can execute.
         let pushes = ranked_pushes(q);
         let floor = pushes.first().map_or(f32::NEG_INFINITY, |p| p.score as f32);
-        let mut out: Vec<Decision> = ranked_topdown(q, TOPDOWN_RANKED)
+        let (above, below): (Vec<Decision>, Vec<Decision>) = ranked_topdown(q, TOPDOWN_RANKED)
             .into_iter()
-            .take_while(|(_, _, s)| *s >= floor)
             .map(|(pixel, rotation, s)| Decision {
                 action: Action::GraspTopDown { pixel, rotation },
                 score: s as f64,
             })
-            .collect();
+            .partition(|d| d.score as f32 >= floor);
+        let mut out = above;
         out.extend(pushes);
+        out.extend(below);
         if out.is_empty() {
             // Nothing but knocked-out grasps: the best of them, as before.
             out.extend(q.best_topdown().map(|(pixel, rotation, s)| Decision {
@@ -277,7 +279,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn vpg_ranks_its_grasps_down_to_the_best_push_then_the_push() {
+    fn vpg_ranks_its_grasps_down_to_the_best_push_then_the_pushes_then_the_other_grasps() {
         // 2 rotations of a 2 × 2 map; pixel 3 is free (no grasp there), pixel 0 may start a push.
         let q = QValues {
             push: vec![0.4, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0],
@@ -305,6 +307,8 @@ mod tests {
                     pixel: (0, 0),
                     rotation: 1
                 },
+                g((0, 0), 0),
+                g((0, 1), 1),
             ]
         );
         // A knocked-out map still offers its best entry.
