@@ -387,6 +387,58 @@ fn push_executable_at(
     long_enough && {
         let sign = primitives::push_closing(kin, &start, tip, &natural, c);
         primitives::push_executable(kin, &start, tip, &sign, c)
+            && !(c.push_sweep_check && push_sweeps_clutter(obs, &start, kin, &sign, search, cfg))
+    }
+}
+
+/// Whether the joint move onto a push's approach (the first of its approach poses with an IK
+/// solution, from the posture an action starts in) sweeps the arm through the clutter: at 40
+/// points of the joint interpolation, away from the approach (the tool more than 5 cm from it
+/// horizontally: the line down and the stroke are the push maps' to clear), some link's
+/// bounding box (fingers open) comes within 1 cm above the highest heightmap value under it.
+fn push_sweeps_clutter(
+    obs: &Observation,
+    start: &primitives::PushStart,
+    kin: &Kinematics,
+    closing: &nalgebra::Vector3<f64>,
+    search: &GraspSearch,
+    cfg: &Config,
+) -> bool {
+    let c = &cfg.control;
+    let poses = primitives::push_poses(start, search.hand.centre_from_tip, closing, c);
+    let Some(to) = poses.above.iter().find_map(|p| kin.ik(p, &kin.ik).ok()) else {
+        return false;
+    };
+    let Ok(from) = action_start_posture(kin, cfg) else {
+        return false;
+    };
+    let end = kin.fk(&to).translation.vector.xy();
+    let fingers = kin.open_fingers();
+    let mut q = from.clone();
+    (1..=40).any(|k| {
+        let s = f64::from(k) / 40.0;
+        for (j, v) in q.iter_mut().enumerate() {
+            *v = from[j] + (to[j] - from[j]) * s;
+        }
+        if (kin.fk(&q).translation.vector.xy() - end).norm() <= 0.05 {
+            return false;
+        }
+        kin.link_boxes(&q, &fingers).iter().any(|(_, lo, hi)| {
+            obs.heightmap
+                .max_in_box([lo[0], lo[1]], [hi[0], hi[1]])
+                .is_some_and(|h| lo[2] < h + 0.01)
+        })
+    })
+}
+
+/// The posture the arm starts an action in: the controller's rest ([`Controller::rest`]: over
+/// the bin, or home), solved as the controller solves it.
+fn action_start_posture(kin: &Kinematics, cfg: &Config) -> Result<Vec<f64>> {
+    let c = &cfg.control;
+    if c.rest_over_bin && !c.home_after_grasp {
+        kin.ik(&top_down(c.bin, 0.0), &kin.ik)
+    } else {
+        Ok(cfg.robot.home.clone())
     }
 }
 

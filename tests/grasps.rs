@@ -736,3 +736,61 @@ fn push_pair(
         good.expect("a push it can"),
     )
 }
+
+/// With `control.push_sweep_check`, a push whose joint move onto its approach would sweep the
+/// arm through the clutter (here: a wall 40 cm high everywhere but 8 cm around the push's
+/// start) gives way to the next ranked action; over the scene as observed it is taken.
+#[test]
+fn a_push_whose_approach_sweeps_through_the_clutter_gives_way_with_the_sweep_check() {
+    use pushgrasp::control::PushClear;
+    use pushgrasp::env::{executable_choice, Env, SceneSpec};
+    use pushgrasp::policy::{Action, Decision};
+    let mut cfg = pushgrasp::config::Config::default();
+    cfg.control.push_sweep_check = true;
+    // The wall must not change the push itself: its stroke and surface look only near the start.
+    cfg.control.push_keep_pushed_inside = false;
+    cfg.control.push_clear = PushClear::Tip;
+    let mut env = Env::new(&cfg, pushgrasp::rng::Seeds::new(cfg.seed)).unwrap();
+    env.reset(&SceneSpec::Random {
+        set: pushgrasp::sim::ShapeSet::Test,
+        n: 4,
+    })
+    .unwrap();
+    let mut obs = env.observe().unwrap();
+    let (_, kin) = pushgrasp::plant::robot_setup(&cfg).unwrap();
+    let search = cfg.grasp_search();
+    let natural = env.control().ctl.natural_closing();
+    let (_, (pixel, rotation)) = push_pair(&cfg, &obs, &kin, &search, &natural);
+    let push = Decision {
+        action: Action::Push { pixel, rotation },
+        score: 0.9,
+    };
+    let other = Decision {
+        action: Action::Push {
+            pixel: (pixel.0, pixel.1),
+            rotation: (rotation + 8) % 16,
+        },
+        score: 0.1,
+    };
+    let ranked = || vec![push.clone(), other.clone()];
+    let chosen = executable_choice(&mut obs, ranked(), &kin, &search, &cfg);
+    assert_eq!(
+        chosen.action, push.action,
+        "taken over the scene as observed"
+    );
+    let h = &mut obs.heightmap;
+    let [sx, sy] = h.world_of(pixel.0, pixel.1);
+    for r in 0..h.rows {
+        for c in 0..h.cols {
+            let [x, y] = h.world_of(r, c);
+            if (x - sx).hypot(y - sy) > 0.08 {
+                h.heights[r * h.cols + c] = 0.4;
+            }
+        }
+    }
+    let chosen = executable_choice(&mut obs, ranked(), &kin, &search, &cfg);
+    assert_ne!(chosen.action, push.action, "refused behind the wall");
+    cfg.control.push_sweep_check = false;
+    let chosen = executable_choice(&mut obs, ranked(), &kin, &search, &cfg);
+    assert_eq!(chosen.action, push.action, "taken without the check");
+}

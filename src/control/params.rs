@@ -44,6 +44,11 @@ pub struct ControlConfig {
     /// test shapes' size ahead of the fingers; this measures it (a YCB box is 20 cm long).
     /// Default true (docs/decisions.md "A push keeps what it pushes inside").
     pub push_keep_pushed_inside: bool,
+    /// Whether a chosen push is also refused (the next action in the policy's order taken)
+    /// when the joint move onto its approach sweeps the arm's links through the clutter the
+    /// heightmap shows (`env::executable_choice`). Default false (docs/decisions.md "The joint
+    /// move onto a push's approach, checked against the clutter").
+    pub push_sweep_check: bool,
     /// What a push's way straight down onto its start must clear
     /// ([`crate::env::push_start`]): "tip" (the highest point within 1 cm of the
     /// start, as before), "palm" (also, 6 cm lower, what stands under the palm above the
@@ -152,6 +157,7 @@ impl Default for ControlConfig {
             push_end_margin_m: 0.05,
             push_min_stroke_m: 0.05,
             push_keep_pushed_inside: true,
+            push_sweep_check: false,
             push_approach_m: 0.10,
             push_clearance_m: 0.005,
             push_clear: PushClear::Palm,

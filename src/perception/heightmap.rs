@@ -71,6 +71,34 @@ impl Heightmap {
             .fold(0.0f32, |best, &v| if v > best { v } else { best }) as f64
     }
 
+    /// The highest value over the pixels whose centres lie in the world box `lo`..`hi`
+    /// ((x, y), m), `None` when the box holds no pixel with a value.
+    pub fn max_in_box(&self, lo: [f64; 2], hi: [f64; 2]) -> Option<f64> {
+        let r = self.resolution;
+        let ws = &self.workspace;
+        let first = |v: f64, o: f64| ((v - o) / r - 0.5).ceil().max(0.0) as usize;
+        let last = |v: f64, o: f64| ((v - o) / r - 0.5).floor();
+        let (c0, r0) = (first(lo[0], ws.x[0]), first(lo[1], ws.y[0]));
+        let (c1, r1) = (last(hi[0], ws.x[0]), last(hi[1], ws.y[0]));
+        if c1 < 0.0 || r1 < 0.0 {
+            return None;
+        }
+        let (c1, r1) = (
+            (c1 as usize).min(self.cols - 1),
+            (r1 as usize).min(self.rows - 1),
+        );
+        if c0 > c1 || r0 > r1 {
+            return None;
+        }
+        (r0..=r1)
+            .flat_map(|row| &self.heights[row * self.cols + c0..=row * self.cols + c1])
+            .filter(|v| !v.is_nan())
+            .fold(None, |best: Option<f32>, &v| {
+                Some(best.map_or(v, |b| b.max(v)))
+            })
+            .map(f64::from)
+    }
+
     /// Projects one or several world-frame clouds (several cameras) onto the workspace grid.
     pub fn from_clouds(clouds: &[&Cloud], ws: &Workspace, resolution: f64) -> Result<Heightmap> {
         let (rows, cols) = Self::shape(ws, resolution)?;
@@ -135,5 +163,47 @@ impl Heightmap {
     /// Number of empty pixels.
     pub fn empty_pixels(&self) -> usize {
         self.heights.iter().filter(|h| h.is_nan()).count()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_highest_value_in_a_box_counts_only_the_pixels_inside_it() {
+        let ws = Workspace::default();
+        let mut h = Heightmap::bare(&ws, 0.01).unwrap();
+        h.heights.iter_mut().for_each(|v| *v = f32::NAN);
+        let [x, y] = h.world_of(5, 7);
+        h.heights[5 * h.cols + 7] = 0.2;
+        h.heights[5 * h.cols + 8] = 0.05;
+        // Around pixel (5, 7): its value; beside it (only (5, 8) inside): that one's.
+        assert_eq!(
+            h.max_in_box([x - 0.004, y - 0.004], [x + 0.004, y + 0.004]),
+            Some(0.2_f32 as f64)
+        );
+        assert_eq!(
+            h.max_in_box([x + 0.006, y - 0.004], [x + 0.014, y + 0.004]),
+            Some(0.05_f32 as f64)
+        );
+        // Pixels without a value, a box off the map or between pixel centres: none.
+        assert_eq!(
+            h.max_in_box([x + 0.016, y - 0.004], [x + 0.05, y + 0.004]),
+            None
+        );
+        assert_eq!(
+            h.max_in_box([ws.x[1] + 0.01, y], [ws.x[1] + 0.2, y + 0.1]),
+            None
+        );
+        assert_eq!(
+            h.max_in_box([x + 0.001, y - 0.004], [x + 0.004, y + 0.004]),
+            None
+        );
+        // A box over the whole map and beyond: the highest of all.
+        assert_eq!(
+            h.max_in_box([-10.0, -10.0], [10.0, 10.0]),
+            Some(0.2_f32 as f64)
+        );
     }
 }

@@ -243,7 +243,8 @@ impl Kinematics {
         !(0..self.model.links.len()).any(|li| self.link_in_obstacles(&frames, li, 0.0))
     }
 
-    fn open_fingers(&self) -> Vec<f64> {
+    /// The finger joint values of the open hand.
+    pub fn open_fingers(&self) -> Vec<f64> {
         self.model
             .fingers
             .iter()
@@ -468,6 +469,28 @@ impl Kinematics {
                 low = low.min(shape_extent(shape, &(frames[li] * at), 2).0);
             }
             out.push((li, low));
+        }
+        out
+    }
+
+    /// World-frame bounding box (min, max) of every link's collision geometry except the
+    /// root's, for arm joints `q` and finger values `fingers`: (link index, min, max).
+    pub fn link_boxes(&self, q: &[f64], fingers: &[f64]) -> Vec<(usize, [f64; 3], [f64; 3])> {
+        let frames = self.link_frames(q, fingers);
+        let mut out = Vec::new();
+        for (li, link) in self.model.links.iter().enumerate() {
+            if li == self.model.root || link.shapes.is_empty() {
+                continue;
+            }
+            let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+            for (at, shape) in &link.shapes {
+                for i in 0..3 {
+                    let (a, b) = shape_extent(shape, &(frames[li] * at), i);
+                    lo[i] = lo[i].min(a);
+                    hi[i] = hi[i].max(b);
+                }
+            }
+            out.push((li, lo, hi));
         }
         out
     }
