@@ -636,19 +636,15 @@ fn the_approach_filter_removes_exactly_the_hands_tilted_past_its_bound() {
 /// whose first grasp the arm cannot execute, the environment chooses the next one it can.
 #[test]
 fn an_unreachable_top_down_grasp_gives_way_to_the_next_ranked() {
-    use pushgrasp::env::{executable_choice, topdown_pose, Env, SceneSpec};
+    use pushgrasp::env::{executable_choice, topdown_pose};
     use pushgrasp::policy::{Action, Decision};
     let cfg = pushgrasp::config::Config::default();
-    let mut env = Env::new(&cfg, pushgrasp::rng::Seeds::new(cfg.seed)).unwrap();
-    env.reset(&SceneSpec::Random {
-        set: pushgrasp::sim::ShapeSet::Test,
-        n: 4,
-    })
-    .unwrap();
-    let mut obs = env.observe().unwrap();
-    let (_, kin) = pushgrasp::plant::robot_setup(&cfg).unwrap();
-    let search = cfg.grasp_search();
-    let natural = env.control().ctl.natural_closing();
+    let FourObjects {
+        mut obs,
+        kin,
+        search,
+        natural,
+    } = four_objects(&cfg);
     let h = &obs.heightmap;
     // Scan the workspace coarsely for one hand the arm cannot execute and one it can.
     let (mut bad, mut good) = (None, None);
@@ -694,6 +690,32 @@ fn an_unreachable_top_down_grasp_gives_way_to_the_next_ranked() {
     let ranked = vec![push(bad_push, 0.9), push(good_push, 0.5)];
     let chosen = executable_choice(&mut obs, ranked, &kin, &search, &cfg);
     assert_eq!(chosen.action, push(good_push, 0.5).action);
+}
+
+/// A seeded scene of 4 test shapes as the environment observes it, with the arm's kinematics,
+/// the grasp search and the arm's natural closing axis.
+struct FourObjects {
+    obs: pushgrasp::policy::Observation,
+    kin: pushgrasp::robot::Kinematics,
+    search: GraspSearch,
+    natural: Vector3<f64>,
+}
+
+fn four_objects(cfg: &Config) -> FourObjects {
+    use pushgrasp::env::{Env, SceneSpec};
+    let mut env = Env::new(cfg, Seeds::new(cfg.seed)).unwrap();
+    env.reset(&SceneSpec::Random {
+        set: pushgrasp::sim::ShapeSet::Test,
+        n: 4,
+    })
+    .unwrap();
+    let (_, kin) = robot_setup(cfg).unwrap();
+    FourObjects {
+        obs: env.observe().unwrap(),
+        kin,
+        search: cfg.grasp_search(),
+        natural: env.control().ctl.natural_closing(),
+    }
 }
 
 /// A push's start pixel and rotation.
@@ -743,23 +765,19 @@ fn push_pair(
 #[test]
 fn a_push_whose_approach_sweeps_through_the_clutter_gives_way_with_the_sweep_check() {
     use pushgrasp::control::PushClear;
-    use pushgrasp::env::{executable_choice, Env, SceneSpec};
+    use pushgrasp::env::executable_choice;
     use pushgrasp::policy::{Action, Decision};
     let mut cfg = pushgrasp::config::Config::default();
     cfg.control.push_sweep_check = true;
     // The wall must not change the push itself: its stroke and surface look only near the start.
     cfg.control.push_keep_pushed_inside = false;
     cfg.control.push_clear = PushClear::Tip;
-    let mut env = Env::new(&cfg, pushgrasp::rng::Seeds::new(cfg.seed)).unwrap();
-    env.reset(&SceneSpec::Random {
-        set: pushgrasp::sim::ShapeSet::Test,
-        n: 4,
-    })
-    .unwrap();
-    let mut obs = env.observe().unwrap();
-    let (_, kin) = pushgrasp::plant::robot_setup(&cfg).unwrap();
-    let search = cfg.grasp_search();
-    let natural = env.control().ctl.natural_closing();
+    let FourObjects {
+        mut obs,
+        kin,
+        search,
+        natural,
+    } = four_objects(&cfg);
     let (_, (pixel, rotation)) = push_pair(&cfg, &obs, &kin, &search, &natural);
     let push = Decision {
         action: Action::Push { pixel, rotation },

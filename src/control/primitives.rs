@@ -277,14 +277,23 @@ pub fn push_executable(
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> bool {
-    let PushPoses {
-        above, down, end, ..
-    } = push_poses(start, tip_below_tcp, natural, c);
-    let Some(q) = above.iter().find_map(|p| kin.ik(p, &kin.ik).ok()) else {
+    let poses = push_poses(start, tip_below_tcp, natural, c);
+    push_lines_reach(kin, &poses.above, &kin.ik, &poses)
+}
+
+/// Whether from the first of `approaches` with an IK solution (`opts`) coarse lines reach
+/// down to the push's start and along its stroke.
+fn push_lines_reach(
+    kin: &crate::robot::Kinematics,
+    approaches: &[Isometry3<f64>],
+    opts: &crate::robot::IkOptions,
+    poses: &PushPoses,
+) -> bool {
+    let Some(q) = approaches.iter().find_map(|p| kin.ik(p, opts).ok()) else {
         return false;
     };
-    kin.line_reachable(&q, &down)
-        .and_then(|q| kin.line_reachable(&q, &end))
+    kin.line_reachable(&q, &poses.down)
+        .and_then(|q| kin.line_reachable(&q, &poses.end))
         .is_some()
 }
 
@@ -310,23 +319,14 @@ pub fn push_reachable(
     natural: &Vector3<f64>,
     c: &ControlConfig,
 ) -> bool {
-    let PushPoses {
-        above, down, end, ..
-    } = push_poses(start, tip_below_tcp, natural, c);
+    let poses = push_poses(start, tip_below_tcp, natural, c);
     let opts = crate::robot::IkOptions {
         restarts: 2,
         ..kin.ik
     };
     // The approach heights below the transfer height's (the last three of `above`).
-    let Some(q) = above[above.len().saturating_sub(3)..]
-        .iter()
-        .find_map(|p| kin.ik(p, &opts).ok())
-    else {
-        return false;
-    };
-    kin.line_reachable(&q, &down)
-        .and_then(|q| kin.line_reachable(&q, &end))
-        .is_some()
+    let low = &poses.above[poses.above.len().saturating_sub(3)..];
+    push_lines_reach(kin, low, &opts, &poses)
 }
 
 /// A 6-DoF grasp at `pose` as given (callers choose between its two symmetric forms, e.g.
