@@ -409,7 +409,7 @@ fn push_sweeps_clutter(
     let Some(to) = poses.above.iter().find_map(|p| kin.ik(p, &kin.ik).ok()) else {
         return false;
     };
-    let Ok(from) = action_start_posture(kin, cfg) else {
+    let Ok(from) = crate::control::controller::rest_posture(kin, cfg) else {
         return false;
     };
     let end = kin.fk(&to).translation.vector.xy();
@@ -429,17 +429,6 @@ fn push_sweeps_clutter(
                 .is_some_and(|h| lo[2] < h + 0.01)
         })
     })
-}
-
-/// The posture the arm starts an action in: the controller's rest ([`Controller::rest`]: over
-/// the bin, or home), solved as the controller solves it.
-fn action_start_posture(kin: &Kinematics, cfg: &Config) -> Result<Vec<f64>> {
-    let c = &cfg.control;
-    if c.rest_over_bin && !c.home_after_grasp {
-        kin.ik(&top_down(c.bin, 0.0), &kin.ik)
-    } else {
-        Ok(cfg.robot.home.clone())
-    }
 }
 
 impl Env {

@@ -843,13 +843,25 @@ impl<R: Robot> Controller<R> {
         if let Some(q) = self.rest_over_bin.get() {
             return Ok(q.clone());
         }
-        let q = self.kin.ik(&self.bin_pose(), &self.kin.ik)?;
+        let q = rest_posture(&self.kin, &self.cfg)?;
         Ok(self.rest_over_bin.get_or_init(|| q).clone())
     }
 
     /// The parked posture.
     pub fn home(&self) -> &[f64] {
         &self.home
+    }
+}
+
+/// Where a push and a failed grasp end and the next action starts ([`Controller::rest`],
+/// solved anew): with `control.rest_over_bin` the posture over the bin a held grasp's carry
+/// ends in, else `robot.home`.
+pub fn rest_posture(kin: &Kinematics, cfg: &Config) -> Result<Vec<f64>> {
+    let c = &cfg.control;
+    if c.rest_over_bin && !c.home_after_grasp {
+        kin.ik(&crate::robot::reach::top_down(c.bin, 0.0), &kin.ik)
+    } else {
+        Ok(cfg.robot.home.clone())
     }
 }
 
